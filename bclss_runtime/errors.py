@@ -1,0 +1,37 @@
+"""The exception hierarchy of bclss.
+
+Every error a caller can provoke derives from :class:`BclssError`, and also from the
+built-in exception that describes it best, so ``except ValueError`` keeps working.
+The CLIs catch :class:`BclssError`, print its message and exit with status 2.
+"""
+
+__all__ = [
+    "BclssError",
+    "MeshError",
+    "TableError",
+    "TableVersionError",
+    "UnsupportedValenceError",
+]
+
+
+class BclssError(Exception):
+    """Base class of all bclss errors."""
+
+
+class MeshError(BclssError, ValueError):
+    """A mesh is malformed; the message names the offending vertex, edge or face."""
+
+
+class TableError(BclssError, ValueError):
+    """A table file is missing, malformed, tampered with or truncated; names the file."""
+
+
+class TableVersionError(TableError):
+    """A table file has a format_version this reader does not know."""
+
+
+class UnsupportedValenceError(BclssError, KeyError):
+    """A valence is not available (not tabled, or outside the method's scope)."""
+
+    def __str__(self):  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
