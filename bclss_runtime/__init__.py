@@ -1,0 +1,23 @@
+"""bclss runtime: Loop / BCLSS subdivision with curvature control on triangle meshes.
+
+Depends on numpy, scipy and h5py only; never imports sympy or the generator.
+"""
+
+from .errors import (
+    BclssError,
+    MeshError,
+    TableError,
+    TableVersionError,
+    UnsupportedValenceError,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BclssError",
+    "MeshError",
+    "TableError",
+    "TableVersionError",
+    "UnsupportedValenceError",
+    "__version__",
+]
