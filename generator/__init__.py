@@ -1,0 +1,1 @@
+"""bclss generator: offline symbolic derivation of the BCLSS tables."""

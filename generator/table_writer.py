@@ -1,0 +1,90 @@
+"""Writing the table file: temporary name, then an atomic rename.
+
+The root attributes make the file self-describing (tables/SCHEMA.md): format,
+integer format_version, generator and library versions, the exact command, and the
+content digest that :func:`bclss_runtime.table_file.load_tables` re-computes.
+"""
+
+import datetime
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from bclss_runtime.table_file import FORMAT, FORMAT_VERSION, content_digest
+
+__all__ = ["write_tables", "library_versions"]
+
+GENERATOR_VERSION = "0.1.0"
+
+
+def library_versions():
+    """Versions of the libraries that shaped the numbers, as a dict."""
+    import mpmath
+    import numpy
+    import scipy
+    import sympy
+
+    return {
+        "sympy": sympy.__version__,
+        "mpmath": mpmath.__version__,
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "h5py": h5py.__version__,
+    }
+
+
+def write_tables(path, datasets, command, extra_attrs=None):
+    """Write datasets to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Destination; written as a temporary file in the same folder, then renamed,
+        so an existing file stays intact until the new one is complete.
+    datasets : dict of str -> (numpy array, dict)
+        Full dataset path (e.g. ``bclss/valence_07/bclss/W``) -> (data, attributes).
+    command : str
+        The exact command that regenerates the file.
+    extra_attrs : dict, optional
+        Further root attributes (numbers or strings).
+
+    Returns
+    -------
+    digest : str
+    """
+    path = Path(path)
+    arrays = {name: np.asarray(a) for name, (a, _) in datasets.items()}
+    digest = content_digest(arrays)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = FORMAT
+            f.attrs["format_version"] = np.int64(FORMAT_VERSION)
+            f.attrs["generator_version"] = GENERATOR_VERSION
+            f.attrs["library_versions"] = json.dumps(library_versions(), sort_keys=True)
+            f.attrs["command"] = command
+            f.attrs["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+            f.attrs["content_digest"] = digest
+            f.attrs["schema"] = "tables/SCHEMA.md"
+            for k, v in (extra_attrs or {}).items():
+                f.attrs[k] = v
+            for name in sorted(datasets):
+                data, attrs = datasets[name]
+                a = arrays[name]
+                kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if a.size > 256 else {}
+                ds = f.create_dataset(name, data=a, **kw)
+                for k, v in attrs.items():
+                    ds.attrs[k] = v
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return digest
