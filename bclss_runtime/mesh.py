@@ -1,0 +1,484 @@
+"""Validation and connectivity of triangle meshes ``(V, F)``.
+
+A mesh is ``V : (n,3) float64`` vertex positions and ``F : (m,3) int64`` faces whose
+corners run counter-clockwise seen from outside. :func:`coerce_mesh` checks shapes,
+dtypes, index range, finiteness, degenerate faces and unreferenced vertices;
+:func:`mesh_connectivity` additionally checks that the mesh is an oriented 2-manifold
+(with boundary) and returns its :class:`MeshConnectivity`: the sorted unique edge list
+with face incidence, valences, counter-clockwise one-rings, boundary edges, vertices and
+loops, the number of components and the genus. Every violation raises
+:class:`~bclss_runtime.errors.MeshError` naming the offending face, edge or vertex.
+
+Unreferenced (isolated) vertices are an error, not silently dropped: dropping them
+renumbers the vertices, which a caller holding per-vertex data must know about. Call
+:func:`remove_unreferenced_vertices` explicitly to drop them.
+
+Everything is vectorised with numpy (argsort, bincount); the only Python loops run
+over ring positions (at most the maximal valence) and over boundary-list doubling steps.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import MeshError
+
+__all__ = [
+    "MeshConnectivity",
+    "coerce_mesh",
+    "mesh_connectivity",
+    "validate_mesh",
+    "remove_unreferenced_vertices",
+]
+
+_MAX_LISTED = 5
+
+
+def _listing(indices):
+    """Short text listing the first few offending indices and their count."""
+    indices = np.asarray(indices).ravel()
+    head = ", ".join(str(int(i)) for i in indices[:_MAX_LISTED])
+    more = f", ... ({indices.size} in all)" if indices.size > _MAX_LISTED else ""
+    return head + more
+
+
+def _as_array(x, what):
+    try:
+        return np.asarray(x)
+    except (ValueError, TypeError) as exc:  # ragged nested lists, odd objects
+        raise MeshError(f"{what} cannot be read as an array: {exc}") from None
+
+
+def coerce_mesh(V, F):
+    """Check and convert a triangle mesh once, at the public boundary.
+
+    Parameters
+    ----------
+    V : (n,3) array_like of real numbers
+        Vertex positions (any real integer or float dtype).
+    F : (m,3) array_like of integers
+        Faces as vertex indices, counter-clockwise seen from outside.
+
+    Returns
+    -------
+    V : (n,3) float64 array
+        C-contiguous copy; the input is never modified.
+    F : (m,3) int64 array
+        C-contiguous copy.
+
+    Raises
+    ------
+    MeshError
+        Wrong shape or dtype, no vertices or no faces, an index outside ``[0, n)``,
+        NaN/inf coordinates, a degenerate face (repeated vertex index) or an
+        unreferenced vertex; the message names the first offending face or vertex.
+
+    Notes
+    -----
+    Topological checks (manifoldness, orientation) are :func:`mesh_connectivity`'s.
+    """
+    V = _as_array(V, "V")
+    F = _as_array(F, "F")
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshError(f"V must have shape (n, 3), got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise MeshError(f"F must have shape (m, 3) (triangles), got {F.shape}")
+    if V.dtype.kind not in "iuf":
+        raise MeshError(f"V must hold real numbers, got dtype {V.dtype}")
+    if F.dtype.kind not in "iu":
+        raise MeshError(f"F must hold integer vertex indices, got dtype {F.dtype}")
+    n, m = V.shape[0], F.shape[0]
+    if n == 0:
+        raise MeshError("mesh has no vertices")
+    if m == 0:
+        raise MeshError("mesh has no faces")
+    bad = (F >= n) | (F < 0) if F.dtype.kind == "i" else (F >= n)
+    if bad.any():
+        faces = np.flatnonzero(bad.any(axis=1))
+        f = int(faces[0])
+        raise MeshError(
+            f"face {f} has vertex index {int(F[f][bad[f]][0])} outside [0, {n}) "
+            f"(faces {_listing(faces)})"
+        )
+    V = np.array(V, dtype=np.float64, order="C", copy=True)
+    F = np.array(F, dtype=np.int64, order="C", copy=True)
+    finite = np.isfinite(V).all(axis=1)
+    if not finite.all():
+        verts = np.flatnonzero(~finite)
+        raise MeshError(
+            f"vertex {int(verts[0])} has a NaN or infinite coordinate "
+            f"(vertices {_listing(verts)})"
+        )
+    degenerate = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
+    if degenerate.any():
+        faces = np.flatnonzero(degenerate)
+        f = int(faces[0])
+        raise MeshError(
+            f"face {f} is degenerate (repeated vertex index: {F[f].tolist()}) "
+            f"(faces {_listing(faces)})"
+        )
+    used = np.bincount(F.ravel(), minlength=n)
+    if (used == 0).any():
+        verts = np.flatnonzero(used == 0)
+        raise MeshError(
+            f"vertex {int(verts[0])} is not used by any face (unreferenced vertices "
+            f"{_listing(verts)}); drop them with remove_unreferenced_vertices(V, F)"
+        )
+    return V, F
+
+
+def remove_unreferenced_vertices(V, F):
+    """Drop the vertices no face uses and renumber the faces.
+
+    Parameters
+    ----------
+    V : (n,3) array_like
+        Vertex positions.
+    F : (m,3) array_like of int
+        Faces.
+
+    Returns
+    -------
+    V : (k,3) float64 array
+        The used vertices, in their original order.
+    F : (m,3) int64 array
+        Faces renumbered into the new ``V``.
+    kept : (k,) int64 array
+        ``kept[i]`` is the old index of new vertex ``i``.
+
+    Raises
+    ------
+    MeshError
+        For any problem :func:`coerce_mesh` reports other than unreferenced vertices.
+    """
+    V = _as_array(V, "V")
+    F = _as_array(F, "F")
+    if F.ndim == 2 and F.dtype.kind in "iu" and V.ndim == 2 and F.size:
+        n = V.shape[0]
+        if (F.min() >= 0) and (F.max() < n):
+            used = np.bincount(np.asarray(F, dtype=np.int64).ravel(), minlength=n) > 0
+            kept = np.flatnonzero(used)
+            new_index = np.cumsum(used) - 1
+            V, F = coerce_mesh(V[kept], new_index[F])
+            return V, F, kept
+    V, F = coerce_mesh(V, F)  # raises the precise error
+    return V, F, np.arange(V.shape[0], dtype=np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class MeshConnectivity:
+    """Connectivity of a validated, oriented, manifold triangle mesh.
+
+    Half-edge ``h = 3 f + k`` runs from ``faces[f, k]`` to ``faces[f, (k+1) % 3]``.
+    All arrays are read-only.
+
+    Attributes
+    ----------
+    n_vertices : int
+        Number of vertices n.
+    faces : (m,3) int64 array
+        The faces (counter-clockwise).
+    edges : (E,2) int64 array
+        Unique undirected edges ``(i, j)``, ``i < j``, sorted lexicographically.
+    face_edges : (m,3) int64 array
+        ``face_edges[f, k]`` is the edge of side ``faces[f, k] -> faces[f, (k+1)%3]``.
+    edge_halfedges : (E,2) int64 array
+        Column 0: the half-edge running ``i -> j``, column 1: ``j -> i``; -1 if absent
+        (boundary edge).
+    edge_faces : (E,2) int64 array
+        The faces of those half-edges (-1 if absent).
+    edge_opposite : (E,2) int64 array
+        The vertex opposite the edge in those faces (-1 if absent).
+    valence : (n,) int64 array
+        Number of neighbours of each vertex.
+    ring_offsets : (n+1,) int64 array
+        CSR offsets into ``ring`` and ``ring_edges``.
+    ring : (2E,) int64 array
+        One-ring of vertex v: ``ring[ring_offsets[v]:ring_offsets[v+1]]``, counter-
+        clockwise seen from outside (the p_1..p_n of SPEC section 1, starting at an
+        arbitrary neighbour). For a boundary vertex it runs from the boundary neighbour
+        ``b`` with boundary half-edge ``v -> b`` to the other boundary neighbour.
+    ring_edges : (2E,) int64 array
+        Edge index of each spoke ``(v, ring[...])``.
+    is_boundary_edge : (E,) bool array
+    is_boundary_vertex : (n,) bool array
+    boundary_loops : tuple of (k,) int64 arrays
+        Each boundary loop's vertices in the direction of its boundary half-edges
+        (the surface lies to the left), starting at its smallest half-edge index.
+    n_components : int
+        Number of connected components.
+    genus : int
+        Total genus, ``(2 c - chi - b) / 2`` with chi = n - E + m, c components and
+        b boundary loops.
+    """
+
+    n_vertices: int
+    faces: np.ndarray
+    edges: np.ndarray
+    face_edges: np.ndarray
+    edge_halfedges: np.ndarray
+    edge_faces: np.ndarray
+    edge_opposite: np.ndarray
+    valence: np.ndarray
+    ring_offsets: np.ndarray
+    ring: np.ndarray
+    ring_edges: np.ndarray
+    is_boundary_edge: np.ndarray
+    is_boundary_vertex: np.ndarray
+    boundary_loops: tuple
+    n_components: int
+    genus: int
+
+    @property
+    def n_faces(self):
+        """Number of faces m."""
+        return int(self.faces.shape[0])
+
+    @property
+    def n_edges(self):
+        """Number of unique edges E."""
+        return int(self.edges.shape[0])
+
+    @property
+    def euler_characteristic(self):
+        """n - E + m."""
+        return self.n_vertices - self.n_edges + self.n_faces
+
+    def one_ring(self, v):
+        """Counter-clockwise one-ring of vertex ``v`` as a (valence,) int64 array."""
+        v = int(v)
+        if not 0 <= v < self.n_vertices:
+            raise MeshError(f"vertex {v} outside [0, {self.n_vertices})")
+        return self.ring[self.ring_offsets[v] : self.ring_offsets[v + 1]]
+
+
+def validate_mesh(V, F):
+    """Fully validate a mesh and return its coerced arrays.
+
+    Parameters
+    ----------
+    V : (n,3) array_like
+    F : (m,3) array_like of int
+
+    Returns
+    -------
+    V : (n,3) float64 array
+    F : (m,3) int64 array
+
+    Raises
+    ------
+    MeshError
+        Everything :func:`coerce_mesh` and :func:`mesh_connectivity` check.
+    """
+    V, F = coerce_mesh(V, F)
+    _connectivity(F, V.shape[0])
+    return V, F
+
+
+def mesh_connectivity(V, F):
+    """Validate a triangle mesh and compute its connectivity.
+
+    Parameters
+    ----------
+    V : (n,3) array_like
+        Vertex positions (only checked, not stored).
+    F : (m,3) array_like of int
+        Faces, counter-clockwise seen from outside.
+
+    Returns
+    -------
+    conn : MeshConnectivity
+
+    Raises
+    ------
+    MeshError
+        Everything :func:`coerce_mesh` checks, and: a non-manifold edge (more than two
+        faces), inconsistent orientation (an edge used twice in the same direction, or
+        a duplicated face), a non-manifold (bow-tie) vertex whose faces form more than
+        one fan. The message names the edge (its two vertices and the faces) or vertex.
+
+    Notes
+    -----
+    SPEC section 1 (one-ring order p_1..p_n). Cost O(m log m) for the edge sort, plus
+    O(m) per ring position up to the maximal valence.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    >>> F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    >>> c = mesh_connectivity(V, F)
+    >>> c.n_edges, c.genus, c.one_ring(0).tolist()
+    (6, 0, [2, 1, 3])
+    """
+    V, F = coerce_mesh(V, F)
+    return _connectivity(F, V.shape[0])
+
+
+def _readonly(*arrays):
+    for a in arrays:
+        a.setflags(write=False)
+
+
+def _connectivity(F, n):
+    m = F.shape[0]
+    nh = 3 * m
+    tail = F.ravel()
+    head = F[:, [1, 2, 0]].ravel()
+    lo = np.minimum(tail, head)
+    hi = np.maximum(tail, head)
+    key = lo * np.int64(n) + hi
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    first = np.empty(nh, dtype=bool)
+    first[0] = True
+    np.not_equal(skey[1:], skey[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    n_edges = starts.size
+    edge_sorted = np.cumsum(first) - 1
+    face_edges = np.empty(nh, dtype=np.int64)
+    face_edges[order] = edge_sorted
+    edges = np.stack([lo[order[starts]], hi[order[starts]]], axis=1)
+    count = np.diff(np.append(starts, nh))
+
+    over = np.flatnonzero(count > 2)
+    if over.size:
+        e = int(over[0])
+        faces = np.sort(order[starts[e] : starts[e] + count[e]] // 3)
+        raise MeshError(
+            f"non-manifold edge {e} ({edges[e, 0]}, {edges[e, 1]}) is shared by "
+            f"{count[e]} faces {faces.tolist()} (non-manifold edges {_listing(over)})"
+        )
+    direction = (tail > head).astype(np.int64)  # 0: lo -> hi, 1: hi -> lo
+    slot = 2 * face_edges + direction
+    per_slot = np.bincount(slot, minlength=2 * n_edges)
+    clash = np.flatnonzero(per_slot > 1)
+    if clash.size:
+        e = int(clash[0] // 2)
+        faces = np.sort(order[starts[e] : starts[e] + count[e]] // 3)
+        raise MeshError(
+            f"inconsistent orientation at edge {e} ({edges[e, 0]}, {edges[e, 1]}): "
+            f"faces {faces.tolist()} both traverse it in the same direction "
+            f"(flipped or duplicated face; edges {_listing(clash // 2)})"
+        )
+    edge_half = np.full(2 * n_edges, -1, dtype=np.int64)
+    edge_half[slot] = np.arange(nh, dtype=np.int64)
+    edge_half = edge_half.reshape(n_edges, 2)
+    twin = edge_half[face_edges, 1 - direction]
+    prev = np.arange(nh, dtype=np.int64).reshape(m, 3)[:, [2, 0, 1]].ravel()
+    nxt = twin[prev]  # next outgoing half-edge counter-clockwise around the tail
+
+    n_faces_at = np.bincount(tail, minlength=n)
+    boundary_half = np.flatnonzero(twin < 0)
+    n_out_boundary = np.bincount(tail[boundary_half], minlength=n)
+    if (n_out_boundary > 1).any():
+        verts = np.flatnonzero(n_out_boundary > 1)
+        raise MeshError(
+            f"non-manifold (bow-tie) vertex {int(verts[0])}: its faces form "
+            f"{int(n_out_boundary[verts[0]])} separate fans (vertices {_listing(verts)})"
+        )
+    is_bv = n_out_boundary == 1
+    valence = n_faces_at + is_bv
+    start = np.full(n, nh, dtype=np.int64)  # first outgoing half-edge ...
+    np.minimum.at(start, tail, np.arange(nh, dtype=np.int64))
+    start[tail[boundary_half]] = boundary_half  # ... or the boundary one
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(valence, out=offsets[1:])
+    ring = np.empty(offsets[-1], dtype=np.int64)
+    ring_edges = np.empty(offsets[-1], dtype=np.int64)
+    cur = start.copy()
+    last = start.copy()
+    active = np.arange(n, dtype=np.int64)
+    for s in range(int(n_faces_at.max())):
+        if s:
+            active = active[n_faces_at[active] > s]
+        h = cur[active]
+        bad = h < 0
+        if s:
+            bad |= h == start[active]
+        if bad.any():
+            verts = active[bad]
+            raise MeshError(
+                f"non-manifold (bow-tie) vertex {int(verts[0])}: its faces form more "
+                f"than one fan (vertices {_listing(verts)})"
+            )
+        pos = offsets[active] + s
+        ring[pos] = head[h]
+        ring_edges[pos] = face_edges[h]
+        last[active] = h
+        cur[active] = nxt[h]
+    bverts = np.flatnonzero(is_bv)
+    closing = prev[last[bverts]]
+    ring[offsets[bverts + 1] - 1] = tail[closing]
+    ring_edges[offsets[bverts + 1] - 1] = face_edges[closing]
+
+    is_be = (edge_half < 0).any(axis=1)
+    loops = _boundary_loops(boundary_half, tail, head, start)
+    n_comp = _n_components(edges, n)
+    chi = n - n_edges + m
+    genus = (2 * n_comp - chi - len(loops)) // 2
+
+    edge_faces = np.where(edge_half >= 0, edge_half // 3, -1)
+    edge_opp = np.where(edge_half >= 0, tail[prev[np.maximum(edge_half, 0)]], -1)
+    face_edges = face_edges.reshape(m, 3)
+    F = F.copy()
+    _readonly(F, edges, face_edges, edge_half, edge_faces, edge_opp, valence, offsets,
+              ring, ring_edges, is_be, is_bv, *loops)
+    return MeshConnectivity(
+        n_vertices=int(n),
+        faces=F,
+        edges=edges,
+        face_edges=face_edges,
+        edge_halfedges=edge_half,
+        edge_faces=edge_faces,
+        edge_opposite=edge_opp,
+        valence=valence,
+        ring_offsets=offsets,
+        ring=ring,
+        ring_edges=ring_edges,
+        is_boundary_edge=is_be,
+        is_boundary_vertex=is_bv,
+        boundary_loops=tuple(loops),
+        n_components=int(n_comp),
+        genus=int(genus),
+    )
+
+
+def _n_components(edges, n):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    g = coo_matrix(
+        (np.ones(edges.shape[0], dtype=np.int8), (edges[:, 0], edges[:, 1])), shape=(n, n)
+    )
+    return connected_components(g, directed=False)[0]
+
+
+def _boundary_loops(boundary_half, tail, head, start):
+    """Boundary loops as ordered vertex arrays, by list ranking (pointer doubling)."""
+    nb = boundary_half.size
+    if nb == 0:
+        return []
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    index_of = np.full(tail.size, -1, dtype=np.int64)
+    index_of[boundary_half] = np.arange(nb, dtype=np.int64)
+    succ = index_of[start[head[boundary_half]]]
+    nodes = np.arange(nb, dtype=np.int64)
+    g = coo_matrix((np.ones(nb, dtype=np.int8), (nodes, succ)), shape=(nb, nb))
+    n_loops, label = connected_components(g, directed=True, connection="weak")
+    first = np.full(n_loops, nb, dtype=np.int64)
+    np.minimum.at(first, label, nodes)
+    is_end = succ == first[label]
+    nx = np.where(is_end, nodes, succ)
+    dist = (~is_end).astype(np.int64)
+    for _ in range(int(np.ceil(np.log2(max(nb, 2)))) + 1):
+        dist = dist + dist[nx]
+        nx = nx[nx]
+    length = np.bincount(label, minlength=n_loops)
+    rank = length[label] - 1 - dist
+    order = np.lexsort((rank, label))
+    verts = tail[boundary_half[order]]
+    splits = np.cumsum(length)[:-1]
+    return [np.ascontiguousarray(a) for a in np.split(verts, splits)]
