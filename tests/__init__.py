@@ -1,0 +1,1 @@
+"""bclss test suite, mirroring the generator and bclss_runtime packages."""

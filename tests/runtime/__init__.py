@@ -1,0 +1,1 @@
+"""Tests of the runtime package bclss_runtime."""
