@@ -10,6 +10,7 @@ from .errors import (
     TableVersionError,
     UnsupportedValenceError,
 )
+from .table_file import Tables, load_tables
 
 __version__ = "0.1.0"
 
@@ -19,5 +20,7 @@ __all__ = [
     "TableError",
     "TableVersionError",
     "UnsupportedValenceError",
+    "Tables",
+    "load_tables",
     "__version__",
 ]
