@@ -26,6 +26,28 @@ def _cmd_info(args):
     return 0
 
 
+def _cmd_subdivide(args):
+    from .mesh_io import read_mesh, write_mesh
+    from .subdivision import subdivide
+
+    V, F = read_mesh(args.mesh)
+    V, F = subdivide(V, F, levels=args.levels, scheme=args.scheme)
+    write_mesh(args.output, V, F)
+    print(f"{args.output}: {V.shape[0]} vertices, {F.shape[0]} faces "
+          f"({args.scheme}, {args.levels} level{'s' if args.levels != 1 else ''})")
+    return 0
+
+
+def _levels(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 def build_parser():
     """Return the argparse parser of ``bclss``."""
     parser = argparse.ArgumentParser(
@@ -38,6 +60,14 @@ def build_parser():
     p.add_argument("mesh", nargs="?", default=None, help="mesh file (OBJ/PLY/OFF/STL); omit for the tables")
     p.add_argument("--tables", default=None, help="table file (default: the embedded one)")
     p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("subdivide", help="subdivide a mesh file (OBJ/PLY/OFF/STL)")
+    p.add_argument("mesh", help="input mesh file")
+    p.add_argument("-o", "--output", required=True, help="output mesh file (format from its extension)")
+    p.add_argument("--levels", type=_levels, default=1, help="number of subdivision steps (default 1)")
+    p.add_argument("--scheme", choices=("bclss", "loop"), default="bclss",
+                   help="bclss (default) or loop (Loop 1987 weights)")
+    p.set_defaults(func=_cmd_subdivide)
     return parser
 
 

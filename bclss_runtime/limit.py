@@ -1,0 +1,238 @@
+"""Limit positions, limit normals and a Gauss-curvature estimate.
+
+Exactness. A vertex's limit point and tangents are left-eigenvector stencils on its
+1-ring (SPEC section 3: w0 = Loop's kappa stencil, w1, w2 = cos/sin on the ring), valid
+when the 1-ring evolves by the vertex's own rules. For Loop that holds at every vertex.
+For the BCLSS it fails at level 0 wherever a vertex's 1-ring contains an extraordinary
+vertex (valence >= 5, != 6) whose modified spoke rule reaches outside it, or where two
+extraordinary vertices are adjacent (their shared spoke takes Loop's rule). So for
+``scheme="bclss"`` the stencils are applied after one BCLSS step, to the old vertices,
+which are then pairwise non-adjacent; the index-0 and index-1 Fourier blocks of the BCLSS
+equal Loop's, so the same stencils are exact there. Boundary vertices follow the crease
+rules (their limit is that of a uniform cubic B-spline boundary curve).
+"""
+
+import numpy as np
+
+from .mesh import mesh_connectivity
+from .refinement import RefinementLevel, child_faces, level_from_connectivity, refine
+from .stencils import is_bclss_modified
+from .subdivision import _CHUNK, _apply_blocks, _check_scheme, _subdivision_blocks, _vertex_blocks
+
+__all__ = ["limit_positions", "limit_normals", "gauss_curvature"]
+
+
+def _exact_level(V, F, scheme):
+    """(level, positions, n): a level on which the 1-ring stencils of old vertices are exact."""
+    _check_scheme(scheme)
+    conn = mesh_connectivity(V, F)
+    V = np.array(V, dtype=np.float64, order="C")
+    n = conn.n_vertices
+    lev = level_from_connectivity(conn)
+    modified = any(not b and bool(is_bclss_modified(k)) for k, b in lev.groups)
+    if scheme != "bclss" or not modified:
+        return lev, V, n
+    V1 = _apply_blocks(_subdivision_blocks(lev, "bclss"), V, n + lev.edges.shape[1])
+    lev1 = refine(lev, child_faces(lev))
+    groups = {}
+    for key, (verts, ring, ring_e) in lev1.groups.items():
+        old = verts < n
+        if old.any():
+            groups[key] = (verts[old], ring[:, old], ring_e[:, old])
+    lev1 = RefinementLevel(lev1.n, lev1.faces, lev1.face_edges, lev1.edges, lev1.edge_half, groups)
+    return lev1, V1, n
+
+
+def limit_positions(V, F, scheme="bclss"):
+    """Limit positions of the vertices of a control mesh.
+
+    Parameters
+    ----------
+    V : (n,3) array_like
+        Control points; never modified.
+    F : (m,3) array_like of int
+        Faces, counter-clockwise.
+    scheme : {"bclss", "loop"}
+
+    Returns
+    -------
+    L : (n,3) float64 array
+        Limit point of each vertex. Interior vertex of valence k:
+        ``(1 - k kappa_k) p + kappa_k sum(ring)``, ``kappa_k = 1/(3/(8 beta_k) + k)``;
+        boundary vertex: ``2/3 p + 1/6 (b0 + b1)``.
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh.
+
+    Notes
+    -----
+    SPEC sections 2-3 (w0). For the BCLSS the stencil is applied after one BCLSS step
+    (module docstring), so the result is exact for both schemes. Subdividing k times,
+    an interior vertex approaches its limit point by the factor mu_n = lambda_n**2 per
+    step exactly (from level 1 on for the BCLSS).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    >>> F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    >>> limit_positions(V, F, "loop").shape
+    (4, 3)
+    """
+    lev, Vl, n = _exact_level(V, F, scheme)
+    return _apply_blocks(_vertex_blocks(lev, limit=True), Vl, n)
+
+
+def _hoppe_across(k):
+    """Boundary 'across' tangent weights on the k neighbours p_0..p_{k-1} and on p.
+
+    Hoppe et al. (1994), Piecewise smooth surface reconstruction, with the sign chosen
+    to point into the surface. Returns (ring weights (k,), centre weight).
+    """
+    faces = k - 1
+    if faces == 1:
+        w = np.array([1.0, 1.0])
+        return w, -2.0
+    if faces == 2:
+        return np.array([0.0, 1.0, 0.0]), -1.0
+    theta = np.pi / faces
+    w = np.empty(k)
+    w[0] = w[-1] = np.sin(theta)
+    w[1:-1] = (2.0 * np.cos(theta) - 2.0) * np.sin(np.arange(1, k - 1) * theta)
+    return -w, 0.0
+
+
+def limit_normals(V, F, scheme="bclss"):
+    """Unit limit normals at the vertices of a control mesh.
+
+    Parameters
+    ----------
+    V : (n,3) array_like
+        Control points; never modified.
+    F : (m,3) array_like of int
+        Faces, counter-clockwise.
+    scheme : {"bclss", "loop"}
+
+    Returns
+    -------
+    N : (n,3) float64 array
+        Unit normal of the limit surface at each vertex's limit point, oriented like the
+        faces (outward for a counter-clockwise closed mesh). A row is NaN where the
+        tangents are parallel or vanish (degenerate limit surface there).
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh.
+
+    Notes
+    -----
+    SPEC section 3 (w1, w2; section 6 uses d1 x d2). Interior vertex of valence k with
+    counter-clockwise ring p_1..p_k: ``t1 = sum_j cos(2 pi j/k) p_j``,
+    ``t2 = sum_j sin(2 pi j/k) p_j``, ``N = t1 x t2 / |t1 x t2|`` (exact, see the module
+    docstring). Boundary vertex with ring p_0..p_{k-1} from boundary neighbour to
+    boundary neighbour: ``t_along = p_0 - p_{k-1}`` (exact for the crease rules) and
+    Hoppe et al.'s (1994) ``t_across`` (a standard rule, not exact for the crease
+    scheme), ``N = t_along x t_across``, flipped if it disagrees with the area-weighted
+    face normals around the vertex.
+    """
+    lev, Vl, n = _exact_level(V, F, scheme)
+    t1 = np.full((n, 3), np.nan)
+    t2 = np.full((n, 3), np.nan)
+    boundary = []
+    for (k, b), (verts, ring, _) in lev.groups.items():
+        if b:
+            wa, wc = _hoppe_across(k)
+            c_along = np.zeros(k)
+            c_along[0], c_along[-1] = 1.0, -1.0
+            cw = (c_along, 0.0), (wa, wc)
+            boundary.append(verts)
+        else:
+            phi = 2.0 * np.pi * np.arange(k) / k
+            cw = (np.cos(phi), 0.0), (np.sin(phi), 0.0)
+        step = max(1, _CHUNK // k)
+        for s in range(0, verts.size, step):
+            v, r = verts[s : s + step], ring[:, s : s + step]
+            P = Vl[r]  # (k,G,3)
+            for out, (w, wc) in zip((t1, t2), cw):
+                out[v] = np.tensordot(w, P, axes=(0, 0)) + wc * Vl[v]
+    N = np.cross(t1, t2)
+    if boundary:
+        bv = np.concatenate(boundary)
+        FL = lev.faces
+        fn = np.cross(Vl[FL[:, 1]] - Vl[FL[:, 0]], Vl[FL[:, 2]] - Vl[FL[:, 0]])
+        area_n = np.stack(
+            [np.bincount(FL.ravel(), np.repeat(fn[:, c], 3), minlength=lev.n)[:n] for c in range(3)],
+            axis=1,
+        )
+        flip = np.einsum("ij,ij->i", N[bv], area_n[bv]) < 0
+        N[bv[flip]] *= -1.0
+    norm = np.linalg.norm(N, axis=1)
+    scale = np.sqrt(np.linalg.norm(t1, axis=1) * np.linalg.norm(t2, axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        degenerate = ~(norm > 1e-12 * scale**2)
+        N = N / norm[:, None]
+    N[degenerate] = np.nan
+    return N
+
+
+def gauss_curvature(V, F):
+    """Discrete Gauss curvature: angle defect over mixed Voronoi area.
+
+    Parameters
+    ----------
+    V : (n,3) array_like
+        Vertex positions, e.g. the limit positions of a mesh subdivided k levels:
+        ``Vk, Fk = subdivide(V, F, k); K = gauss_curvature(limit_positions(Vk, Fk), Fk)``.
+    F : (m,3) array_like of int
+        Faces.
+
+    Returns
+    -------
+    K : (n,) float64 array
+        ``(2 pi - sum of corner angles) / A_mixed`` at interior vertices; NaN at boundary
+        vertices (the angle defect there is geodesic, not Gauss, curvature).
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh.
+
+    Notes
+    -----
+    Meyer, Desbrun, Schroeder, Barr (2003), *Discrete differential-geometry operators
+    for triangulated 2-manifolds*: mixed area = Voronoi area for non-obtuse triangles,
+    else half (obtuse corner) or a quarter (other corners) of the triangle's area.
+    ``sum(K * A_mixed) = 2 pi chi`` on a closed mesh (Gauss-Bonnet). Accuracy O(h^2) on
+    the smooth, regular parts of a subdivided limit surface; good for colour maps, not
+    the exact curvature of the limit surface (SPEC section 5 classifies shape exactly).
+    """
+    conn = mesh_connectivity(V, F)
+    V = np.asarray(V, dtype=np.float64)
+    Fa = conn.faces
+    n = conn.n_vertices
+    P = V[Fa]  # (m,3,3)
+    e_next = np.roll(P, -1, axis=1) - P  # corner k -> k+1
+    e_prev = np.roll(P, 1, axis=1) - P  # corner k -> k-1
+    cross = np.linalg.norm(np.cross(e_next, e_prev), axis=2)  # (m,3), 2 * area each
+    dot = np.einsum("fkc,fkc->fk", e_next, e_prev)
+    angle = np.arctan2(cross, dot)
+    area = 0.5 * cross[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cot = dot / cross
+    len2_next = np.einsum("fkc,fkc->fk", e_next, e_next)  # |corner k -> k+1|^2
+    # Voronoi part at corner k: (|k,k+1|^2 cot(angle k+2) + |k,k-1|^2 cot(angle k+1)) / 8
+    voronoi = (len2_next * np.roll(cot, -2, axis=1) + np.roll(len2_next, 1, axis=1) * np.roll(cot, -1, axis=1)) / 8.0
+    obtuse = dot < 0
+    any_obtuse = obtuse.any(axis=1)
+    mixed = np.where(
+        any_obtuse[:, None], np.where(obtuse, area[:, None] / 2.0, area[:, None] / 4.0), voronoi
+    )
+    angle_sum = np.bincount(Fa.ravel(), angle.ravel(), minlength=n)
+    a_mixed = np.bincount(Fa.ravel(), mixed.ravel(), minlength=n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        K = (2.0 * np.pi - angle_sum) / a_mixed
+    K[conn.is_boundary_vertex] = np.nan
+    return K
