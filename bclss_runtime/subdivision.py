@@ -28,7 +28,8 @@ For ``levels >= 2`` the refined topology is derived by index arithmetic, not by 
 the level-(l+1) edge list is ``2e, 2e+1`` = the halves ``(i, n+e), (j, n+e)`` of old edge
 ``e = (i, j)``, then ``2E + 3f + t`` = the inner edges ``(m_t, m_{t+1})`` of face f.
 Hence ``subdivide(V, F, 2)`` equals ``subdivide(*subdivide(V, F), 1)`` up to a
-permutation of the vertices created at the second level (the first-level ones agree).
+permutation of the vertices created at the second level (the first-level ones keep
+their indices; positions agree up to summation order).
 """
 
 import numpy as np

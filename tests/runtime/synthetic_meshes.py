@@ -1,0 +1,73 @@
+"""Small synthetic meshes for the runtime tests (built here, no files)."""
+
+import numpy as np
+
+
+def icosphere(subdivisions=0, radius=1.0):
+    """Icosahedral sphere (trimesh's construction), vertices on the sphere."""
+    import trimesh
+
+    t = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.array(t.vertices), np.array(t.faces, dtype=np.int64)
+
+
+def sector_net(n, rings, bump=0.3):
+    """A valence-n centre surrounded by ``rings`` regular rings (open disc).
+
+    Points are (a, b, j), a >= 1, b >= 0, a + b <= rings, at a e1_j + b e2_j with
+    e1_j at angle 2 pi j / n and e2_j = e1_{j+1}; faces counter-clockwise.
+
+    Returns
+    -------
+    V : (N,3) float64, F : (M,3) int64, index : dict (a, b, j) -> vertex
+    """
+    index = {(0, 0, 0): 0}
+    pts = [(0.0, 0.0, 0.0)]
+    for k in range(1, rings + 1):
+        for b in range(k):
+            for j in range(n):
+                a = k - b
+                phi0, phi1 = 2 * np.pi * j / n, 2 * np.pi * (j + 1) / n
+                x = a * np.cos(phi0) + b * np.cos(phi1)
+                y = a * np.sin(phi0) + b * np.sin(phi1)
+                index[(a, b, j)] = len(pts)
+                pts.append((x, y, bump * np.cos(0.7 * x + 0.3) * np.sin(0.5 * y + 0.2)))
+
+    def idx(a, b, j):
+        j %= n
+        if a == 0 and b == 0:
+            return 0
+        if a == 0:
+            return index[(b, 0, (j + 1) % n)]
+        return index[(a, b, j)]
+
+    faces = []
+    for j in range(n):
+        for a in range(rings):
+            for b in range(rings - a):
+                faces.append((idx(a, b, j), idx(a + 1, b, j), idx(a, b + 1, j)))
+                if a + b + 2 <= rings:
+                    faces.append((idx(a + 1, b, j), idx(a + 1, b + 1, j), idx(a, b + 1, j)))
+    return np.array(pts), np.array(faces, dtype=np.int64), idx
+
+
+def cone(n, height=1.0):
+    """Closed cone: apex of valence n over an n-gon, closed by a bottom centre (valence n)."""
+    phi = 2 * np.pi * np.arange(n) / n
+    ring = np.stack([np.cos(phi), np.sin(phi), np.zeros(n)], axis=1)
+    V = np.vstack([[0.0, 0.0, height], ring, [0.0, 0.0, -0.2 * height]])
+    j = np.arange(n)
+    top = np.stack([np.zeros(n, dtype=np.int64), 1 + j, 1 + (j + 1) % n], axis=1)
+    bottom = np.stack([np.full(n, n + 1), 1 + (j + 1) % n, 1 + j], axis=1)
+    return V, np.vstack([top, bottom]).astype(np.int64)
+
+
+def grid(nx=4, ny=3):
+    """Open planar grid of triangles with a wavy height (one boundary loop)."""
+    x, y = np.meshgrid(np.arange(nx + 1.0), np.arange(ny + 1.0), indexing="ij")
+    V = np.stack([x.ravel(), y.ravel(), 0.1 * np.sin(x.ravel() + 2 * y.ravel())], axis=1)
+    vid = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
+    a, b = vid[:-1, :-1].ravel(), vid[1:, :-1].ravel()
+    c, d = vid[1:, 1:].ravel(), vid[:-1, 1:].ravel()
+    F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return V, F.astype(np.int64)

@@ -1,0 +1,126 @@
+"""Limit positions, normals and Gauss curvature (bclss_runtime.limit)."""
+
+import numpy as np
+import pytest
+
+from bclss_runtime.limit import gauss_curvature, limit_normals, limit_positions
+from bclss_runtime.mesh import mesh_connectivity
+from bclss_runtime.stencils import loop_kappa, subdominant_eigenvalue
+from bclss_runtime.subdivision import subdivide
+
+from .synthetic_meshes import cone, grid, icosphere, sector_net
+
+SCHEMES = ["bclss", "loop"]
+
+
+def _bumpy_sphere(sub=1, seed=0):
+    V, F = icosphere(sub)
+    rng = np.random.default_rng(seed)
+    return V * (1 + 0.2 * rng.random((len(V), 1))), F
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("mesh", ["sphere", "bunny"])
+def test_subdivision_converges_to_limit_at_rate_mu(scheme, mesh):
+    """|p^(k) - L| shrinks by exactly mu_n = lambda_n**2 per step (index-0 block)."""
+    if mesh == "bunny":
+        from bclss_runtime.bundled import bundled_mesh
+
+        V, F = bundled_mesh("bunny")
+    else:
+        V, F = _bumpy_sphere()
+    n = len(V)
+    L = limit_positions(V, F, scheme)
+    err = [np.linalg.norm(subdivide(V, F, k, scheme)[0][:n] - L, axis=1) for k in range(5)]
+    mu = subdominant_eigenvalue(mesh_connectivity(V, F).valence) ** 2
+    first = 1 if scheme == "bclss" else 0  # BCLSS: exact from level 1 on
+    for k in range(first, 4):
+        ok = err[k] > 1e-9
+        assert np.allclose(err[k + 1][ok] / err[k][ok], mu[ok], rtol=1e-6)
+    assert err[4].max() < 0.05 * err[0].max()
+
+
+def test_bclss_limit_differs_from_naive_kappa_stencil():
+    """Next to an extraordinary vertex the level-0 kappa stencil is not the BCLSS limit."""
+    V, F = _bumpy_sphere()
+    naive = limit_positions(V, F, "loop")
+    exact = limit_positions(V, F, "bclss")
+    assert np.abs(naive - exact).max() > 1e-4
+    V1, F1 = subdivide(V, F, 1, "bclss")
+    assert np.allclose(limit_positions(V1, F1, "bclss")[: len(V)], exact, atol=1e-15)
+
+
+def test_limit_stencil_weights():
+    V, F = sector_net(7, 3)[:2]
+    L = limit_positions(V, F, "loop")
+    c = mesh_connectivity(V, F)
+    k = loop_kappa(7)
+    assert np.allclose(L[0], (1 - 7 * k) * V[0] + k * V[c.one_ring(0)].sum(0), atol=1e-15)
+    b = np.flatnonzero(c.is_boundary_vertex)[0]
+    r = c.one_ring(b)
+    assert np.allclose(L[b], 2 / 3 * V[b] + (V[r[0]] + V[r[-1]]) / 6, atol=1e-15)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_sphere_limit_normals_radial(scheme):
+    V, F = icosphere(2)
+    Vk, Fk = subdivide(V, F, 1, scheme)
+    N = limit_normals(Vk, Fk, scheme)
+    L = limit_positions(Vk, Fk, scheme)
+    radial = L / np.linalg.norm(L, axis=1)[:, None]
+    assert np.isclose(np.linalg.norm(N, axis=1), 1).all()
+    assert np.degrees(np.arccos(np.clip((N * radial).sum(1), -1, 1))).max() < 1.5
+    # icosahedron vertices: symmetric, so the limit normal is exactly radial
+    V0, F0 = icosphere(0)
+    N0 = limit_normals(V0, F0, scheme)
+    assert np.allclose(N0, V0 / np.linalg.norm(V0, axis=1)[:, None], atol=1e-14)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_limit_normals_match_fine_mesh(scheme):
+    """Normals at old vertices agree with the fine limit mesh's face normals around them."""
+    V, F = _bumpy_sphere(0, seed=3)
+    N = limit_normals(V, F, scheme)
+    Vk, Fk = subdivide(V, F, 5, scheme)
+    Lk = limit_positions(Vk, Fk, scheme)
+    fn = np.cross(Lk[Fk[:, 1]] - Lk[Fk[:, 0]], Lk[Fk[:, 2]] - Lk[Fk[:, 0]])
+    for v in range(len(V)):
+        around = (Fk == v).any(axis=1)
+        m = fn[around].sum(0)
+        m /= np.linalg.norm(m)
+        assert np.degrees(np.arccos(min(1.0, float(N[v] @ m)))) < 1.0
+
+
+def test_boundary_normals_oriented():
+    V, F = grid(6, 6)
+    N = limit_normals(V, F, "loop")
+    assert np.isfinite(N).all() and (N[:, 2] > 0.8).all()
+    N2 = limit_normals(V, F[:, ::-1], "loop")
+    assert np.allclose(N2, -N, atol=1e-12)
+
+
+def test_valence_300_limit():
+    V, F = cone(300)
+    L = limit_positions(V, F, "bclss")
+    N = limit_normals(V, F, "bclss")
+    assert L.shape == (302, 3) and np.isfinite(L).all()
+    assert np.allclose(N[0], [0, 0, 1], atol=1e-12) and np.allclose(N[301], [0, 0, -1], atol=1e-12)
+
+
+def test_gauss_curvature_sphere_and_boundary_nan():
+    V, F = icosphere(4, radius=2.0)
+    K = gauss_curvature(V, F)
+    assert np.allclose(K, 0.25, rtol=0.02)
+    V, F = grid(5, 5)
+    K = gauss_curvature(V, F)
+    c = mesh_connectivity(V, F)
+    assert np.isnan(K[c.is_boundary_vertex]).all() and np.isfinite(K[~c.is_boundary_vertex]).all()
+
+
+def test_gauss_curvature_bunny_limit_surface():
+    from bclss_runtime.bundled import bundled_mesh
+
+    V, F = bundled_mesh("bunny")
+    Vk, Fk = subdivide(V, F, 2, "bclss")
+    K = gauss_curvature(limit_positions(Vk, Fk, "bclss"), Fk)
+    assert K.shape == (len(Vk),) and np.isfinite(K).all()
