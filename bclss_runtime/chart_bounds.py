@@ -1,0 +1,192 @@
+"""The shape-chart data of one valence, as the runtime reads it from the tables.
+
+:class:`ChartBounds` holds the chart-free bounds ``r_min``, ``r_max``, the chart
+boundaries ``r_lo(theta)``, ``r_hi(theta)`` and the sampled chart of one valence and
+scheme, and evaluates them at arbitrary ``theta``. :func:`chart_bounds` reads it from a
+:class:`~bclss_runtime.table_file.Tables`.
+
+Symmetry reduction. The ring chart is even in theta and has period ``2 pi/n`` (n odd) or
+``4 pi/n`` (n even) (SPEC section 5), so the class of a vertex must not depend on which
+neighbour is ``p_1`` or on the ring's orientation. A relabelling shifts theta by a
+multiple of ``4 pi/n`` and a reflection negates it; interpolating a sampled boundary at
+the shifted angle gives a slightly different value (the grid is not aligned with the
+period). :meth:`ChartBounds.reduce_theta` therefore maps theta to the fundamental domain
+``[0, P/2]`` first, which makes every lookup exactly invariant under relabelling.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import TableError
+
+__all__ = ["ChartBounds", "chart_bounds", "has_chart"]
+
+_TWO_PI = 2.0 * np.pi
+_CHART_NAMES = ("r_min", "r_max", "theta", "r_lo", "r_hi")
+
+
+@dataclass(frozen=True, eq=False)
+class ChartBounds:
+    """Shape-chart data of one valence (SPEC section 5).
+
+    Attributes
+    ----------
+    n : int
+        Valence.
+    r_min, r_max : float
+        Chart-free bounds: ``r < r_min`` is elliptic, ``r > r_max`` hyperbolic for every
+        theta.
+    theta : (T,) float64 array
+        Uniform grid on ``[0, 2 pi)``.
+    r_lo, r_hi : (T,) float64 arrays
+        Chart boundaries on ``theta``: all ``r' < r_lo`` elliptic (0 where ``r -> 0`` is
+        not elliptic), all ``r' > r_hi`` hyperbolic (1 where ``r = 1`` is not).
+    chart : (R, T2) uint8 array or None
+        Sampled chart (0 hyperbolic, 1 hybrid, 2 elliptic) on ``chart_r`` x
+        ``chart_theta`` cell centres.
+    chart_r : (R,) float64 array or None
+    chart_theta : (T2,) float64 array or None
+    rows_monotone : bool
+        Every chart row runs elliptic -> hybrid -> hyperbolic, so
+        ``r_lo <= r <= r_hi`` is hybrid.
+    elliptic_everywhere, hyperbolic_everywhere : bool
+        ``r_lo > 0`` (resp. ``r_hi < 1``) for every theta.
+    """
+
+    n: int
+    r_min: float
+    r_max: float
+    theta: np.ndarray
+    r_lo: np.ndarray
+    r_hi: np.ndarray
+    chart: object = None
+    chart_r: object = None
+    chart_theta: object = None
+    rows_monotone: bool = True
+    elliptic_everywhere: bool = True
+    hyperbolic_everywhere: bool = True
+
+    @property
+    def period(self):
+        """Period of the ring chart in theta: ``2 pi/n`` (n odd) or ``4 pi/n`` (n even)."""
+        return (2.0 if self.n % 2 else 4.0) * np.pi / self.n
+
+    def reduce_theta(self, theta):
+        """Map theta to the fundamental domain ``[0, period/2]`` (module docstring).
+
+        Parameters
+        ----------
+        theta : (k,) array_like of float
+
+        Returns
+        -------
+        theta_reduced : (k,) float64 array
+        """
+        p = self.period
+        t = np.mod(np.asarray(theta, dtype=np.float64), p)
+        return np.where(t > 0.5 * p, p - t, t)
+
+    def _interp(self, values, theta):
+        t = self.reduce_theta(theta)
+        return np.interp(t, self.theta, values, period=_TWO_PI)
+
+    def r_lo_at(self, theta):
+        """``r_lo(theta)``, linear periodic interpolation; (k,) float64."""
+        return self._interp(self.r_lo, theta)
+
+    def r_hi_at(self, theta):
+        """``r_hi(theta)``, linear periodic interpolation; (k,) float64."""
+        return self._interp(self.r_hi, theta)
+
+    def chart_at(self, r, theta):
+        """Sampled chart class (0, 1, 2) of the cell nearest to ``(r, theta)``.
+
+        Parameters
+        ----------
+        r, theta : (k,) array_like of float
+
+        Returns
+        -------
+        code : (k,) int8 array
+            The chart value; 1 (hybrid) if the tables carry no sampled chart.
+        """
+        r = np.asarray(r, dtype=np.float64)
+        if self.chart is None:
+            return np.ones(r.shape, dtype=np.int8)
+        cr = np.asarray(self.chart_r)
+        ct = np.asarray(self.chart_theta)
+        i = np.clip(np.searchsorted(0.5 * (cr[1:] + cr[:-1]), r), 0, cr.size - 1)
+        t = np.mod(self.reduce_theta(theta), _TWO_PI)
+        dt = np.abs(np.mod(t[:, None] - ct[None, :] + np.pi, _TWO_PI) - np.pi)
+        j = np.argmin(dt, axis=1)
+        return np.asarray(self.chart, dtype=np.int8)[i, j]
+
+
+def has_chart(tables, n, scheme="bclss"):
+    """True when ``tables`` carries the chart data :func:`chart_bounds` needs for valence n."""
+    return all(tables.has(n, scheme, name) for name in _CHART_NAMES)
+
+
+def chart_bounds(tables, n, scheme="bclss"):
+    """Read the chart data of valence ``n`` from the tables.
+
+    Parameters
+    ----------
+    tables : Tables
+    n : int
+        Valence (>= 5, != 6 for the BCLSS).
+    scheme : {"bclss", "loop"}
+
+    Returns
+    -------
+    bounds : ChartBounds
+
+    Raises
+    ------
+    UnsupportedValenceError
+        The valence is not in the tables.
+    TableError
+        The valence has no chart data (``r_min``, ``r_max``, ``theta``, ``r_lo``,
+        ``r_hi``) or it is malformed.
+
+    Notes
+    -----
+    SPEC section 5; dataset names in ``tables/SCHEMA.md``. The optional ``chart``,
+    ``chart_r``, ``chart_theta`` and the flags ``rows_monotone``,
+    ``elliptic_everywhere``, ``hyperbolic_everywhere`` are used when present (flags
+    default to the values of the paper's valences: monotone rows, both classes
+    reachable).
+    """
+    n = int(n)
+    vals = {name: tables.get(n, scheme, name) for name in _CHART_NAMES}
+    theta = np.asarray(vals["theta"], dtype=np.float64)
+    r_lo = np.asarray(vals["r_lo"], dtype=np.float64)
+    r_hi = np.asarray(vals["r_hi"], dtype=np.float64)
+    if theta.ndim != 1 or r_lo.shape != theta.shape or r_hi.shape != theta.shape or theta.size < 2:
+        raise TableError(
+            f"{tables.path}: valence {n} ({scheme}): theta, r_lo, r_hi must be equal (T,) arrays, "
+            f"got {theta.shape}, {r_lo.shape}, {r_hi.shape}"
+        )
+
+    def opt(name):
+        return np.asarray(tables.get(n, scheme, name)) if tables.has(n, scheme, name) else None
+
+    def flag(name):
+        v = opt(name)
+        return True if v is None else bool(v)
+
+    return ChartBounds(
+        n=n,
+        r_min=float(vals["r_min"]),
+        r_max=float(vals["r_max"]),
+        theta=theta,
+        r_lo=r_lo,
+        r_hi=r_hi,
+        chart=opt("chart"),
+        chart_r=opt("chart_r"),
+        chart_theta=opt("chart_theta"),
+        rows_monotone=flag("rows_monotone"),
+        elliptic_everywhere=flag("elliptic_everywhere"),
+        hyperbolic_everywhere=flag("hyperbolic_everywhere"),
+    )

@@ -1,0 +1,352 @@
+"""The symmetric correction ``S_{a,b}`` of hybrid vertices (SPEC section 7, paper section 3).
+
+The correction stencil ``p0 <- alpha p0 + (1 - alpha)/n sum p_i`` scales d3 by alpha and
+leaves d1, d2, d4, d5 unchanged (it moves p0 only, and ``p0 - mean(p_i)`` is the only
+1-ring quantity it changes). ``S_{a,b}``: (1) one BCLSS step; (2) classify (exact now,
+SPEC section 6); (3) a more steps; (4) apply the stencil with ``alpha = alpha_T^(1/b)``
+to the vertices found hybrid; (5) b - 1 more times: one step, then the stencil;
+(6) continue with the plain BCLSS (``subdivide(result.V, result.F, k)``).
+
+Safety margin. The total factor ``alpha_T`` is chosen so that the corrected vertex lands
+at ``r' = r_lo(theta) - margin`` (elliptic) or ``r' = r_hi(theta) + margin``
+(hyperbolic), with ``r_min``/``r_max`` in place of ``r_lo``/``r_hi`` for
+``bounds="chart_free"``; ``r' = rho/(rho + alpha_T h3)`` and theta is unchanged.
+The default ``margin = 0.02`` (absolute, in r) is about 40 % of the narrowest hybrid
+band of the paper's Table 1 (n = 7: 0.404..0.455) and far above the 1e-5 accuracy of
+the stored boundaries: the paper (Fig. 2) notes that artifacts can remain at the exact
+bound. ``target="nearest"`` picks the reachable class needing the smaller
+``|log alpha_T|``; a vertex where neither is reachable (e.g. ``h3 = 0``, or the margin
+leaves no room) is reported in ``uncorrectable``.
+
+Error control. With ``delta = p0 - mean(p_i)`` after step (1), the limit point moves by
+``mu^a (1 - n kappa)(alpha - 1) sum_{i<b} (alpha mu)^i delta`` (the sum, not the paper's
+0/0-prone closed form). Given ``eps`` and no ``a``, the smallest ``a >= 0`` for which
+every corrected vertex's bound is below ``eps`` is used.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .chart_bounds import chart_bounds
+from .classification import ELLIPTIC, HYBRID, HYPERBOLIC, Classification, classify
+from .errors import BclssError
+from .mesh import mesh_connectivity
+from .stencils import loop_kappa, subdominant_eigenvalue
+from .subdivision import subdivide
+from .table_file import load_tables
+
+__all__ = [
+    "DEFAULT_MARGIN",
+    "TARGETS",
+    "SymmetricCorrection",
+    "total_scale_factor",
+    "limit_displacement",
+    "apply_correction_stencil",
+    "correct_symmetric",
+]
+
+DEFAULT_MARGIN = 0.02
+"""Safety margin in r (module docstring)."""
+TARGETS = ("nearest", "elliptic", "hyperbolic")
+_MAX_A = 8
+
+
+def total_scale_factor(h, theta, bounds, target="nearest", margin=DEFAULT_MARGIN, use_chart=True):
+    """Total factor ``alpha_T`` on h3 that makes a vertex elliptic or hyperbolic.
+
+    Parameters
+    ----------
+    h : (k,3) float64 array
+        Oriented ``(h3, h4, h5)``, ``h3 >= 0``.
+    theta : (k,) float64 array
+    bounds : ChartBounds
+        Of the vertices' valence.
+    target : {"nearest", "elliptic", "hyperbolic"}
+    margin : float
+        Safety margin in r (module docstring), >= 0.
+    use_chart : bool
+        True: ``r_lo(theta)``/``r_hi(theta)``; False: the chart-free ``r_min``/``r_max``.
+
+    Returns
+    -------
+    alpha_T : (k,) float64 array
+        > 0; NaN where the target class is not reachable.
+    target_code : (k,) int8 array
+        ELLIPTIC or HYPERBOLIC, -1 where unreachable.
+
+    Notes
+    -----
+    SPEC section 7: ``r' = rho/(rho + alpha_T h3)``; solving for ``r' = r_target`` gives
+    ``alpha_T = rho (1 - r_target)/(r_target h3)``.
+    """
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+    if not margin >= 0:
+        raise ValueError(f"margin must be >= 0, got {margin!r}")
+    h = np.asarray(h, dtype=np.float64)
+    rho = np.hypot(h[:, 1], h[:, 2])
+    h3 = h[:, 0]
+    if use_chart:
+        r_e = bounds.r_lo_at(theta) - margin
+        r_h = bounds.r_hi_at(theta) + margin
+    else:
+        r_e = np.full(h3.shape, bounds.r_min - margin)
+        r_h = np.full(h3.shape, bounds.r_max + margin)
+    usable = (h3 > 0) & (rho > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a_e = np.where(usable & (r_e > 0), rho * (1 - r_e) / (r_e * h3), np.nan)
+        a_h = np.where(usable & (r_h < 1), rho * (1 - r_h) / (r_h * h3), np.nan)
+        if target == "elliptic":
+            a_h = np.full_like(a_h, np.nan)
+        elif target == "hyperbolic":
+            a_e = np.full_like(a_e, np.nan)
+        cost_e = np.where(np.isfinite(a_e), np.abs(np.log(a_e)), np.inf)
+        cost_h = np.where(np.isfinite(a_h), np.abs(np.log(a_h)), np.inf)
+    pick_e = cost_e <= cost_h
+    alpha = np.where(pick_e, a_e, a_h)
+    code = np.where(pick_e, ELLIPTIC, HYPERBOLIC).astype(np.int8)
+    code[~np.isfinite(alpha)] = -1
+    return alpha, code
+
+
+def limit_displacement(delta, n, alpha, a, b):
+    """Limit-point displacement of ``S_{a,b}`` at a corrected vertex.
+
+    Parameters
+    ----------
+    delta : (k,3) float64 array
+        ``p0 - mean(p_i)`` after step (1).
+    n : (k,) int array
+        Valences.
+    alpha : (k,) float64 array
+        Per-application factor ``alpha_T^(1/b)``.
+    a, b : int
+
+    Returns
+    -------
+    D : (k,3) float64 array
+        ``mu^a (1 - n kappa)(alpha - 1) sum_{i<b} (alpha mu)^i delta``.
+
+    Notes
+    -----
+    SPEC section 7 (telescoping sum; paper section 3.2).
+    """
+    n = np.asarray(n)
+    mu = subdominant_eigenvalue(n) ** 2
+    s = np.zeros(np.shape(alpha))
+    for i in range(int(b)):
+        s = s + (alpha * mu) ** i
+    f = mu**a * (1.0 - n * loop_kappa(n)) * (alpha - 1.0) * s
+    return f[:, None] * np.asarray(delta, dtype=np.float64)
+
+
+def apply_correction_stencil(V, F, vertices, alpha):
+    """Apply ``p0 <- alpha p0 + (1 - alpha)/n sum p_i`` at some interior vertices.
+
+    Parameters
+    ----------
+    V : (N,3) array_like
+        Never modified.
+    F : (m,3) array_like of int
+    vertices : (k,) int array
+        Interior vertices, pairwise non-adjacent (their 1-ring means use the old
+        positions in any case).
+    alpha : (k,) float64 array
+
+    Returns
+    -------
+    V_new : (N,3) float64 array
+    delta : (k,3) float64 array
+        ``p0 - mean(p_i)`` before the stencil.
+
+    Notes
+    -----
+    SPEC section 7, paper Fig. 1. Vectorised per valence.
+    """
+    conn = mesh_connectivity(V, F)
+    V = np.array(V, dtype=np.float64)
+    vertices = np.asarray(vertices, dtype=np.int64)
+    alpha = np.asarray(alpha, dtype=np.float64)
+    if np.asarray(conn.is_boundary_vertex)[vertices].any():
+        raise BclssError("the correction stencil needs interior vertices")
+    off = np.asarray(conn.ring_offsets)
+    val = np.asarray(conn.valence)[vertices]
+    delta = np.empty((vertices.size, 3))
+    new = np.empty((vertices.size, 3))
+    for n in np.unique(val):
+        sel = np.flatnonzero(val == n)
+        ring = np.asarray(conn.ring)[off[vertices[sel]][:, None] + np.arange(n)[None, :]]
+        mean = V[ring].mean(axis=1)
+        p0 = V[vertices[sel]]
+        delta[sel] = p0 - mean
+        new[sel] = alpha[sel, None] * p0 + (1.0 - alpha[sel, None]) * mean
+    V[vertices] = new
+    return V, delta
+
+
+@dataclass(frozen=True, eq=False)
+class SymmetricCorrection:
+    """Result of :func:`correct_symmetric`.
+
+    Attributes
+    ----------
+    V : (N,3) float64 array
+        Control points after the last correction (level ``level``); subdividing them
+        with the plain BCLSS is step (6).
+    F : (M,3) int64 array
+    level : int
+        Subdivision steps from the input: ``1 + a + max(b, 1) - 1``.
+    a, b : int
+    classification : Classification
+        Of the level-1 mesh (step 2).
+    vertex : (k,) int64 array
+        Corrected vertices (ids are kept by subdivision: old vertices come first).
+    valence : (k,) int64 array
+    target : (k,) int8 array
+        ELLIPTIC or HYPERBOLIC.
+    alpha_T, alpha : (k,) float64 arrays
+        Total factor and per-application factor ``alpha_T^(1/b)``.
+    delta : (k,3) float64 array
+        ``p0 - mean(p_i)`` after step (1).
+    limit_displacement : (k,3) float64 array
+        Predicted move of the vertex's limit point (SPEC section 7).
+    displacement_bound : (k,) float64 array
+        Its norm.
+    uncorrectable : (u,) int64 array
+        Hybrid vertices where no class was reachable (left as they are).
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    level: int
+    a: int
+    b: int
+    classification: Classification
+    vertex: np.ndarray
+    valence: np.ndarray
+    target: np.ndarray
+    alpha_T: np.ndarray
+    alpha: np.ndarray
+    delta: np.ndarray
+    limit_displacement: np.ndarray
+    displacement_bound: np.ndarray
+    uncorrectable: np.ndarray
+
+
+def _int_param(value, name, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def correct_symmetric(V, F, a=None, b=1, eps=None, target="nearest", tables=None,
+                      margin=DEFAULT_MARGIN, bounds="chart"):
+    """Correct hybrid vertices with the symmetric algorithm ``S_{a,b}``.
+
+    Parameters
+    ----------
+    V : (n,3) array_like
+        Control points; never modified.
+    F : (m,3) array_like of int
+        Faces, counter-clockwise.
+    a : int >= 0, optional
+        Delay (extra steps before the first correction). Default: the smallest a with
+        every displacement bound below ``eps``, or 0 without ``eps``.
+    b : int >= 0
+        Number of applications (b = 0: no correction, ``S_{a,0}`` is plain BCLSS).
+    eps : float > 0, optional
+        Tolerance on the limit-point displacement (used when ``a`` is None; with an
+        explicit ``a`` a bound above ``eps`` raises).
+    target : {"nearest", "elliptic", "hyperbolic"}
+    tables : Tables, optional
+    margin : float
+        Safety margin in r (module docstring).
+    bounds : {"chart", "chart_free"}
+        ``r_lo(theta)``/``r_hi(theta)`` (smaller changes) or ``r_min``/``r_max``.
+
+    Returns
+    -------
+    result : SymmetricCorrection
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh.
+    BclssError
+        ``eps`` needs ``a`` > 8 (the mesh would grow by 4**9), or an explicit ``a``
+        violates ``eps``.
+    ValueError
+        Bad parameters.
+
+    Notes
+    -----
+    SPEC section 7; paper section 3 (algorithm, bounds 3.1, error 3.2).
+    """
+    b = _int_param(b, "b", 0)
+    if a is not None:
+        a = _int_param(a, "a", 0)
+    if eps is not None and not (np.isfinite(eps) and eps > 0):
+        raise ValueError(f"eps must be a positive number, got {eps!r}")
+    if bounds not in ("chart", "chart_free"):
+        raise ValueError(f"bounds must be 'chart' or 'chart_free', got {bounds!r}")
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+    tables = load_tables() if tables is None else tables
+    V1, F1 = subdivide(V, F, 1, "bclss")
+    cls = classify(V1, F1, tables)
+    hyb = np.flatnonzero(cls.code == HYBRID)
+    alpha_T = np.full(hyb.size, np.nan)
+    tcode = np.full(hyb.size, -1, dtype=np.int8)
+    for n in np.unique(cls.valence[hyb]):
+        sel = np.flatnonzero(cls.valence[hyb] == n)
+        rows = hyb[sel]
+        alpha_T[sel], tcode[sel] = total_scale_factor(
+            cls.h[rows], cls.theta[rows], chart_bounds(tables, int(n)), target, margin,
+            use_chart=(bounds == "chart"))
+    good = tcode >= 0
+    rows = hyb[good]
+    verts = cls.vertex[rows]
+    nval = cls.valence[rows]
+    alpha_T, tcode = alpha_T[good], tcode[good]
+    alpha = alpha_T ** (1.0 / b) if b > 0 else np.ones_like(alpha_T)
+    conn1 = mesh_connectivity(V1, F1)
+    off = np.asarray(conn1.ring_offsets)
+    delta = np.empty((verts.size, 3))
+    for n in np.unique(nval):
+        sel = np.flatnonzero(nval == n)
+        ring = np.asarray(conn1.ring)[off[verts[sel]][:, None] + np.arange(n)[None, :]]
+        delta[sel] = V1[verts[sel]] - V1[ring].mean(axis=1)
+    if b == 0 or verts.size == 0:
+        a = 0 if a is None else a
+    elif a is None:
+        a = 0
+        if eps is not None:
+            c0 = np.linalg.norm(limit_displacement(delta, nval, alpha, 0, b), axis=1).max()
+            mu_max = float((subdominant_eigenvalue(nval) ** 2).max())
+            while c0 * mu_max**a >= eps:
+                a += 1
+                if a > _MAX_A:
+                    raise BclssError(f"eps = {eps:g} needs a > {_MAX_A} delay steps")
+            while a > 0 and np.linalg.norm(limit_displacement(delta, nval, alpha, a - 1, b), axis=1).max() < eps:
+                a -= 1
+    D = limit_displacement(delta, nval, alpha, a, b) if b > 0 else np.zeros((verts.size, 3))
+    bound = np.linalg.norm(D, axis=1)
+    if eps is not None and bound.size and bound.max() >= eps:
+        raise BclssError(f"a = {a} gives a limit displacement {bound.max():.3g} >= eps = {eps:g}")
+    Vc, Fc = V1, F1
+    if a:
+        Vc, Fc = subdivide(Vc, Fc, a, "bclss")
+    level = 1 + a
+    for i in range(b):
+        if i:
+            Vc, Fc = subdivide(Vc, Fc, 1, "bclss")
+            level += 1
+        if verts.size:
+            Vc, _ = apply_correction_stencil(Vc, Fc, verts, alpha)
+    return SymmetricCorrection(
+        V=Vc, F=Fc, level=level, a=int(a), b=b, classification=cls, vertex=verts,
+        valence=nval, target=tcode, alpha_T=alpha_T, alpha=alpha, delta=delta,
+        limit_displacement=D, displacement_bound=bound,
+        uncorrectable=cls.vertex[hyb[~good]],
+    )
