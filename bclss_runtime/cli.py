@@ -68,6 +68,10 @@ def build_parser():
     p.add_argument("--scheme", choices=("bclss", "loop"), default="bclss",
                    help="bclss (default) or loop (Loop 1987 weights)")
     p.set_defaults(func=_cmd_subdivide)
+
+    from .correction_commands import add_correction_commands  # classify, correct, figure, demo
+
+    add_correction_commands(sub)
     return parser
 
 

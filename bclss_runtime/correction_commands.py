@@ -1,0 +1,175 @@
+"""The ``bclss classify / correct / figure / demo`` subcommands (registered by :mod:`.cli`)."""
+
+import json
+import os
+
+import numpy as np
+
+__all__ = ["add_correction_commands", "correct_mesh", "classification_rows"]
+
+_METHODS = ("symmetric", "optimize")
+
+
+def classification_rows(cls):
+    """List of dicts (one per vertex) of a Classification, JSON-ready."""
+    out = []
+    for i in range(len(cls)):
+        def f(x):
+            return None if not np.isfinite(x) else float(x)
+
+        out.append({
+            "vertex": int(cls.vertex[i]), "valence": int(cls.valence[i]),
+            "class": str(cls.names[i]), "r": f(cls.r[i]), "theta": f(cls.theta[i]),
+            "margin": f(cls.margin[i]), "level": int(cls.level[i]),
+            "exact_at_level0": bool(cls.exact_at_level0[i]), "note": str(cls.note[i]),
+        })
+    return out
+
+
+def correct_mesh(V, F, method, eps=None, tables=None):
+    """Run one correction method; returns (V_out, F_out, corrected vertex ids, summary str)."""
+    if method == "symmetric":
+        from .symmetric_correction import correct_symmetric
+
+        res = correct_symmetric(V, F, eps=eps, tables=tables)
+        s = (f"symmetric S_(a={res.a},b={res.b}): {res.vertex.size} corrected, "
+             f"{res.uncorrectable.size} uncorrectable, max predicted limit displacement "
+             f"{res.displacement_bound.max() if res.vertex.size else 0.0:.3g}, level {res.level}")
+        return res.V, res.F, res.vertex, s
+    from .local_optimisation import correct_optimize
+
+    res = correct_optimize(V, F, tables=tables)
+    s = (f"optimize (min_norm): {res.vertex.size} corrected ({int(res.success.sum())} non-hybrid after, "
+         f"{int(res.exact.sum())} exact), {res.uncorrectable.size} uncorrectable, level {res.level}")
+    return res.V, res.F, res.vertex, s
+
+
+def _hybrid_count(V, F, tables):
+    from .classification import HYBRID, classify
+    from .subdivision import subdivide
+
+    # counted after one BCLSS step, where every classification is exact (SPEC 6)
+    V1, F1 = subdivide(V, F, 1, "bclss")
+    return int((classify(V1, F1, tables).code == HYBRID).sum())
+
+
+def _cmd_classify(args):
+    from .classification import classify
+    from .mesh_io import read_mesh
+    from .table_file import load_tables
+
+    V, F = read_mesh(args.mesh)
+    cls = classify(V, F, load_tables(args.tables))
+    if args.json:
+        print(json.dumps({"counts": cls.counts(), "vertices": classification_rows(cls)}, indent=1))
+        return 0
+    print(f"{'vertex':>7} {'n':>3} {'class':<12} {'r':>8} {'theta':>8} {'margin':>9} lvl note")
+    for row in classification_rows(cls):
+        def g(x, w=8):
+            return f"{'-':>{w}}" if x is None else f"{x:{w}.4f}"
+
+        print(f"{row['vertex']:>7} {row['valence']:>3} {row['class']:<12} {g(row['r'])} "
+              f"{g(row['theta'])} {g(row['margin'], 9)} {row['level']:>3} {row['note']}")
+    print("counts: " + ", ".join(f"{k} {v}" for k, v in cls.counts().items()))
+    return 0
+
+
+def _cmd_correct(args):
+    from .mesh_io import read_mesh, write_mesh
+    from .table_file import load_tables
+
+    V, F = read_mesh(args.mesh)
+    Vo, Fo, _, summary = correct_mesh(V, F, args.method, args.eps, load_tables(args.tables))
+    write_mesh(args.output, Vo, Fo)
+    print(f"{args.output}: {Vo.shape[0]} vertices, {Fo.shape[0]} faces; {summary}")
+    return 0
+
+
+def _figure(V, F, path, tables, levels, eps=None):
+    from .curvature_figure import curvature_figure, limit_curvature
+
+    panels = [("BCLSS limit surface (before)",) + limit_curvature(V, F, levels) + (np.zeros(0, np.int64),)]
+    for method in _METHODS:
+        Vo, Fo, verts, _ = correct_mesh(V, F, method, eps, tables)
+        lvl = max(levels - _level_of(V, Vo, F, Fo), 0)
+        L, Fk, K = limit_curvature(Vo, Fo, lvl)
+        panels.append((f"after {method}",  L, Fk, K, verts))
+    curvature_figure(panels, path)
+
+
+def _level_of(V, Vo, F, Fo):
+    return int(round(np.log(Fo.shape[0] / F.shape[0]) / np.log(4)))
+
+
+def _cmd_figure(args):
+    from .mesh_io import read_mesh
+    from .table_file import load_tables
+
+    V, F = read_mesh(args.mesh)
+    _figure(V, F, args.output, load_tables(args.tables), args.levels, args.eps)
+    print(f"{args.output}: Gauss curvature before / after symmetric / after optimize")
+    return 0
+
+
+def _cmd_demo(args):
+    from .bundled import bundled_mesh
+    from .mesh_io import write_mesh
+    from .table_file import load_tables
+
+    tables = load_tables(args.tables)
+    os.makedirs(args.output, exist_ok=True)
+    V, F = bundled_mesh("bunny")
+    print(f"bundled bunny: {V.shape[0]} vertices, {F.shape[0]} faces")
+    print(f"hybrid vertices before: {_hybrid_count(V, F, tables)}")
+    for method in _METHODS:
+        Vo, Fo, _, summary = correct_mesh(V, F, method, args.eps, tables)
+        out = os.path.join(args.output, f"bunny_{method}.obj")
+        write_mesh(out, Vo, Fo)
+        print(f"{summary}\n  -> {out}; hybrid vertices after {method}: {_hybrid_count(Vo, Fo, tables)}")
+    fig = os.path.join(args.output, "bunny_curvature.png")
+    _figure(V, F, fig, tables, args.levels, args.eps)
+    print(f"figure: {fig}")
+    return 0
+
+
+def _positive_float(text):
+    import argparse
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def add_correction_commands(sub):
+    """Register classify, correct, figure and demo on an argparse subparsers object."""
+    tables_help = "table file (default: the embedded one)"
+    p = sub.add_parser("classify", help="classify the extraordinary vertices of a mesh")
+    p.add_argument("mesh", help="input mesh file")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--tables", default=None, help=tables_help)
+    p.set_defaults(func=_cmd_classify)
+
+    p = sub.add_parser("correct", help="correct hybrid vertices (symmetric S_{a,b} or local optimisation)")
+    p.add_argument("mesh", help="input mesh file")
+    p.add_argument("-o", "--output", required=True, help="output mesh file")
+    p.add_argument("--method", choices=_METHODS, default="optimize")
+    p.add_argument("--eps", type=_positive_float, default=None,
+                   help="symmetric: tolerance on the limit-point displacement (chooses a)")
+    p.add_argument("--tables", default=None, help=tables_help)
+    p.set_defaults(func=_cmd_correct)
+
+    for name, helptext in (("figure", "Gauss curvature of the limit surface before/after correction (PNG)"),
+                           ("demo", "classify and correct the bundled bunny; write meshes and figure")):
+        p = sub.add_parser(name, help=helptext)
+        if name == "figure":
+            p.add_argument("mesh", help="input mesh file")
+        p.add_argument("-o", "--output", required=True,
+                       help="output PNG" if name == "figure" else "output directory")
+        p.add_argument("--levels", type=int, default=3, help="subdivision levels of the drawn surface (default 3)")
+        p.add_argument("--eps", type=_positive_float, default=None, help="symmetric: displacement tolerance")
+        p.add_argument("--tables", default=None, help=tables_help)
+        p.set_defaults(func=_cmd_figure if name == "figure" else _cmd_demo)
