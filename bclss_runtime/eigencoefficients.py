@@ -129,6 +129,10 @@ def _first_step_matrices(n):
 def first_step_rings(P, loop_spokes, scheme="bclss"):
     """Closed 1-rings after one subdivision step, from the closed 1-rings before it.
 
+    Valid for BCLSS-modified vertices (and for every vertex with ``scheme="loop"``): a
+    vertex of valence 3, 4 or 6 next to a modified one gets that neighbour's spoke rule
+    on their common edge, which this function does not see.
+
     Parameters
     ----------
     P : (G, n+1, 3) float64 array
