@@ -1,0 +1,102 @@
+"""S_{a,b}: only d0/d3 change, measured limit displacement = SPEC formula, below eps."""
+
+import numpy as np
+import pytest
+
+from bclss_runtime.bundled import bundled_mesh
+from bclss_runtime.classification import ELLIPTIC, HYBRID, HYPERBOLIC, classify
+from bclss_runtime.eigencoefficients import ring_coefficients, ring_groups
+from bclss_runtime.errors import BclssError
+from bclss_runtime.limit import limit_positions
+from bclss_runtime.mesh import mesh_connectivity
+from bclss_runtime.subdivision import subdivide
+from bclss_runtime.symmetric_correction import apply_correction_stencil, correct_symmetric
+
+from .synthetic_tables import chart_tables
+
+
+@pytest.fixture(scope="module")
+def tables():
+    return chart_tables()
+
+
+@pytest.fixture(scope="module")
+def bunny():
+    return bundled_mesh()
+
+
+def _plain(V, F, a, b):
+    """The same sequence of subdivide calls as correct_symmetric, without correction."""
+    Vp, Fp = subdivide(V, F, 1)
+    if a:
+        Vp, Fp = subdivide(Vp, Fp, a)
+    for _ in range(max(b, 1) - 1):
+        Vp, Fp = subdivide(Vp, Fp, 1)
+    return Vp, Fp
+
+
+@pytest.mark.parametrize("a,b", [(0, 1), (1, 2), (0, 3)])
+def test_limit_displacement_matches_telescoping_formula(bunny, tables, a, b):
+    V, F = bunny
+    V0 = V.copy()
+    res = correct_symmetric(V, F, a=a, b=b, tables=tables)
+    np.testing.assert_array_equal(V, V0)  # input untouched
+    assert res.vertex.size > 0 and res.level == a + b
+    Vp, Fp = _plain(V, F, a, b)
+    np.testing.assert_array_equal(res.F, Fp)
+    moved = limit_positions(res.V, res.F) - limit_positions(Vp, Fp)
+    size = np.ptp(V, axis=0).max()
+    np.testing.assert_allclose(moved[res.vertex], res.limit_displacement, rtol=0, atol=1e-12 * size)
+    np.testing.assert_allclose(np.linalg.norm(moved[res.vertex], axis=1), res.displacement_bound, atol=1e-12 * size)
+    after = classify(res.V, res.F, tables)
+    rows = after.of(res.vertex)
+    assert not (after.code[rows] == HYBRID).any()
+    np.testing.assert_array_equal(after.code[rows], res.target)
+    assert (res.alpha_T[res.target == ELLIPTIC] > 1).all()
+    assert (res.alpha_T[res.target == HYPERBOLIC] < 1).all()
+
+
+def test_eps_chooses_smallest_delay(bunny, tables):
+    V, F = bunny
+    r0 = correct_symmetric(V, F, a=0, b=1, tables=tables)
+    eps = 0.3 * r0.displacement_bound.max()
+    res = correct_symmetric(V, F, eps=eps, b=1, tables=tables)
+    assert res.a >= 1 and res.displacement_bound.max() < eps
+    worse = correct_symmetric(V, F, a=res.a - 1, b=1, tables=tables)
+    assert worse.displacement_bound.max() >= eps
+    Vp, Fp = _plain(V, F, res.a, 1)
+    moved = limit_positions(res.V, res.F) - limit_positions(Vp, Fp)
+    assert np.linalg.norm(moved[res.vertex], axis=1).max() < eps
+    with pytest.raises(BclssError):
+        correct_symmetric(V, F, a=0, eps=eps, tables=tables)
+
+
+def test_stencil_changes_only_d0_and_d3(bunny, tables):
+    V, F = bunny
+    V1, F1 = subdivide(V, F, 1)
+    c = classify(V1, F1, tables)
+    rows = np.flatnonzero(c.valence >= 5)
+    verts = c.vertex[rows]
+    alpha = np.random.default_rng(0).uniform(0.5, 2.0, verts.size)
+    V2, delta = apply_correction_stencil(V1, F1, verts, alpha)
+    changed = np.flatnonzero((V2 != V1).any(axis=1))
+    assert set(changed) <= set(verts)
+    groups = ring_groups(mesh_connectivity(V1, F1))
+    for n, g in groups.items():
+        if n < 5 or n == 6:
+            continue
+        W = tables.get(n, "bclss", "W")
+        d1 = ring_coefficients(V1[g.closed_rings()], W)
+        d2 = ring_coefficients(V2[g.closed_rings()], W)
+        scale = np.abs(d1).max()
+        np.testing.assert_allclose(d2[:, [1, 2, 4, 5]], d1[:, [1, 2, 4, 5]], rtol=0, atol=1e-12 * scale)
+        a = alpha[np.searchsorted(verts, g.vertex)]
+        np.testing.assert_allclose(d2[:, 3], a[:, None] * d1[:, 3], rtol=1e-12, atol=1e-12 * scale)
+        assert (np.abs(d2[:, 0] - d1[:, 0]).max(axis=1) > 0).any()
+
+
+def test_b_zero_is_plain_bclss(bunny, tables):
+    V, F = bunny
+    res = correct_symmetric(V, F, a=0, b=0, tables=tables)
+    Vp, Fp = subdivide(V, F, 1)
+    np.testing.assert_array_equal(res.V, Vp)
