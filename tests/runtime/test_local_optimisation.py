@@ -1,0 +1,228 @@
+"""Local optimisation: invariants of SPEC section 8, targets, overlapping 1-rings."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from bclss_runtime.bundled import bundled_mesh
+from bclss_runtime.chart_bounds import chart_bounds
+from bclss_runtime.classification import ELLIPTIC, HYBRID, HYPERBOLIC, classify
+from bclss_runtime.eigencoefficients import oriented_normal_components, ring_coefficients
+from bclss_runtime.local_optimisation import (
+    correct_optimize,
+    min_norm_targets,
+    normal_metric,
+    paper_targets,
+    ring_displacement,
+)
+from bclss_runtime.subdivision import subdivide
+
+from .synthetic_tables import chart_tables
+
+
+@pytest.fixture(scope="module")
+def tables():
+    return chart_tables()
+
+
+@pytest.fixture(scope="module")
+def bunny2():
+    return subdivide(*bundled_mesh(), 2)  # extraordinary 1-rings disjoint: all isolated
+
+
+def test_metric_is_diagonal(tables):
+    for n in (5, 7, 9, 14, 40):
+        P = tables.get(n, "bclss", "W_pinv")[:, 3:6]
+        G = P.T @ P
+        np.testing.assert_allclose(G, np.diag([G[0, 0], G[1, 1], G[1, 1]]), atol=1e-14 * G.max())
+
+
+def _check_invariants(res, tables, V_in):
+    b, a = res.before, res.after
+    rb, ra = b.of(res.vertex), a.of(res.vertex)
+    scale = np.abs(b.d[rb, :3]).max()
+    np.testing.assert_allclose(a.d[ra, :3], b.d[rb, :3], rtol=0, atol=1e-12 * scale)
+    assert not (a.code[ra] == HYBRID).any()
+    np.testing.assert_array_equal(a.code[ra], res.target)
+    # other classified vertices keep their class
+    other = np.setdiff1d(b.vertex, res.vertex)
+    np.testing.assert_array_equal(a.code[a.of(other)], b.code[b.of(other)])
+
+
+def test_optimize_bunny_invariants_and_norms(bunny2, tables):
+    V, F = bunny2
+    V0 = V.copy()
+    res = {}
+    for key, kw in (("min", dict(target="min_norm")),
+                    ("paper", dict(target="paper")),
+                    ("raw", dict(target="paper", improve=False))):
+        res[key] = correct_optimize(V, F, tables=tables, **kw)
+        np.testing.assert_array_equal(V, V0)
+        assert res[key].level == 0 and res[key].exact.all() and res[key].success.all()
+        assert (res[key].cluster == -1).all()
+        _check_invariants(res[key], tables, V)
+    assert res["min"].vertex.size > 0
+    np.testing.assert_array_equal(res["min"].vertex, res["raw"].vertex)
+    tol = 1e-12
+    assert (res["min"].ring_change <= res["raw"].ring_change * (1 + tol)).all()
+    assert (res["paper"].ring_change <= res["raw"].ring_change * (1 + tol)).all()
+    assert (res["min"].ring_change <= res["paper"].ring_change * (1 + 1e-9)).all()
+    # the move is normal only: p' - p = P (h' - h) nrm^T
+    r = res["min"]
+    diff = r.V - V
+    rb = r.before.of(r.vertex)
+    for i, v in enumerate(r.vertex[:5]):
+        assert np.allclose(np.cross(diff[v], r.before.normal[rb[i]]), 0, atol=1e-14)
+
+
+def test_targets_on_the_margin_boundary(tables):
+    n = 7
+    b = chart_bounds(tables, n)
+    g3, g4 = normal_metric(tables.get(n, "bclss", "W_pinv"))
+    rng = np.random.default_rng(3)
+    th = rng.uniform(0, 2 * np.pi, 200)
+    r = rng.uniform(b.r_lo_at(th) + 1e-3, b.r_hi_at(th) - 1e-3)
+    h = np.stack([1 - r, r * np.cos(th), r * np.sin(th)], axis=1)
+    hm, cm = min_norm_targets(h, th, b, g3, g4, margin=0.02)
+    hp, cp = paper_targets(h, th, b, g3, g4, margin=0.02, improve=False)
+    G = np.array([g3, g4, g4])
+    dm = np.sqrt(((hm - h) ** 2 * G).sum(1))
+    dp = np.sqrt(((hp - h) ** 2 * G).sum(1))
+    assert (dm <= dp * (1 + 1e-12)).all()
+    hm_o = hm * np.sign(hm[:, :1])
+    rr = np.hypot(hm_o[:, 1], hm_o[:, 2]) / (np.hypot(hm_o[:, 1], hm_o[:, 2]) + hm_o[:, 0])
+    tt = np.mod(np.arctan2(hm_o[:, 2], hm_o[:, 1]), 2 * np.pi)
+    ell = cm == ELLIPTIC
+    np.testing.assert_allclose(rr[ell], b.r_lo_at(tt[ell]) - 0.02, atol=1e-9)
+    np.testing.assert_allclose(rr[~ell], b.r_hi_at(tt[~ell]) + 0.02, atol=1e-9)
+    # t* of the improvement lies strictly between 1 and 1/alpha_T (SPEC section 8)
+    hi, _ = paper_targets(h, th, b, g3, g4, margin=0.02, improve=True)
+    t = hi[:, 1] / hp[:, 1]
+    alpha = hp[:, 0] / h[:, 0]
+    assert ((t - 1) * (1 / alpha - t) > 0).all()
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.sampled_from([5, 7, 9, 12]), seed=st.integers(0, 2**31),
+       tang=st.lists(st.floats(-1, 1), min_size=6, max_size=6))
+def test_tangential_changes_never_reduce_the_change(tables, n, seed, tang):
+    rng = np.random.default_rng(seed)
+    W = tables.get(n, "bclss", "W")
+    Wp = tables.get(n, "bclss", "W_pinv")
+    P = rng.normal(size=(1, n + 1, 3))
+    d = ring_coefficients(P, W)
+    nrm, h, deg, _ = oriented_normal_components(d, P, W)
+    if deg[0]:
+        return
+    kappa = rng.normal(size=3)
+    dd = np.zeros((1, 6, 3))
+    dd[0, 3:6] = kappa[:, None] * nrm[0][None, :]
+    base = np.linalg.norm(ring_displacement(Wp, dd))
+    t1, t2 = d[0, 1], d[0, 2]
+    dt = dd.copy()
+    dt[0, 3:6] += np.outer(tang[:3], t1) + np.outer(tang[3:], t2)
+    assert np.linalg.norm(ring_displacement(Wp, dt)) >= base * (1 - 1e-12)
+    # and p' solves W p' = d'
+    np.testing.assert_allclose(W @ (P[0] + ring_displacement(Wp, dd)[0]), d[0] + dd[0], atol=1e-10)
+
+
+def _fan(center, n, radius, first_angle):
+    ang = first_angle + 2 * np.pi * np.arange(n) / n
+    return center + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+
+
+def _overlap_net(nA, nB, shared):
+    """Two interior vertices A (valence nA) and B (nB) whose 1-rings share `shared`
+    (1 or 2) vertices; every other vertex is on the boundary (not BCLSS-modified)."""
+    if shared == 1:
+        A, B = np.array([-1.0, 0.0]), np.array([1.0, 0.0])
+        ra = _fan(A, nA, 1.0, 0.0)  # ra[0] = S at the origin
+        rb = _fan(B, nB, 1.0, np.pi)  # rb[0] = S
+        pts = [A, B, ra[0]] + list(ra[1:]) + list(rb[1:])
+        ia = [2] + list(range(3, 3 + nA - 1))
+        ib = [2] + list(range(3 + nA - 1, 3 + nA - 1 + nB - 1))
+        faces = [[0, ia[j], ia[(j + 1) % nA]] for j in range(nA)]
+        faces += [[1, ib[j], ib[(j + 1) % nB]] for j in range(nB)]
+        faces += [[2, ib[-1], ia[1]], [2, ia[-1], ib[1]]]  # S becomes interior, valence 6
+    else:
+        half = np.pi / nA
+        A = np.array([-np.cos(half), 0.0])
+        ra = _fan(A, nA, 1.0, -half)  # ra[0] = S2 (below), ra[1] = S1 (above)
+        hb = np.pi / nB
+        B = np.array([np.sin(half) / np.tan(hb), 0.0])
+        rB = np.sin(half) / np.sin(hb)
+        rb = _fan(B, nB, rB, np.pi - hb)  # rb[0] = S1, rb[1] = S2
+        pts = [A, B, ra[0], ra[1]] + list(ra[2:]) + list(rb[2:])
+        ia = [2, 3] + list(range(4, 4 + nA - 2))
+        ib = [3, 2] + list(range(4 + nA - 2, 4 + nA - 2 + nB - 2))
+        faces = [[0, ia[j], ia[(j + 1) % nA]] for j in range(nA)]
+        faces += [[1, ib[j], ib[(j + 1) % nB]] for j in range(nB)]
+    P = np.array(pts)
+    x, y = P[:, 0], P[:, 1]
+    V = np.stack([x, y, 0.15 * x * x + 0.25 * x * y - 0.1 * y * y + 0.05 * x**3], axis=1)
+    return V, np.array(faces)
+
+
+def _make_hybrid(V, F, tables):
+    """Set the heights of A (0) and B (1) so that both sit mid-way in the hybrid band."""
+    V = V.copy()
+    for it in range(3):
+        for v in (0, 1):
+            c = classify(V, F, tables)
+            row = c.of([v])[0]
+            n = int(c.valence[row])
+            b = chart_bounds(tables, n)
+            rt = 0.5 * (b.r_lo_at(c.theta[row:row + 1]) + b.r_hi_at(c.theta[row:row + 1]))[0]
+            rho = np.hypot(c.h[row, 1], c.h[row, 2])
+            W = tables.get(n, "bclss", "W")
+            want = rho * (1 - rt) / rt  # target h3; d3 = W[3] p, p0 weight W[3, 0]
+            V[v] += (want - c.h[row, 0]) / (W[3, 0] * c.normal[row, 2]) * np.array([0, 0, 1.0])
+    return V
+
+
+@pytest.mark.parametrize("nA,nB,shared", [(5, 7, 1), (5, 5, 1), (5, 5, 2), (7, 8, 2)])
+def test_overlapping_rings_single_consistent_solution(tables, nA, nB, shared):
+    V, F = _overlap_net(nA, nB, shared)
+    V = _make_hybrid(V, F, tables)
+    c = classify(V, F, tables)
+    assert (c.code[c.of([0, 1])] == HYBRID).all()
+    res = correct_optimize(V, F, tables=tables)
+    assert res.level == 0
+    np.testing.assert_array_equal(np.sort(res.vertex), [0, 1])
+    assert (res.cluster >= 0).all() and res.cluster[0] == res.cluster[1]
+    assert res.success.all()
+    if (nA, nB, shared) == (5, 5, 2):
+        # 10 unknowns, 10 rows without d0, yet singular: beyond the paper (SPEC: at most
+        # min(n1, n2) - 5 shared vertices, n1 = n2 = 5 only with one); least squares
+        assert res.dropped_d0.all()
+        return
+    assert res.exact.all()
+    a = res.after
+    ra, rb = a.of([0, 1]), res.before.of([0, 1])
+    assert not (a.code[ra] == HYBRID).any()
+    scale = np.abs(res.before.d[rb, :3]).max()
+    np.testing.assert_allclose(a.d[ra, 1:3], res.before.d[rb, 1:3], atol=1e-12 * scale)
+    # one position per shared vertex, and it moved: both systems hold with it
+    shared_ids = [2] if shared == 1 else [2, 3]
+    assert np.linalg.norm(res.V[shared_ids] - V[shared_ids]) > 0
+    rows_free = 6 * 2 - (2 if (nA + nB + 2 - shared) < 12 else 0)
+    if nA + nB + 2 - shared >= 12:  # enough unknowns: d0 kept too
+        assert not res.dropped_d0.any()
+        np.testing.assert_allclose(a.d[ra, 0], res.before.d[rb, 0], atol=1e-12 * scale)
+    else:  # the paper's n1 = n2 = 5 case: d0 rows dropped, limit points move
+        assert res.dropped_d0.all()
+    assert rows_free > 0
+
+
+def test_adjacent_vertices_are_isolated_by_one_step(tables):
+    V, F = bundled_mesh()
+    res = correct_optimize(V, F, tables=tables)
+    assert res.level == 1
+    assert res.success.all()
+    assert np.isin(res.after.code[res.after.of(res.vertex)], (ELLIPTIC, HYPERBOLIC)).all()
+    ex = res.exact
+    rb, ra = res.before.of(res.vertex[ex]), res.after.of(res.vertex[ex])
+    if ex.any():
+        scale = np.abs(res.before.d[rb, :3]).max()
+        np.testing.assert_allclose(res.after.d[ra, 1:3], res.before.d[rb, 1:3], atol=1e-12 * scale)
