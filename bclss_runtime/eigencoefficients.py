@@ -158,11 +158,11 @@ def first_step_rings(P, loop_spokes, scheme="bclss"):
     Bb, Bl = _first_step_matrices(n)
     if scheme == "loop":
         Bb = Bl
-    out = np.einsum("ij,gjc->gic", Bb, P)
+    out = _ring_matmul(Bb, P)
     ls = np.asarray(loop_spokes, dtype=bool)
     if scheme != "loop" and ls.any():
         rows = np.nonzero(ls.any(axis=1))[0]
-        alt = np.einsum("ij,gjc->gic", Bl[1:], P[rows])
+        alt = _ring_matmul(Bl[1:], P[rows])
         sel = ls[rows][:, :, None]
         out[rows, 1:] = np.where(sel, alt, out[rows, 1:])
     return out
@@ -187,7 +187,14 @@ def ring_coefficients(P, W):
     -----
     SPEC section 6: ``d = W_n p``. One einsum for the whole group.
     """
-    return np.einsum("ij,gjc->gic", np.asarray(W, dtype=np.float64), np.asarray(P, dtype=np.float64))
+    return _ring_matmul(np.asarray(W, dtype=np.float64), np.asarray(P, dtype=np.float64))
+
+
+def _ring_matmul(M, P):
+    """``out[g] = M @ P[g]`` as one GEMM: (r, n+1) x (G, n+1, 3) -> (G, r, 3)."""
+    G, k, c = P.shape
+    flat = np.ascontiguousarray(P.transpose(1, 0, 2)).reshape(k, G * c)
+    return np.ascontiguousarray((M @ flat).reshape(M.shape[0], G, c).transpose(1, 0, 2))
 
 
 def oriented_normal_components(d, P, W):

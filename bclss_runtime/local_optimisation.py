@@ -93,7 +93,7 @@ __all__ = [
 ]
 
 OPTIMIZE_TARGETS = ("min_norm", "paper")
-_DENSE_MAX_ROWS = 240
+_DENSE_MAX_ROWS = 48
 _RANK_RTOL = 1e-10
 _COARSE = 360
 
@@ -573,16 +573,25 @@ def _solve_clusters(ec, ei, ecol, ew, rhs, cl_of_c, n_cl, members, n_cols):
         dropped[cls_k], exact[cls_k] = drop, ok
         cu = cols_used[slot[col_cl[cols_used]] >= 0]
         dV[cu] = X[slot[col_cl[cu]], local_col[cu]]
-    for c in np.flatnonzero(~small):
-        sel = e_cl == c
-        mk = members[cl_of_c[members] == c]
+    big = np.flatnonzero(~small)
+    if big.size:
+        e_order = np.argsort(e_cl, kind="stable")
+        e_start = np.searchsorted(e_cl[e_order], big)
+        e_stop = np.searchsorted(e_cl[e_order], big, side="right")
+        m_start = np.searchsorted(m_cl, big)
+        m_stop = np.searchsorted(m_cl, big, side="right")
+        c_start = np.searchsorted(col_cl[cols_used], big)
+        c_stop = np.searchsorted(col_cl[cols_used], big, side="right")
+    for q, c in enumerate(big):
+        sel = e_order[e_start[q]:e_stop[q]]
+        mk = members[m_start[q]:m_stop[q]]
         rows = 6 * local_c[ec[sel]] + ei[sel]
         J = sp.csr_matrix((ew[sel], (rows, local_col[ecol[sel]])), shape=(R[c], n_colc[c]))
         Bc = np.zeros((R[c], 3))
         Bc[(6 * local_c[mk])[:, None] + np.arange(6)[None, :]] = rhs[mk]
         X, drop, ok = _sparse_min_norm(J, Bc)
         dropped[c], exact[c] = drop, ok
-        cu = cols_used[col_cl[cols_used] == c]
+        cu = cols_used[c_start[q]:c_stop[q]]
         dV[cu] = X[local_col[cu]]
     return dV, dropped, exact
 
@@ -602,8 +611,8 @@ def _batched_min_norm(A, B, nrows):
         U[drop], s[drop], Vt[drop] = U2, s2, Vt2
     tol = _RANK_RTOL * s[:, :1]
     sinv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
-    X = np.einsum("bkc,bk,brk,brd->bcd", Vt, sinv, U, B)
-    res = np.linalg.norm(np.einsum("brc,bcd->brd", A, X) - B, axis=(1, 2))
+    X = np.swapaxes(Vt, 1, 2) @ (sinv[:, :, None] * (np.swapaxes(U, 1, 2) @ B))
+    res = np.linalg.norm(A @ X - B, axis=(1, 2))
     ok = res <= 1e-9 * np.maximum(np.linalg.norm(B, axis=(1, 2)), 1e-300)
     return X, drop, ok
 

@@ -1,0 +1,74 @@
+"""Per-stage timings of classification and correction (issue 5).
+
+(i) classify on the convex hull of ~1M random sphere points; (ii) correct_optimize on the
+bundled bunny subdivided twice and on a 100k-vertex random hull (joint solve);
+(iii) correct_symmetric on the bundled bunny. Uses the shipped tables when they carry
+shape charts, else the paper's Table 1 stand-in of the tests (printed).
+
+    python benchmarks/bench_correct.py [--points 1000000]
+"""
+
+import argparse
+import time
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from bclss_runtime.bundled import bundled_mesh
+from bclss_runtime.classification import classify
+from bclss_runtime.local_optimisation import correct_optimize
+from bclss_runtime.subdivision import subdivide
+from bclss_runtime.symmetric_correction import correct_symmetric
+from bclss_runtime.table_file import load_tables
+
+
+def sphere_hull(n, seed=0):
+    P = np.random.default_rng(seed).normal(size=(n, 3))
+    P /= np.linalg.norm(P, axis=1, keepdims=True)
+    F = ConvexHull(P).simplices.astype(np.int64)
+    c = P[F].mean(axis=1)
+    nrm = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+    flip = np.einsum("ij,ij->i", nrm, c) < 0
+    F[flip] = F[flip][:, ::-1]  # outward
+    return P, F
+
+
+def timed(label, fn):
+    t = time.perf_counter()
+    out = fn()
+    print(f"{label:<58} {time.perf_counter() - t:8.3f} s")
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--points", type=int, default=1_000_000)
+    ap.add_argument("--hull", type=int, default=100_000)
+    args = ap.parse_args(argv)
+    tables = load_tables()
+    if not tables.has(7, "bclss", "r_lo"):
+        from tests.runtime.synthetic_tables import chart_tables
+
+        tables = chart_tables()
+        print("tables: shipped tables have no charts yet; using the Table 1 stand-in")
+    V, F = timed(f"hull of {args.points} sphere points (setup)", lambda: sphere_hull(args.points))
+    c = timed(f"(i) classify, {V.shape[0]} vertices", lambda: classify(V, F, tables))
+    print(f"    {len(c)} listed, {int((c.valence >= 5).sum())} BCLSS-modified, counts {c.counts()}")
+    B, FB = bundled_mesh()
+    B2, FB2 = subdivide(B, FB, 2)
+    r = timed(f"(ii) correct_optimize, bunny x2 ({B2.shape[0]} vertices)", lambda: correct_optimize(B2, FB2, tables=tables))
+    print(f"    {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, {int(r.exact.sum())} exact")
+    H, FH = sphere_hull(args.hull, seed=1)
+    r = timed(f"(ii) correct_optimize, hull ({H.shape[0]} vertices, joint)", lambda: correct_optimize(H, FH, tables=tables))
+    print(f"    level {r.level}; {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, "
+          f"{int(r.exact.sum())} exact, {int((r.cluster >= 0).sum())} in clusters "
+          f"({np.unique(r.cluster[r.cluster >= 0]).size}), {int(r.dropped_d0.sum())} d0 dropped; "
+          f"after {r.after.counts()['hybrid']} hybrid")
+    r = timed("(iii) correct_symmetric, bunny (a=0, b=1)", lambda: correct_symmetric(B, FB, tables=tables))
+    print(f"    {r.vertex.size} corrected, max predicted limit displacement {r.displacement_bound.max():.3g}")
+    r = timed("(iii) correct_symmetric, bunny (eps=1e-4, b=2)", lambda: correct_symmetric(B, FB, b=2, eps=1e-4, tables=tables))
+    print(f"    a = {r.a}, level {r.level}, max bound {r.displacement_bound.max():.3g}")
+
+
+if __name__ == "__main__":
+    main()
