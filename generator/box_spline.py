@@ -65,6 +65,9 @@ import sympy as sp
 from sympy.polys.domains import QQ
 from sympy.polys.matrices import DomainMatrix
 
+# The net layout is part of the serialised contract: one definition, in the runtime.
+from bclss_runtime.box_spline import MONOMIALS, OFFSETS, down_triangle_offsets
+
 __all__ = [
     "OFFSETS",
     "MONOMIALS",
@@ -78,37 +81,7 @@ __all__ = [
 #: (6, 2) int64: neighbour directions of a lattice point, counter-clockwise.
 NEIGHBOURS = np.array([(1, 0), (0, 1), (-1, 1), (-1, 0), (0, -1), (1, -1)], dtype=np.int64)
 
-#: (12, 2) int64: lattice points whose control values influence the patch on T.
-OFFSETS = np.array(
-    [(0, 0), (1, 0), (0, 1),
-     (0, -1), (1, -1), (2, -1), (2, 0), (1, 1), (0, 2), (-1, 2), (-1, 1), (-1, 0)],
-    dtype=np.int64,
-)
-
-#: (15, 2) int64: exponents (i, j) of the monomials u**i v**j.
-MONOMIALS = np.array(
-    [(d - j, j) for d in range(5) for j in range(d + 1)], dtype=np.int64
-)
-
 _U, _V = sp.symbols("u v")
-
-
-def down_triangle_offsets():
-    """Net of the down triangle with corners (1,0), (1,1), (0,1).
-
-    Returns
-    -------
-    offsets : (12, 2) int64 numpy array
-        ``(1, 1) - OFFSETS``: row k is the lattice point whose control value multiplies
-        ``b_k(1 - x1, 1 - x2)`` at the point (x1, x2) of the down triangle.
-
-    Notes
-    -----
-    Point reflection ``(a, b) -> (1 - a, 1 - b)`` maps the down triangle onto T. With
-    ``u = 1 - x1``, ``v = 1 - x2``: ``d/dx1 = -d/du``, ``d/dx2 = -d/dv``, second
-    derivatives are unchanged. SPEC section 4.
-    """
-    return np.array([1, 1], dtype=np.int64) - OFFSETS
 
 
 def _loop_rule(point):
