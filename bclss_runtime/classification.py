@@ -49,6 +49,7 @@ __all__ = [
     "NEAR_BOUNDARY",
     "Classification",
     "classify",
+    "classify_topology",
     "classify_polar",
 ]
 
@@ -89,8 +90,10 @@ class Classification:
         Distance in r to the deciding boundary (module docstring); NaN if none.
     decided_by : (k,) int8
         Index into :data:`DECIDED_BY`.
-    note : (k,) str
-        Why a vertex is unsupported, degenerate or flat ("" otherwise).
+    note : (k,) object array of str
+        Why a vertex is unsupported, degenerate or flat ("" otherwise). Python strings
+        (object dtype), not a fixed-width unicode array: that would cost ~200 bytes a
+        row on meshes where nearly every vertex is listed.
     """
 
     vertex: np.ndarray
@@ -181,22 +184,6 @@ def classify_polar(r, theta, bounds, use_bounds=True):
     return code, margin, decided
 
 
-def _empty(k):
-    return dict(
-        level=np.zeros(k, np.int8),
-        exact=np.zeros(k, bool),
-        d=np.full((k, 6, 3), np.nan),
-        normal=np.full((k, 3), np.nan),
-        h=np.full((k, 3), np.nan),
-        r=np.full(k, np.nan),
-        theta=np.full(k, np.nan),
-        code=np.full(k, UNSUPPORTED, np.int8),
-        margin=np.full(k, np.nan),
-        decided=np.zeros(k, np.int8),
-        note=np.full(k, "", dtype="<U48"),
-    )
-
-
 def classify(V, F, tables=None, scheme="bclss"):
     """Classify the non-regular vertices of a triangle mesh.
 
@@ -227,7 +214,7 @@ def classify(V, F, tables=None, scheme="bclss"):
     Notes
     -----
     SPEC section 6 (d = W p, normal, h, r, theta, exactness) and section 5 (chart).
-    One einsum per valence group.
+    One batched matmul per valence group.
 
     Examples
     --------
@@ -242,64 +229,131 @@ def classify(V, F, tables=None, scheme="bclss"):
     conn = mesh_connectivity(V, F)
     V = np.asarray(V, dtype=np.float64)
     tables = load_tables() if tables is None else tables
-    val = np.asarray(conn.valence)
-    bnd = np.asarray(conn.is_boundary_vertex)
-    listed = np.flatnonzero(np.where(bnd, val != 4, val != 6))
+    return classify_topology(V, conn, tables, scheme)
+
+
+def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
+    """:func:`classify` on an already validated mesh.
+
+    Parameters
+    ----------
+    V : (n,3) float64 array
+    topo : MeshConnectivity or RingTopology
+        Must hold the rings of every interior vertex of valence >= 5, != 6.
+    tables : Tables
+    scheme : {"bclss", "loop"}
+    vertices : (k,) int64 array, optional
+        Only these non-regular vertices (ascending); default all.
+
+    Returns
+    -------
+    result : Classification
+    """
+    val = np.asarray(topo.valence)
+    bnd = np.asarray(topo.is_boundary_vertex)
+    if vertices is None:
+        listed = np.flatnonzero(np.where(bnd, val != 4, val != 6))
+    else:
+        listed = np.asarray(vertices, dtype=np.int64)
     k = listed.size
-    out = _empty(k)
-    out["note"][bnd[listed]] = "boundary vertex"
-    interior34 = ~bnd[listed] & (val[listed] < 5)
-    out["note"][interior34] = [f"valence {v}: no index-2 modes" for v in val[listed][interior34]]
+    lval = val[listed]
+    lbnd = bnd[listed]
+    level = np.zeros(k, np.int8)
+    exact_all = np.zeros(k, bool)
+    d = np.empty((k, 6, 3))
+    normal = np.empty((k, 3))
+    h = np.empty((k, 3))
+    r = np.empty(k)
+    theta = np.empty(k)
+    code = np.full(k, UNSUPPORTED, np.int8)
+    margin = np.full(k, np.nan)
+    decided = np.zeros(k, np.int8)
+    note = np.full(k, "", dtype=object)
+    note[lbnd] = "boundary vertex"
+    done = np.zeros(k, bool)
+    interior34 = ~lbnd & (lval < 5)
+    for v in np.unique(lval[interior34]):
+        note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
-    for n, grp in ring_groups(conn, scheme).items():
-        if n == 6 or n < 5:
-            continue
+    wanted = np.unique(lval[~lbnd & (lval >= 5) & (lval != 6)])
+    groups = _ring_groups_of(topo, scheme, wanted, listed if vertices is not None else None)
+    for n, grp in groups.items():
         rows = np.searchsorted(listed, grp.vertex)
         if n not in have:
-            out["note"][rows] = f"valence {n} not in the tables"
+            note[rows] = f"valence {n} not in the tables"
             continue
         if not has_chart(tables, n, scheme):
-            out["note"][rows] = f"valence {n}: tables have no shape chart"
+            note[rows] = f"valence {n}: tables have no shape chart"
             continue
         W = tables.get(n, scheme, "W")
         bounds = chart_bounds(tables, n, scheme)
         P = V[grp.closed_rings()]
         exact = grp.exact_at_level0
-        if not exact.all():
-            P = P.copy()
-            P[~exact] = first_step_rings(P[~exact], grp.loop_spokes[~exact], scheme)
-        d = ring_coefficients(P, W)
-        nrm, h, degenerate, flat = oriented_normal_components(d, P, W)
-        r, theta = polar_coordinates(h)
+        ne = np.flatnonzero(~exact)
+        if ne.size:
+            P[ne] = first_step_rings(P[ne], grp.loop_spokes[ne], scheme)
+        dg = ring_coefficients(P, W)
+        nrm, hg, degenerate, flat = oriented_normal_components(dg, P, W)
+        rg, thg = polar_coordinates(hg)
         ok = ~degenerate & ~flat
-        code = np.where(degenerate, DEGENERATE, FLAT).astype(np.int8)
-        margin = np.full(r.shape, np.nan)
-        decided = np.zeros(r.shape, np.int8)
-        if ok.any():
-            code[ok], margin[ok], decided[ok] = classify_polar(r[ok], theta[ok], bounds)
-        note = np.full(r.shape, "", dtype="<U48")
-        note[degenerate] = "degenerate tangent plane (d1 x d2 = 0)"
-        note[flat] = "flat: h = 0"
-        for key, value in (("level", (~exact).astype(np.int8)), ("exact", exact), ("d", d),
-                           ("normal", nrm), ("h", h), ("r", r), ("theta", theta), ("code", code),
-                           ("margin", margin), ("decided", decided), ("note", note)):
-            out[key][rows] = value
+        cg = np.where(degenerate, DEGENERATE, FLAT).astype(np.int8)
+        mg = np.full(rg.shape, np.nan)
+        dec = np.zeros(rg.shape, np.int8)
+        if ok.all():
+            cg, mg, dec = classify_polar(rg, thg, bounds)
+        elif ok.any():
+            cg[ok], mg[ok], dec[ok] = classify_polar(rg[ok], thg[ok], bounds)
+        note[rows[degenerate]] = "degenerate tangent plane (d1 x d2 = 0)"
+        note[rows[flat]] = "flat: h = 0"
+        level[rows] = ~exact
+        exact_all[rows] = exact
+        d[rows], normal[rows], h[rows], r[rows], theta[rows] = dg, nrm, hg, rg, thg
+        code[rows], margin[rows], decided[rows] = cg, mg, dec
+        done[rows] = True
+    if not done.all():
+        rest = ~done
+        d[rest] = np.nan
+        normal[rest] = np.nan
+        h[rest] = np.nan
+        r[rest] = np.nan
+        theta[rest] = np.nan
     return Classification(
         vertex=listed.astype(np.int64),
-        valence=val[listed].astype(np.int64),
-        boundary=bnd[listed].copy(),
-        level=out["level"],
-        exact_at_level0=out["exact"],
-        d=out["d"],
-        normal=out["normal"],
-        h=out["h"],
-        r=out["r"],
-        theta=out["theta"],
-        code=out["code"],
-        margin=out["margin"],
-        decided_by=out["decided"],
-        note=out["note"],
+        valence=lval.astype(np.int64),
+        boundary=lbnd.copy(),
+        level=level,
+        exact_at_level0=exact_all,
+        d=d,
+        normal=normal,
+        h=h,
+        r=r,
+        theta=theta,
+        code=code,
+        margin=margin,
+        decided_by=decided,
+        note=note,
     )
+
+
+def _ring_groups_of(topo, scheme, valences, subset):
+    """:func:`ring_groups` restricted to ``valences`` and, if given, to ``subset``."""
+    groups = ring_groups(topo, scheme, valences=valences) if subset is None else None
+    if groups is not None:
+        return groups
+    from .eigencoefficients import RingGroup
+
+    val = np.asarray(topo.valence)
+    bnd = np.asarray(topo.is_boundary_vertex)
+    modified = ~bnd & np.asarray(is_bclss_modified(val)) if scheme == "bclss" else np.zeros(val.shape, bool)
+    off = np.asarray(topo.ring_offsets)
+    ring_all = np.asarray(topo.ring)
+    out = {}
+    for n in valences:
+        n = int(n)
+        verts = subset[~bnd[subset] & (val[subset] == n)]
+        ring = ring_all[off[verts][:, None] + np.arange(n)[None, :]]
+        out[n] = RingGroup(n, verts, ring, modified[verts][:, None] & modified[ring])
+    return out
 
 
 def modified_vertices(conn):

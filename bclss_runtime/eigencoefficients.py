@@ -30,6 +30,7 @@ from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta
 
 __all__ = [
     "RingGroup",
+    "RingTopology",
     "ring_groups",
     "first_step_rings",
     "ring_coefficients",
@@ -77,29 +78,64 @@ class RingGroup:
         return np.concatenate([self.vertex[:, None], self.ring], axis=1)
 
 
-def ring_groups(conn, scheme="bclss"):
+@dataclass(frozen=True, eq=False)
+class RingTopology:
+    """What classification needs of a mesh: valences, boundary flags, 1-rings.
+
+    :class:`~bclss_runtime.mesh.MeshConnectivity` has these attributes too; this lighter
+    record is what :func:`~bclss_runtime.subdivision.subdivide_tracking_rings` returns
+    for a subdivided mesh, where only the rings of the old (possibly irregular) vertices
+    are stored: the others have empty rings, and every new vertex is regular.
+
+    Attributes
+    ----------
+    n_vertices : int
+    valence : (n,) int64 array
+    is_boundary_vertex : (n,) bool array
+    ring_offsets : (n+1,) int64 array
+    ring : (R,) int64 array
+        Counter-clockwise 1-ring of v: ``ring[ring_offsets[v]:ring_offsets[v+1]]``.
+    """
+
+    n_vertices: int
+    valence: np.ndarray
+    is_boundary_vertex: np.ndarray
+    ring_offsets: np.ndarray
+    ring: np.ndarray
+
+
+def ring_groups(conn, scheme="bclss", valences=None):
     """Group the interior vertices of a mesh by valence.
 
     Parameters
     ----------
-    conn : MeshConnectivity
-        From :func:`~bclss_runtime.mesh.mesh_connectivity`.
+    conn : MeshConnectivity or RingTopology
+        From :func:`~bclss_runtime.mesh.mesh_connectivity` (or any object with
+        ``valence``, ``is_boundary_vertex``, ``ring_offsets`` and ``ring`` holding at
+        least the rings of the valences asked for).
     scheme : {"bclss", "loop"}
+    valences : iterable of int, optional
+        Only these valences (default: all).
 
     Returns
     -------
     groups : dict of int -> RingGroup
-        Every interior valence present (6 included), ascending.
+        Every interior valence present (6 included unless ``valences`` excludes it),
+        ascending.
     """
     interior = ~np.asarray(conn.is_boundary_vertex)
     val = np.asarray(conn.valence)
     modified = interior & np.asarray(is_bclss_modified(val)) if scheme == "bclss" else np.zeros_like(interior)
     off = np.asarray(conn.ring_offsets)
+    ring_all = np.asarray(conn.ring)
+    present = np.flatnonzero(np.bincount(val[interior]))
+    if valences is not None:
+        present = np.intersect1d(present, np.asarray(list(valences), dtype=np.int64))
     out = {}
-    for n in np.unique(val[interior]):
+    for n in present:
         n = int(n)
         verts = np.flatnonzero(interior & (val == n))
-        ring = np.asarray(conn.ring)[off[verts][:, None] + np.arange(n)[None, :]]
+        ring = ring_all[off[verts][:, None] + np.arange(n)[None, :]]
         loop_spokes = modified[verts][:, None] & modified[ring]
         out[n] = RingGroup(n, verts, ring, loop_spokes)
     return out
@@ -191,10 +227,11 @@ def ring_coefficients(P, W):
 
 
 def _ring_matmul(M, P):
-    """``out[g] = M @ P[g]`` as one GEMM: (r, n+1) x (G, n+1, 3) -> (G, r, 3)."""
-    G, k, c = P.shape
-    flat = np.ascontiguousarray(P.transpose(1, 0, 2)).reshape(k, G * c)
-    return np.ascontiguousarray((M @ flat).reshape(M.shape[0], G, c).transpose(1, 0, 2))
+    """``out[g] = M @ P[g]``: (r, n+1) x (G, n+1, 3) -> (G, r, 3), one broadcast matmul.
+
+    (Faster here than one GEMM on a transposed copy, which costs two full copies.)
+    """
+    return np.matmul(M, P)
 
 
 def oriented_normal_components(d, P, W):

@@ -13,11 +13,14 @@ Unreferenced (isolated) vertices are an error, not silently dropped: dropping th
 renumbers the vertices, which a caller holding per-vertex data must know about. Call
 :func:`remove_unreferenced_vertices` explicitly to drop them.
 
-Everything is vectorised with numpy (argsort, bincount); the only Python loops run
-over ring positions (at most the maximal valence) and over boundary-list doubling steps.
+Everything is vectorised with numpy and scipy: the half-edges are put in edge order by a
+counting sort (scipy's COO -> CSR conversion, O(m + n)) rather than an O(m log m)
+argsort, which is kept only as the slow path that names the offending edge of an invalid
+mesh; the only Python loops run over ring positions (at most the maximal valence) and
+over boundary-list doubling steps.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -206,10 +209,11 @@ class MeshConnectivity:
         Each boundary loop's vertices in the direction of its boundary half-edges
         (the surface lies to the left), starting at its smallest half-edge index.
     n_components : int
-        Number of connected components.
+        Number of connected components (a property, computed on first use: it is the
+        one graph traversal the rest of the connectivity does not need).
     genus : int
         Total genus, ``(2 c - chi - b) / 2`` with chi = n - E + m, c components and
-        b boundary loops.
+        b boundary loops (a property, like ``n_components``).
     """
 
     n_vertices: int
@@ -226,8 +230,20 @@ class MeshConnectivity:
     is_boundary_edge: np.ndarray
     is_boundary_vertex: np.ndarray
     boundary_loops: tuple
-    n_components: int
-    genus: int
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def n_components(self):
+        """Number of connected components (computed on first use)."""
+        if "n_components" not in self._cache:
+            self._cache["n_components"] = int(_n_components(self.edges, self.n_vertices))
+        return self._cache["n_components"]
+
+    @property
+    def genus(self):
+        """Total genus ``(2 c - chi - b) / 2`` (computed on first use)."""
+        return int((2 * self.n_components - self.euler_characteristic
+                    - len(self.boundary_loops)) // 2)
 
     @property
     def n_faces(self):
@@ -325,46 +341,27 @@ def _connectivity(F, n):
     nh = 3 * m
     tail = F.ravel()
     head = F[:, [1, 2, 0]].ravel()
+    third = F[:, [2, 0, 1]].ravel()  # the vertex opposite each half-edge in its face
     lo = np.minimum(tail, head)
     hi = np.maximum(tail, head)
-    key = lo * np.int64(n) + hi
-    order = np.argsort(key, kind="stable")
-    skey = key[order]
-    first = np.empty(nh, dtype=bool)
-    first[0] = True
-    np.not_equal(skey[1:], skey[:-1], out=first[1:])
-    starts = np.flatnonzero(first)
-    n_edges = starts.size
-    edge_sorted = np.cumsum(first) - 1
-    face_edges = np.empty(nh, dtype=np.int64)
-    face_edges[order] = edge_sorted
-    edges = np.stack([lo[order[starts]], hi[order[starts]]], axis=1)
-    count = np.diff(np.append(starts, nh))
-
-    over = np.flatnonzero(count > 2)
-    if over.size:
-        e = int(over[0])
-        faces = np.sort(order[starts[e] : starts[e] + count[e]] // 3)
-        raise MeshError(
-            f"non-manifold edge {e} ({edges[e, 0]}, {edges[e, 1]}) is shared by "
-            f"{count[e]} faces {faces.tolist()} (non-manifold edges {_listing(over)})"
-        )
     direction = (tail > head).astype(np.int64)  # 0: lo -> hi, 1: hi -> lo
-    slot = 2 * face_edges + direction
-    per_slot = np.bincount(slot, minlength=2 * n_edges)
-    clash = np.flatnonzero(per_slot > 1)
-    if clash.size:
-        e = int(clash[0] // 2)
-        faces = np.sort(order[starts[e] : starts[e] + count[e]] // 3)
-        raise MeshError(
-            f"inconsistent orientation at edge {e} ({edges[e, 0]}, {edges[e, 1]}): "
-            f"faces {faces.tolist()} both traverse it in the same direction "
-            f"(flipped or duplicated face; edges {_listing(clash // 2)})"
-        )
-    edge_half = np.full(2 * n_edges, -1, dtype=np.int64)
-    edge_half[slot] = np.arange(nh, dtype=np.int64)
+    fast = _sorted_halfedges(lo, hi, direction, n)
+    if fast is not None:
+        # every (lo, hi, direction) once: at most two half-edges per edge, one each way
+        order, first, dir_sorted, edges = fast
+        n_edges = edges.shape[0]
+        edge_sorted = np.cumsum(first) - 1
+        face_edges = np.empty(nh, dtype=np.int64)
+        face_edges[order] = edge_sorted
+        slot_sorted = 2 * edge_sorted + dir_sorted
+        edge_half = np.full(2 * n_edges, -1, dtype=np.int64)
+        edge_half[slot_sorted] = order
+        slot = 2 * face_edges + direction
+    else:
+        face_edges, edges, slot, edge_half = _checked_edges(lo, hi, direction, n)
+        n_edges = edges.shape[0]
+    twin = edge_half[slot ^ 1]
     edge_half = edge_half.reshape(n_edges, 2)
-    twin = edge_half[face_edges, 1 - direction]
     prev = np.arange(nh, dtype=np.int64).reshape(m, 3)[:, [2, 0, 1]].ravel()
     nxt = twin[prev]  # next outgoing half-edge counter-clockwise around the tail
 
@@ -386,40 +383,50 @@ def _connectivity(F, n):
     np.cumsum(valence, out=offsets[1:])
     ring = np.empty(offsets[-1], dtype=np.int64)
     ring_edges = np.empty(offsets[-1], dtype=np.int64)
-    cur = start.copy()
-    last = start.copy()
-    active = np.arange(n, dtype=np.int64)
-    for s in range(int(n_faces_at.max())):
-        if s:
-            active = active[n_faces_at[active] > s]
-        h = cur[active]
-        bad = h < 0
-        if s:
-            bad |= h == start[active]
-        if bad.any():
-            verts = active[bad]
-            raise MeshError(
-                f"non-manifold (bow-tie) vertex {int(verts[0])}: its faces form more "
-                f"than one fan (vertices {_listing(verts)})"
-            )
-        pos = offsets[active] + s
-        ring[pos] = head[h]
-        ring_edges[pos] = face_edges[h]
-        last[active] = h
-        cur[active] = nxt[h]
+    # walk the fans of all vertices with the same number of faces at once
     bverts = np.flatnonzero(is_bv)
-    closing = prev[last[bverts]]
-    ring[offsets[bverts + 1] - 1] = tail[closing]
-    ring_edges[offsets[bverts + 1] - 1] = face_edges[closing]
+    last = np.empty(n, dtype=np.int64) if bverts.size else None
+    bad_step, bad_verts = np.iinfo(np.int64).max, []
+    for k in np.unique(n_faces_at):
+        k = int(k)
+        verts = np.flatnonzero(n_faces_at == k)
+        st = start[verts]
+        H = np.empty((k, verts.size), dtype=np.int64)
+        h = st
+        for s in range(k):
+            bad = h < 0
+            if s:
+                bad |= h == st
+            if bad.any():  # the fan ends (or closes) early: more than one fan
+                if s < bad_step:
+                    bad_step, bad_verts = s, []
+                if s == bad_step:
+                    bad_verts.append(verts[bad])
+                break
+            H[s] = h
+            h = nxt[h]
+        else:
+            idx = offsets[verts][None, :] + np.arange(k)[:, None]
+            ring[idx] = head[H]
+            ring_edges[idx] = face_edges[H]
+            if last is not None:
+                last[verts] = H[k - 1]
+    if bad_verts:
+        verts = np.sort(np.concatenate(bad_verts))
+        raise MeshError(
+            f"non-manifold (bow-tie) vertex {int(verts[0])}: its faces form more "
+            f"than one fan (vertices {_listing(verts)})"
+        )
+    if bverts.size:
+        closing = prev[last[bverts]]
+        ring[offsets[bverts + 1] - 1] = tail[closing]
+        ring_edges[offsets[bverts + 1] - 1] = face_edges[closing]
 
     is_be = (edge_half < 0).any(axis=1)
     loops = _boundary_loops(boundary_half, tail, head, start)
-    n_comp = _n_components(edges, n)
-    chi = n - n_edges + m
-    genus = (2 * n_comp - chi - len(loops)) // 2
 
     edge_faces = np.where(edge_half >= 0, edge_half // 3, -1)
-    edge_opp = np.where(edge_half >= 0, tail[prev[np.maximum(edge_half, 0)]], -1)
+    edge_opp = np.where(edge_half >= 0, third[edge_half], -1)
     face_edges = face_edges.reshape(m, 3)
     F = F.copy()
     _readonly(F, edges, face_edges, edge_half, edge_faces, edge_opp, valence, offsets,
@@ -439,9 +446,94 @@ def _connectivity(F, n):
         is_boundary_edge=is_be,
         is_boundary_vertex=is_bv,
         boundary_loops=tuple(loops),
-        n_components=int(n_comp),
-        genus=int(genus),
     )
+
+
+def _checked_edges(lo, hi, direction, n):
+    """Edge list by a stable argsort, with the manifold and orientation checks.
+
+    The slow path of :func:`_connectivity`, taken only when some ``(lo, hi, direction)``
+    repeats; it raises the MeshError naming the offending edge.
+    """
+    nh = lo.size
+    key = lo * np.int64(n) + hi
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    first = np.empty(nh, dtype=bool)
+    first[0] = True
+    np.not_equal(skey[1:], skey[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    n_edges = starts.size
+    edge_sorted = np.cumsum(first) - 1
+    face_edges = np.empty(nh, dtype=np.int64)
+    face_edges[order] = edge_sorted
+    os_ = order[starts]
+    edges = np.stack([lo[os_], hi[os_]], axis=1)
+    count = np.diff(np.append(starts, nh))
+    over = np.flatnonzero(count > 2)
+    if over.size:
+        e = int(over[0])
+        faces = np.sort(order[starts[e] : starts[e] + count[e]] // 3)
+        raise MeshError(
+            f"non-manifold edge {e} ({edges[e, 0]}, {edges[e, 1]}) is shared by "
+            f"{count[e]} faces {faces.tolist()} (non-manifold edges {_listing(over)})"
+        )
+    slot = 2 * face_edges + direction
+    per_slot = np.bincount(slot, minlength=2 * n_edges)
+    clash = np.flatnonzero(per_slot > 1)
+    if clash.size:
+        e = int(clash[0] // 2)
+        faces = np.sort(order[starts[e] : starts[e] + count[e]] // 3)
+        raise MeshError(
+            f"inconsistent orientation at edge {e} ({edges[e, 0]}, {edges[e, 1]}): "
+            f"faces {faces.tolist()} both traverse it in the same direction "
+            f"(flipped or duplicated face; edges {_listing(clash // 2)})"
+        )
+    edge_half = np.full(2 * n_edges, -1, dtype=np.int64)
+    edge_half[slot] = np.arange(nh, dtype=np.int64)
+    return face_edges, edges, slot, edge_half
+
+
+def _sorted_halfedges(lo, hi, direction, n):
+    """Half-edges sorted by ``(lo, hi, direction)`` in O(m + n), or None if one repeats.
+
+    A counting sort by ``lo`` (scipy's COO -> CSR conversion) followed by sorting each
+    row's few entries, instead of an O(m log m) argsort of the 3 m keys. On a valid mesh
+    every ``(lo, hi, direction)`` occurs once, so the CSR data (the half-edge ids) come
+    out in key order. If a triple repeats (inconsistent orientation, a duplicated face or
+    a non-manifold edge) the CSR conversion sums the duplicates and None is returned,
+    so that :func:`_checked_edges` can name the offending edge.
+
+    Returns
+    -------
+    order : (3m,) int64 array
+        The permutation.
+    first : (3m,) bool array
+        ``order[i]`` starts a new edge.
+    dir_sorted : (3m,) int64 array
+        ``direction[order]``.
+    edges : (E,2) int64 array
+        Unique edges, lexicographic.
+    """
+    import scipy.sparse as sp
+
+    nh = lo.size
+    M = sp.csr_matrix((np.arange(1, nh + 1, dtype=np.int64), (lo, 2 * hi + direction)),
+                      shape=(n, 2 * n))
+    if M.nnz != nh:
+        return None
+    order = M.data - 1
+    col = M.indices.astype(np.int64)
+    hs = col >> 1
+    first = np.empty(nh, dtype=bool)
+    first[0] = True
+    np.not_equal(hs[1:], hs[:-1], out=first[1:])
+    row_start = M.indptr[:-1]
+    first[row_start[row_start < nh]] = True
+    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(M.indptr))
+    starts = np.flatnonzero(first)
+    edges = np.stack([rows[starts], hs[starts]], axis=1)
+    return order, first, col & 1, edges
 
 
 def _n_components(edges, n):
