@@ -1,28 +1,50 @@
 """Assemble every dataset of the table file (the ``generate`` job).
 
-Eigen part per valence and scheme (:mod:`generator.eigen_tables`); the chart part
-(:mod:`generator.chart_tables`) when present and requested.
+Eigen part per valence and scheme (:mod:`generator.eigen_tables`); chart part for
+valences 5 and >= 7 (:mod:`generator.chart_tables`) and the shared box-spline basis.
+Valences are processed in a pool of worker processes (one per core).
 """
+
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
 
 from bclss_runtime.table_file import valence_group
 
+from .chart_tables import CHART_VALENCES, box_spline_datasets, chart_datasets
 from .eigen_tables import eigen_datasets
 from .stencils import SCHEMES
 
-__all__ = ["build_datasets"]
+__all__ = ["build_datasets", "valence_datasets"]
 
 
-def _progress(iterable, enabled, desc):
+def _progress(iterable, enabled, desc, total):
     if not enabled:
         return iterable
     try:
         from tqdm import tqdm
     except ImportError:  # tqdm is in the generator extra; run without a bar otherwise
         return iterable
-    return tqdm(iterable, desc=desc, unit="valence")
+    return tqdm(iterable, desc=desc, unit="valence", total=total)
 
 
-def build_datasets(valences, charts=True, progress=False):
+def valence_datasets(n, charts=True):
+    """All datasets of valence n, both schemes, with full paths; plus chart evidence."""
+    out, evidence = {}, {}
+    for scheme in SCHEMES:
+        g = valence_group(n, scheme)
+        for name, item in eigen_datasets(n, scheme).items():
+            out[f"{g}/{name}"] = item
+        if charts and CHART_VALENCES([n]):
+            d, ev = chart_datasets(n, scheme)
+            for name, item in d.items():
+                out[f"{g}/{name}"] = item
+            evidence[(n, scheme)] = ev
+    return out, evidence
+
+
+def build_datasets(valences, charts=True, progress=False, workers=None):
     """All datasets for ``valences``.
 
     Returns
@@ -30,12 +52,22 @@ def build_datasets(valences, charts=True, progress=False):
     datasets : dict of str -> (array, attrs)
         Full dataset paths.
     extra_attrs : dict
-        Root attributes to add (valence lists, chart convergence figures).
+        Root attributes: valence lists and the worst convergence figures of the bounds.
     """
-    out = {}
-    for n in _progress(valences, progress, "eigenstructure"):
-        for scheme in SCHEMES:
-            for name, item in eigen_datasets(n, scheme).items():
-                out[f"{valence_group(n, scheme)}/{name}"] = item
-    extra = {"valences": list(valences)}
+    out, evidence = {}, {}
+    workers = workers or min(2, os.cpu_count() or 1)
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        jobs = pool.map(valence_datasets, valences, [charts] * len(valences))
+        for d, ev in _progress(jobs, progress, "valences", len(valences)):
+            out.update(d)
+            evidence.update(ev)
+    extra = {"valences": np.array(valences, dtype=np.int64)}
+    if charts:
+        out.update(box_spline_datasets())
+        cv = CHART_VALENCES(valences)
+        extra["chart_valences"] = np.array(cv, dtype=np.int64)
+        if evidence:
+            for key in ("r_min_convergence", "r_max_convergence", "r_lo_interpolation_error",
+                        "r_hi_interpolation_error", "r_lo_sampling_error", "r_hi_sampling_error"):
+                extra[f"max_{key}"] = float(np.nanmax([e[key] for e in evidence.values()]))
     return out, extra

@@ -69,6 +69,53 @@ def _cmd_generate(args):
     return 0
 
 
+def _cmd_table1(args):
+    from .table1 import PAPER_TABLE1, format_table1, table1_from_scratch, table1_from_tables
+
+    t0 = time.perf_counter()
+    if args.from_tables:
+        from bclss_runtime.table_file import load_tables
+
+        tables = load_tables(args.tables)
+        rows = table1_from_tables(tables)
+        source = f"read from {tables.path}"
+    else:
+        rows = table1_from_scratch(progress=not args.quiet)
+        source = "recomputed from scratch (stencils -> eigenstructure -> eigenfunctions -> charts)"
+    print(f"Table 1 of Ginkel & Umlauf (2006), BCLSS bounds, {source}:")
+    print(format_table1(rows))
+    print(f"({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _cmd_chart(args):
+    from bclss_runtime.table_file import load_tables
+
+    from .chart_plot import plot_charts
+
+    valences = parse_valences(args.valence, minimum=5)
+    if valences == [6]:
+        raise UsageError("--valence: n = 6 is regular and has no shape chart")
+    valences = [n for n in valences if n != 6]  # a range such as 5-14 skips the regular valence
+    charts = []
+    if args.from_scratch:
+        from .shape_chart import valence_chart
+
+        for n in valences:
+            c = valence_chart(n, args.scheme)
+            charts.append(dict(n=n, chart=c.chart, chart_r=c.chart_r, chart_theta=c.chart_theta,
+                               r_min=c.r_min, r_max=c.r_max))
+    else:
+        tables = load_tables(args.tables)
+        for n in valences:
+            g = lambda name: tables.get(n, args.scheme, name)
+            charts.append(dict(n=n, chart=g("chart"), chart_r=g("chart_r"), chart_theta=g("chart_theta"),
+                               r_min=float(g("r_min")), r_max=float(g("r_max"))))
+    plot_charts(charts, args.output, scheme=args.scheme)
+    print(f"wrote {args.output}")
+    return 0
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="bclss-tables", description="Generate the bclss tables.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -78,6 +125,18 @@ def build_parser():
     g.add_argument("--no-charts", action="store_true", help="eigen part only")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(func=_cmd_generate)
+    t = sub.add_parser("table1", help="reproduce the paper's Table 1 (r_min / r_max, n = 5, 7..14)")
+    t.add_argument("--from-tables", action="store_true", help="read the shipped tables instead (fast)")
+    t.add_argument("--tables", default=None, help="table file for --from-tables (default: embedded)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=_cmd_table1)
+    c = sub.add_parser("chart", help="draw shape charts (polar: radius r, angle theta)")
+    c.add_argument("--valence", required=True, help="valence or range, e.g. 7 or 5-14")
+    c.add_argument("-o", "--output", required=True, help="image file (png, pdf, svg)")
+    c.add_argument("--scheme", choices=("bclss", "loop"), default="bclss")
+    c.add_argument("--from-scratch", action="store_true", help="recompute instead of reading the tables")
+    c.add_argument("--tables", default=None, help="table file (default: embedded)")
+    c.set_defaults(func=_cmd_chart)
     return parser
 
 

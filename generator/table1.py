@@ -1,0 +1,77 @@
+"""Reproduction of the paper's Table 1 (BCLSS r_min / r_max for n = 5, 7..14).
+
+SPEC section 5: the paper read its bounds off sampled charts and rounded to three
+decimals; converged values agree with it to within 0.001.
+"""
+
+from dataclasses import dataclass
+
+__all__ = ["PAPER_TABLE1", "Table1Row", "table1_from_scratch", "table1_from_tables", "format_table1"]
+
+PAPER_TABLE1 = {
+    5: (0.403, 0.485), 7: (0.404, 0.455), 8: (0.385, 0.474), 9: (0.368, 0.492),
+    10: (0.353, 0.513), 11: (0.339, 0.536), 12: (0.326, 0.562), 13: (0.313, 0.593),
+    14: (0.301, 0.631),
+}
+"""Ginkel & Umlauf (2006), Table 1: valence -> (r_min, r_max)."""
+
+
+@dataclass(frozen=True)
+class Table1Row:
+    n: int
+    r_min: float
+    r_max: float
+    paper_r_min: float
+    paper_r_max: float
+
+    @property
+    def d_min(self):
+        return self.r_min - self.paper_r_min
+
+    @property
+    def d_max(self):
+        return self.r_max - self.paper_r_max
+
+
+def table1_from_scratch(valences=tuple(PAPER_TABLE1), k=16, progress=False):
+    """Recompute the bounds from the stencils (no table file involved).
+
+    Returns
+    -------
+    rows : list of Table1Row
+    """
+    from .eigenfunctions import ring_evaluator
+    from .shape_chart import valence_chart
+
+    ring_evaluator.cache_clear()
+    it = valences
+    if progress:
+        try:
+            from tqdm import tqdm
+
+            it = tqdm(valences, desc="table 1", unit="valence")
+        except ImportError:
+            pass
+    rows = []
+    for n in it:
+        c = valence_chart(n, "bclss", k=k, chart=False)
+        rows.append(Table1Row(n, c.r_min, c.r_max, *PAPER_TABLE1[n]))
+    return rows
+
+
+def table1_from_tables(tables, valences=tuple(PAPER_TABLE1)):
+    """Read the bounds from a loaded table file (:class:`bclss_runtime.table_file.Tables`)."""
+    return [Table1Row(n, float(tables.get(n, "bclss", "r_min")), float(tables.get(n, "bclss", "r_max")),
+                      *PAPER_TABLE1[n]) for n in valences]
+
+
+def format_table1(rows):
+    """Text table: ours, the paper's, and the differences."""
+    lines = ["  n    r_min   paper   diff     r_max   paper   diff",
+             "  --   ------  -----  -------   ------  -----  -------"]
+    for r in rows:
+        lines.append(f"  {r.n:2d}   {r.r_min:.5f}  {r.paper_r_min:.3f}  {r.d_min:+.4f}   "
+                     f"{r.r_max:.5f}  {r.paper_r_max:.3f}  {r.d_max:+.4f}")
+    worst = max(max(abs(r.d_min), abs(r.d_max)) for r in rows)
+    lines.append(f"  largest |difference|: {worst:.4f} (paper values are rounded to 0.001 from sampled charts)")
+    return "\n".join(lines)

@@ -1,0 +1,170 @@
+"""Central-surface curvature, shape charts, bounds (SPEC section 5) and Table 1."""
+
+import numpy as np
+import pytest
+
+from generator.eigenfunctions import ring_evaluator
+from generator.shape_chart import (
+    ELLIPTIC,
+    HYPERBOLIC,
+    curvature_form,
+    first_nonpositive,
+    last_nonnegative,
+    polar_coefficients,
+    ring_samples,
+    theta_grid,
+    valence_chart,
+)
+from generator.table1 import PAPER_TABLE1, table1_from_scratch
+from tests.conftest import FULL
+
+
+def test_quadratic_roots_against_brute_force():
+    rng = np.random.default_rng(0)
+    D0, D1, D2 = rng.normal(size=(3, 2000))
+    r = np.linspace(0, 1, 200001)
+    lo, hi = first_nonpositive(D0, D1, D2), last_nonnegative(D0, D1, D2)
+    for i in range(0, 2000, 37):
+        D = D0[i] + D1[i] * r + D2[i] * r * r
+        nonpos, nonneg = r[D <= 0], r[D >= 0]
+        assert abs(lo[i] - (nonpos[0] if nonpos.size else 1.0)) < 1e-5
+        assert abs(hi[i] - (nonneg[-1] if nonneg.size else 0.0)) < 1e-5
+
+
+@pytest.mark.parametrize("n", [5, 8, 13])
+def test_sign_of_D_matches_finite_difference_gauss_curvature(n):
+    ev = ring_evaluator(n, "bclss")
+    rng = np.random.default_rng(n)
+    h = 1e-3
+    checked = 0
+    for _ in range(60):
+        t = rng.integers(12)
+        kind = ev.tris[t][0]
+        u, v = rng.dirichlet([2, 2, 2])[:2] * 0.8 + 0.066
+        x1, x2 = (u, v) if kind == "up" else (1 - u, 1 - v)
+        c = rng.normal(size=3)
+        Q, _ = curvature_form(ev.evaluate([t], [x1], [x2]))
+        D = c @ Q[0] @ c
+
+        def x(a, b):  # the central surface from values only
+            val = ev.evaluate([t], [a], [b])[0, 0]
+            return np.array([val[1], val[2], c @ val[3:6]])
+
+        xs = (x(x1 + h, x2) - x(x1 - h, x2)) / (2 * h)
+        xt = (x(x1, x2 + h) - x(x1, x2 - h)) / (2 * h)
+        xss = (x(x1 + h, x2) - 2 * x(x1, x2) + x(x1 - h, x2)) / h**2
+        xtt = (x(x1, x2 + h) - 2 * x(x1, x2) + x(x1, x2 - h)) / h**2
+        xst = (x(x1 + h, x2 + h) - x(x1 + h, x2 - h) - x(x1 - h, x2 + h) + x(x1 - h, x2 - h)) / (4 * h * h)
+        N = np.cross(xs, xt)
+        N /= np.linalg.norm(N)
+        E, F, G = xs @ xs, xs @ xt, xt @ xt
+        K = ((xss @ N) * (xtt @ N) - (xst @ N) ** 2) / (E * G - F * F)
+        scale = np.linalg.norm(Q[0]) * (c @ c)
+        if abs(D) > 1e-4 * scale:
+            assert np.sign(K) == np.sign(D)
+            checked += 1
+    assert checked > 40
+
+
+@pytest.mark.parametrize("n", [5, 7, 10])
+def test_one_segment_equals_all_segments(n):
+    theta = theta_grid(n, 360)
+    c = valence_chart(n, "bclss", k=8, n_theta=360, polish=False, chart=False, refine=False)
+    lo_all, hi_all = np.ones_like(theta), np.zeros_like(theta)
+    for sector in range(n):
+        _, _, _, d = ring_samples(n, "bclss", 8, sector)
+        Q, _ = curvature_form(d)
+        D0, D1, D2 = polar_coefficients(Q, theta)
+        lo_all = np.minimum(lo_all, first_nonpositive(D0, D1, D2).min(axis=0))
+        hi_all = np.maximum(hi_all, last_nonnegative(D0, D1, D2).max(axis=0))
+    assert np.abs(lo_all - c.r_lo).max() < 1e-10
+    assert np.abs(hi_all - c.r_hi).max() < 1e-10
+    # segment 0 alone is not the ring's boundary (SPEC section 5)
+    _, _, _, d = ring_samples(n, "bclss", 8, 0)
+    Q, _ = curvature_form(d)
+    lo0 = first_nonpositive(*polar_coefficients(Q, theta)).min(axis=0)
+    assert np.abs(lo0 - c.r_lo).max() > 1e-3
+    # and r_min / r_max are the same from one segment over the full circle
+    assert abs(lo0.min() - c.r_lo.min()) < 1e-12
+
+
+def test_table1_from_scratch():
+    rows = table1_from_scratch()
+    assert [r.n for r in rows] == list(PAPER_TABLE1)
+    for r in rows:
+        assert abs(r.d_min) <= 0.0012 and abs(r.d_max) <= 0.0012, r
+
+
+@pytest.mark.parametrize("n", [7, 12])
+def test_polished_bounds_converged(n):
+    a = valence_chart(n, "bclss", k=12, chart=False)
+    b = valence_chart(n, "bclss", k=20, chart=False)
+    assert abs(a.r_min - b.r_min) < 1e-5 and abs(a.r_max - b.r_max) < 1e-5
+    assert a.r_min <= a.grid_r_min + 1e-15 and a.r_max >= a.grid_r_max - 1e-15
+
+
+EXHAUSTIVE = [5] + list(range(7, 65)) if FULL else [5, 7, 14, 19, 25, 41, 64]
+
+
+@pytest.mark.exhaustive
+@pytest.mark.parametrize("n", EXHAUSTIVE)
+@pytest.mark.parametrize("scheme", ["bclss", "loop"])
+def test_shipped_chart_structure(shipped_tables, n, scheme):
+    g = lambda name: shipped_tables.get(n, scheme, name)
+    chart, r, th = g("chart"), g("chart_r"), g("chart_theta")
+    r_lo, r_hi = g("r_lo")[::2], g("r_hi")[::2]
+    # the chart agrees with the boundaries wherever they decide
+    assert np.all(chart[r[:, None] < r_lo[None, :]] == ELLIPTIC)
+    assert np.all(chart[r[:, None] > r_hi[None, :]] == HYPERBOLIC)
+    if g("rows_monotone"):
+        between = (r[:, None] > r_lo[None, :]) & (r[:, None] < r_hi[None, :])
+        assert np.all(chart[between] == 1)
+    # even in theta and periodic with 2 pi/n (odd n) or 4 pi/n (even n)
+    T = th.size
+    period = T // n if n % 2 else 2 * T // n
+    assert np.array_equal(chart, np.roll(chart, period, axis=1))
+    assert np.array_equal(chart[:, 1:], chart[:, :0:-1])
+    assert float(g("r_min")) == pytest.approx(g("r_lo").min(), abs=2e-5)
+    assert float(g("r_max")) == pytest.approx(g("r_hi").max(), abs=2e-5)
+    assert g("characteristic_map_regular") == 1
+    if scheme == "bclss" and n <= 14:
+        for f in ("psi3_elliptic", "psi45_hyperbolic", "rows_monotone", "elliptic_everywhere", "hyperbolic_everywhere"):
+            assert g(f) == 1, f
+    if not g("elliptic_everywhere"):
+        assert float(g("r_min")) == 0.0
+    if not g("hyperbolic_everywhere"):
+        assert float(g("r_max")) == 1.0
+    assert float(g("r_min").item()) <= float(g("r_max").item()) or not g("rows_monotone")
+
+
+def test_shipped_bounds_match_table1(shipped_tables):
+    for n, (lo, hi) in PAPER_TABLE1.items():
+        assert abs(float(shipped_tables.get(n, "bclss", "r_min")) - lo) <= 0.0012
+        assert abs(float(shipped_tables.get(n, "bclss", "r_max")) - hi) <= 0.0012
+        attrs = shipped_tables.dataset_attrs[f"bclss/valence_{n:02d}/bclss/r_min"]
+        assert attrs["r_min_convergence"] < 1e-5 and attrs["r_max_convergence"] < 1e-5
+
+
+def test_shipped_box_spline_table(shipped_tables):
+    from generator.box_spline import box_spline_coefficients_float
+
+    assert np.array_equal(shipped_tables.data["bclss/box_spline/coefficients"], box_spline_coefficients_float())
+
+
+@pytest.mark.parametrize("n", [7, 19, 30])
+def test_chart_equals_brute_force_on_all_segments(n):
+    """The interval-counting chart equals point-by-point evaluation on every segment."""
+    c = valence_chart(n, "bclss", k=6, n_theta=96 * n, n_r=64, polish=False, refine=False)
+    cols = np.arange(0, c.chart_theta.size, max(1, c.chart_theta.size // 40))
+    Qs = [curvature_form(ring_samples(n, "bclss", 6, sector)[3])[0] for sector in range(n)]
+    for t in cols:
+        th = np.array([c.chart_theta[t]])
+        pos = np.ones(c.chart_r.size, bool)
+        neg = np.ones(c.chart_r.size, bool)
+        for Q in Qs:
+            D0, D1, D2 = polar_coefficients(Q, th)
+            D = D0 + D1 * c.chart_r[None, :] + D2 * c.chart_r[None, :] ** 2
+            pos &= (D > 0).all(axis=0)
+            neg &= (D < 0).all(axis=0)
+        want = np.where(pos, ELLIPTIC, np.where(neg, HYPERBOLIC, 1))
+        assert np.array_equal(c.chart[:, t], want), (n, t)
