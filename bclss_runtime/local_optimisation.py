@@ -24,20 +24,38 @@ Targets (``target=``):
   ``h' <- t* h'``, ``t* = (h^T G h')/(h'^T G h')`` (a scaling of the NEW components,
   which keeps the class; t* lies strictly between 1 and ``1/alpha_T``).
 
-Neighbouring vertices. d = W p is exact only when no spoke joins two BCLSS-modified
-vertices (SPEC section 6). If the input has such an edge, the mesh is first *isolated
-by one BCLSS subdivision step* (``result.level = 1``): afterwards every d is exact and
-two extraordinary 1-rings share at most one vertex (the midpoint of the old edge), where
-on the input mesh two adjacent vertices would share four unknowns (both centres and two
-common neighbours), which makes two adjacent valence-5 systems over-determined even
-without their d0 rows. We chose isolation over a joint solve on the input net for that
-reason; the joint solve is then done on the level-1 net. On meshes where most
-vertices are extraordinary and adjacent (random hulls, the bundled bunny) the level-1
-clusters are still over-determined (Sum 6 rows > unknowns); those clusters get the
-least-squares solution and ``exact = False`` (d0..d2 then move slightly). Pass
-``isolation_steps=2`` for disjoint 1-rings, where every solve is exact. On a net without adjacent
-extraordinary vertices nothing is subdivided, and rings may share one (q-type) or two
-(r-type) vertices (paper 4.3).
+Exactness and isolation (default ``isolation_steps="auto"``). The issue asks that d0,
+d1, d2 of every extraordinary vertex stay (to 1e-12 relative). On the input net that
+fails in two ways: d = W p is exact only when no spoke joins two BCLSS-modified vertices
+(SPEC section 6), and overlapping systems may have more rows than unknowns. Two adjacent
+valence-5 vertices, for instance, share four unknowns (both centres, two common
+neighbours); after one BCLSS step they share one (the old edge's midpoint), but where
+most vertices are extraordinary and adjacent (random hulls, the bundled bunny) the
+level-1 clusters are still over-determined: with every participating vertex held by 6
+rows, a cluster of c level-0-adjacent vertices has about 6 c rows for about 5 c
+unknowns. On the bunny, one step leaves 2 of 20 solves exact, all 20 with their d0 rows
+dropped; on a 100k random hull 1348 of 4739. After two steps every extraordinary 1-ring
+is disjoint from every other and each W p = d' system is solved alone and exactly.
+
+So ``"auto"`` takes the fewest steps, 0 (only if no two BCLSS-modified vertices are
+adjacent), 1 or 2, after which every cluster's system holds exactly *with* its d0 rows:
+a level is rejected at once if a cluster has more rows than unknowns (counted with all
+hybrid vertices, before targets are computed), else after the solve if a cluster needed
+its d0 rows dropped or was left with a residual. Level 2 always succeeds. Each level is
+one more step from the previous one (:func:`~bclss_runtime.subdivision.subdivision_levels_tracking_rings`:
+the 1-rings of the old vertices are carried by index arithmetic, the refined mesh is not
+validated again). We preferred this to relaxing the participants (holding non-hybrid
+neighbours only on d0..d2 and their class instead of all 6 rows): that adds about half
+the unknowns needed on a hull, still fails on dense clusters, and lets the neighbours'
+shape change, which then has to be re-checked; isolation is exact by construction and,
+because only the irregular vertices are classified and solved, cheap even at 16 times
+the size. The price is a finer output mesh (16x the faces at level 2).
+
+``isolation_steps=0`` keeps the paper's setting on a net without adjacent extraordinary
+vertices: rings may share one (q-type) or two (r-type) vertices (paper 4.3), and the
+5-5 cases drop their d0 rows (the limit points then move) or are solved in the
+least-squares sense, reported by ``dropped_d0`` and ``exact``. An explicit 1 isolates
+adjacent vertices by one step, as before.
 
 Joint minimum-norm solve. Unknowns: the displacements of every vertex of the closed
 1-rings of the hybrid vertices (a shared vertex is one unknown, so it gets a single
@@ -73,12 +91,13 @@ from .classification import (
     FLAT,
     HYBRID,
     HYPERBOLIC,
+    UNSUPPORTED,
     Classification,
-    classify,
+    classify_topology,
     modified_vertices,
 )
 from .mesh import mesh_connectivity
-from .subdivision import subdivide
+from .subdivision import subdivision_levels_tracking_rings
 from .symmetric_correction import DEFAULT_MARGIN, total_scale_factor
 from .table_file import load_tables
 
@@ -136,19 +155,32 @@ def ring_displacement(W_pinv, delta_d):
 
 
 def _wedge_best(u3, ru, th, cand, bounds, sq, margin, which):
-    """Best target over candidate half-planes ``cand`` (k,M); returns (dist2, h', code)."""
-    k, M = cand.shape
+    """Best target over candidate half-planes; returns (dist2, x3, xr, theta', sign, code).
+
+    ``cand`` is (M,) (one grid shared by all k vertices: the wedges are computed once)
+    or (k, M). In the half-plane of theta' the vertex is the point
+    ``y = sign (u3, ru cos(theta - theta'))`` at squared distance
+    ``ru^2 sin^2(theta - theta')`` from it; the distance from y to a wedge between the
+    rays ``e_a, e_b`` (polar angles in [0, pi/2]) is 0 inside, else
+    ``|y|^2 - max(y.e_a, y.e_b, 0)^2``. Since ``|y|^2 + ru^2 sin^2 = |u|^2`` the total
+    is ``|u|^2 - t^2`` outside. Only the minimiser's projection is formed.
+    """
+    k = u3.size
+    shared = cand.ndim == 1
     flat_c = cand.ravel()
-    r_e = (bounds.r_lo_at(flat_c) - margin).reshape(k, M)
-    r_h = (bounds.r_hi_at(flat_c) + margin).reshape(k, M)
-    c = np.cos(th[:, None] - cand)
-    const = (ru[:, None] * np.sin(th[:, None] - cand)) ** 2
+    r_e = (bounds.r_lo_at(flat_c) - margin).reshape(cand.shape)
+    r_h = (bounds.r_hi_at(flat_c) + margin).reshape(cand.shape)
+    cb = cand[None, :] if shared else cand
+    delta = th[:, None] - cb
+    c = np.cos(delta)
+    const = (ru[:, None] * np.sin(delta)) ** 2
+    U2 = (u3 * u3 + ru * ru)[:, None]
+    rows = np.arange(k)
     best = np.full(k, np.inf)
-    bx3 = np.zeros(k)
-    bxr = np.zeros(k)
-    bth = th.copy()
+    bj = np.zeros(k, dtype=np.int64)
     bsign = np.ones(k)
     bcode = np.full(k, -1, dtype=np.int8)
+    bwedge = np.zeros(k, dtype=np.int64)
     wedges = []
     with np.errstate(invalid="ignore", divide="ignore"):
         if which in ("nearest", "elliptic"):
@@ -157,33 +189,52 @@ def _wedge_best(u3, ru, th, cand, bounds, sq, margin, which):
         if which in ("nearest", "hyperbolic"):
             phi = np.arctan(sq * r_h / (1.0 - r_h))
             wedges.append((HYPERBOLIC, phi, np.full_like(phi, 0.5 * np.pi), r_h < 1))
+    wedges = [(code, pa, pb, valid, np.cos(pa), np.sin(pa), np.cos(pb), np.sin(pb))
+              for code, pa, pb, valid in wedges]
+    if shared:
+        wedges = [(w[0],) + tuple(a[None, :] for a in w[1:]) for w in wedges]
     for sign in (1.0, -1.0):
-        y3 = sign * u3[:, None] * np.ones((1, M))
+        y3 = sign * u3[:, None]
         yr = sign * ru[:, None] * c
-        for code, pa, pb, valid in wedges:
-            ea3, ear, eb3, ebr = np.cos(pa), np.sin(pa), np.cos(pb), np.sin(pb)
+        for w_i, (code, pa, pb, valid, ea3, ear, eb3, ebr) in enumerate(wedges):
             inside = (ea3 * yr - ear * y3 >= 0) & (y3 * ebr - yr * eb3 >= 0)
-            ta = np.maximum(0.0, y3 * ea3 + yr * ear)
-            tb = np.maximum(0.0, y3 * eb3 + yr * ebr)
-            da = (y3 - ta * ea3) ** 2 + (yr - ta * ear) ** 2
-            db = (y3 - tb * eb3) ** 2 + (yr - tb * ebr) ** 2
-            use_a = da <= db
-            x3 = np.where(inside, y3, np.where(use_a, ta * ea3, tb * eb3))
-            xr = np.where(inside, yr, np.where(use_a, ta * ear, tb * ebr))
-            dist = np.where(inside, 0.0, np.minimum(da, db)) + const
-            ok = valid & (np.hypot(x3, xr) > 1e-300) & (xr >= 0)
+            t = np.maximum(np.maximum(y3 * ea3 + yr * ear, y3 * eb3 + yr * ebr), 0.0)
+            dist = np.where(inside, const, U2 - t * t)
+            ok = valid & np.where(inside, U2 - const > 1e-300, t > 1e-300)
             dist = np.where(ok, dist, np.inf)
             j = np.argmin(dist, axis=1)
-            rows = np.arange(k)
             dj = dist[rows, j]
             better = dj < best
             best = np.where(better, dj, best)
-            bx3 = np.where(better, x3[rows, j], bx3)
-            bxr = np.where(better, xr[rows, j], bxr)
-            bth = np.where(better, cand[rows, j], bth)
+            bj = np.where(better, j, bj)
             bsign = np.where(better, sign, bsign)
             bcode = np.where(better, code, bcode)
-    return best, bx3, bxr, bth, bsign, bcode
+            bwedge = np.where(better, w_i, bwedge)
+    # the projection at the minimiser
+    def pick(a):
+        return a[0, bj] if shared else a[rows, bj]
+
+    bth = cand[bj] if shared else cand[rows, bj]
+    cj = c[rows, bj]
+    y3 = bsign * u3
+    yr = bsign * ru * cj
+    x3 = np.zeros(k)
+    xr = np.zeros(k)
+    for w_i, (code, pa, pb, valid, ea3, ear, eb3, ebr) in enumerate(wedges):
+        m = bwedge == w_i
+        if not m.any():
+            continue
+        a3, ar, b3, br = (pick(a)[m] for a in (ea3, ear, eb3, ebr))
+        Y3, YR = y3[m], yr[m]
+        inside = (a3 * YR - ar * Y3 >= 0) & (Y3 * br - YR * b3 >= 0)
+        ta = np.maximum(0.0, Y3 * a3 + YR * ar)
+        tb = np.maximum(0.0, Y3 * b3 + YR * br)
+        use_a = ta >= tb
+        x3[m] = np.where(inside, Y3, np.where(use_a, ta * a3, tb * b3))
+        xr[m] = np.where(inside, YR, np.where(use_a, ta * ar, tb * br))
+    none = ~np.isfinite(best)
+    bth = np.where(none, th, bth)
+    return best, x3, xr, bth, bsign, bcode
 
 
 def min_norm_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nearest"):
@@ -221,8 +272,10 @@ def min_norm_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nea
     ru = s4 * np.hypot(h[:, 1], h[:, 2])
     sq = np.sqrt(g4 / g3)
     grid = np.arange(_COARSE) * (2 * np.pi / _COARSE)
-    cand = np.concatenate([np.broadcast_to(grid, (k, _COARSE)), theta[:, None]], axis=1)
-    res = _wedge_best(u3, ru, theta, cand, bounds, sq, margin, which)
+    res = _wedge_best(u3, ru, theta, grid, bounds, sq, margin, which)
+    own = _wedge_best(u3, ru, theta, theta[:, None], bounds, sq, margin, which)
+    better = own[0] < res[0]
+    res = tuple(np.where(better, a, b) for a, b in zip(own, res))
     step = 2 * np.pi / _COARSE
     for _ in range(2):
         local = res[3][:, None] + np.linspace(-step, step, 17)[None, :]
@@ -327,7 +380,7 @@ class OptimizedCorrection:
 
 
 def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN,
-                     which="nearest", improve=True, bounds="chart", isolation_steps=None):
+                     which="nearest", improve=True, bounds="chart", isolation_steps="auto"):
     """Correct hybrid vertices by local optimisation of their 1-rings.
 
     Parameters
@@ -347,10 +400,16 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
         ``target="paper"`` only: apply the scaling improvement.
     bounds : {"chart", "chart_free"}
         ``target="paper"`` only: where alpha_T comes from.
-    isolation_steps : int, optional
-        BCLSS steps applied before correcting. Default: 1 if two BCLSS-modified
-        vertices are adjacent, else 0. With 2, all extraordinary 1-rings are disjoint
-        and every vertex is solved alone, exactly (the result is 16 times larger).
+    isolation_steps : "auto" or int, optional
+        BCLSS steps applied before correcting. ``"auto"`` (default; ``None`` is the
+        same): the fewest steps (0, 1 or 2; 0 only if no two BCLSS-modified vertices
+        are adjacent) after which every cluster's system holds exactly with its d0
+        rows, so that d0, d1, d2 of every extraordinary vertex stay (module
+        docstring). An integer forces that many steps; with 0 or 1 overlapping
+        systems may be solved by dropping d0 rows or in the least-squares sense
+        (``dropped_d0``, ``exact``), as in the paper's n1 = n2 = 5 case. With 2 all
+        extraordinary 1-rings are disjoint and every vertex is solved alone, exactly
+        (the result is 16 times larger).
 
     Returns
     -------
@@ -372,29 +431,125 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
         raise ValueError(f"target must be one of {OPTIMIZE_TARGETS}, got {target!r}")
     if bounds not in ("chart", "chart_free"):
         raise ValueError(f"bounds must be 'chart' or 'chart_free', got {bounds!r}")
+    auto = isolation_steps is None or (isinstance(isolation_steps, str) and isolation_steps == "auto")
+    if not auto and (isinstance(isolation_steps, bool) or not isinstance(isolation_steps, (int, np.integer))
+                     or isolation_steps < 0):
+        raise ValueError(f"isolation_steps must be 'auto' or an integer >= 0, got {isolation_steps!r}")
     tables = load_tables() if tables is None else tables
     conn = mesh_connectivity(V, F)
-    mod = modified_vertices(conn)
-    E = np.asarray(conn.edges)
-    level = 0
-    Vw = np.array(V, dtype=np.float64)
-    Fw = np.array(conn.faces, dtype=np.int64)
-    if isolation_steps is None:
-        isolation_steps = int((mod[E[:, 0]] & mod[E[:, 1]]).any())
-    if isinstance(isolation_steps, bool) or not isinstance(isolation_steps, (int, np.integer)) or isolation_steps < 0:
-        raise ValueError(f"isolation_steps must be an integer >= 0, got {isolation_steps!r}")
-    if isolation_steps:
-        Vw, Fw = subdivide(Vw, Fw, int(isolation_steps), "bclss")
-        conn = mesh_connectivity(Vw, Fw)
+    V0 = np.array(V, dtype=np.float64)
+    if auto:
         mod = modified_vertices(conn)
-        level = int(isolation_steps)
-    before = classify(Vw, Fw, tables)
-    N = Vw.shape[0]
-    off = np.asarray(conn.ring_offsets)
-    ring_all = np.asarray(conn.ring)
+        E = np.asarray(conn.edges)
+        adjacent = bool((mod[E[:, 0]] & mod[E[:, 1]]).any())
+        plan = [1, 2] if adjacent else [0, 1, 2]
+    else:
+        plan = [int(isolation_steps)]
+    opts = (target, margin, which, improve, bounds)
+    if plan[0] == 0:
+        res = _optimize_level(V0, np.array(conn.faces, dtype=np.int64), conn, 0, tables, opts,
+                              require_exact=len(plan) > 1)
+        if res is not None:
+            return res
+    # each level is one more step from the previous one, not a fresh subdivision
+    for steps, Vw, Fw, topo in subdivision_levels_tracking_rings(conn, V0, plan[-1], "bclss"):
+        if steps in plan:
+            res = _optimize_level(Vw, Fw, topo, steps, tables, opts, require_exact=steps != plan[-1])
+            if res is not None:
+                return res
+    raise AssertionError("unreachable: the last isolation level always returns")  # pragma: no cover
+
+
+def _closed_rings(topo, verts, n):
+    off = np.asarray(topo.ring_offsets)
+    ring = np.asarray(topo.ring)
+    return np.concatenate([verts[:, None], ring[off[verts][:, None] + np.arange(int(n))]], axis=1)
+
+
+def _constraint_system(before, topo, mod, tables, hyb):
+    """Unknowns, constraint triplets and clusters for the hybrid rows ``hyb``."""
+    N = topo.valence.shape[0]
+    tabled = np.isin(before.valence, tables.valences("bclss"))
+    cand_rows = np.flatnonzero(np.isin(before.code, (HYPERBOLIC, HYBRID, ELLIPTIC, FLAT, DEGENERATE))
+                               & tabled & mod[before.vertex])
+
+    def closed_of(rows):
+        out = []
+        for n in np.unique(before.valence[rows]):
+            v = before.vertex[rows[before.valence[rows] == n]]
+            out.append(_closed_rings(topo, v, n).ravel())
+        return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+    # constrained vertices: hybrid ones, then BCLSS vertices whose ring touches a moving one
+    moving = np.zeros(N, dtype=bool)
+    moving[closed_of(hyb)] = True
+    others = np.setdiff1d(cand_rows, hyb)
+    touch = np.zeros(others.size, dtype=bool)
+    for n in np.unique(before.valence[others]):
+        sel = np.flatnonzero(before.valence[others] == n)
+        touch[sel] = moving[_closed_rings(topo, before.vertex[others[sel]], n)].any(axis=1)
+    # participants move their whole 1-rings too, except vertices pinned by the 1-ring of a
+    # BCLSS vertex outside the system (which therefore stays exactly as it was)
+    moving[closed_of(others[touch])] = True
+    moving[closed_of(others[~touch])] = False
+    crow = np.concatenate([hyb, others[touch]])  # rows of `before` that carry constraints
+    nc = crow.size
+    cverts = before.vertex[crow]
+    cval = before.valence[crow]
+    col_of = np.full(N, -1, dtype=np.int64)
+    mv = np.flatnonzero(moving)
+    col_of[mv] = np.arange(mv.size)
+    # triplets: constraint (c, i) x ring position j -> column
+    trip_c, trip_i, trip_col, trip_w = [], [], [], []
+    for n in np.unique(cval):
+        n = int(n)
+        sel = np.flatnonzero(cval == n)
+        W = tables.get(n, "bclss", "W")
+        cols = col_of[_closed_rings(topo, cverts[sel], n)]  # (G, n+1)
+        g, j = np.nonzero(cols >= 0)
+        trip_c.append(np.repeat(sel[g], 6))
+        trip_i.append(np.tile(np.arange(6), g.size))
+        trip_col.append(np.repeat(cols[g, j], 6))
+        trip_w.append(W[:, j].T.ravel())
+    if nc:
+        tc = np.concatenate(trip_c)
+        ti = np.concatenate(trip_i)
+        tcol = np.concatenate(trip_col)
+        tw = np.concatenate(trip_w)
+        # clusters: components of the bipartite graph constraint-vertex <-> column
+        inc = sp.coo_matrix((np.ones(tc.size), (tc, tcol)), shape=(nc, mv.size)).tocsr()
+        inc.data[:] = 1.0
+        n_cl, label = connected_components((inc @ inc.T).tocsr(), directed=False)
+    else:
+        tc = ti = tcol = np.zeros(0, np.int64)
+        tw = np.zeros(0)
+        n_cl, label = 0, np.zeros(0, np.int64)
+    size = np.bincount(label, minlength=n_cl)
+    col_label = np.full(mv.size, -1, dtype=np.int64)
+    col_label[tcol] = label[tc]
+    n_cols = np.bincount(col_label[col_label >= 0], minlength=n_cl)
+    return dict(cverts=cverts, cval=cval, col_of=col_of, mv=mv, tc=tc, ti=ti, tcol=tcol, tw=tw,
+                n_cl=n_cl, label=label, size=size, n_cols=n_cols)
+
+
+def _optimize_level(Vw, Fw, topo, level, tables, opts, require_exact):
+    """Correct the working mesh ``(Vw, Fw)``; None if ``require_exact`` and it is not exact.
+
+    With ``require_exact`` the row count is checked first (a cluster with more rows than
+    unknowns cannot hold with its d0 rows), counted with every hybrid vertex, before any
+    target is computed.
+    """
+    target, margin, which, improve, bounds = opts
+    mod = modified_vertices(topo)
+    before = classify_topology(Vw, topo, tables)
+    hyb = np.flatnonzero(before.code == HYBRID)
+    system = None
+    if require_exact:
+        system = _constraint_system(before, topo, mod, tables, hyb)
+        if (6 * system["size"] > system["n_cols"]).any():
+            return None
 
     # targets for the hybrid vertices, per valence
-    hyb = np.flatnonzero(before.code == HYBRID)
     ht = np.full((hyb.size, 3), np.nan)
     tcode = np.full(hyb.size, -1, dtype=np.int8)
     for n in np.unique(before.valence[hyb]):
@@ -412,69 +567,16 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
     uncorrectable = before.vertex[hyb[~good]]
     hyb, ht, tcode = hyb[good], ht[good], tcode[good]
     hverts = before.vertex[hyb]
-
-    # constrained vertices: hybrid ones, then BCLSS vertices whose ring touches a moving one
-    tabled = np.isin(before.valence, tables.valences("bclss"))
-    cand_rows = np.flatnonzero(np.isin(before.code, (HYPERBOLIC, HYBRID, ELLIPTIC, FLAT, DEGENERATE))
-                               & tabled & mod[before.vertex])
-    def closed_of(rows):
-        out = []
-        for n in np.unique(before.valence[rows]):
-            v = before.vertex[rows[before.valence[rows] == n]]
-            out.append(np.concatenate([v[:, None], ring_all[off[v][:, None] + np.arange(int(n))]], axis=1).ravel())
-        return np.concatenate(out) if out else np.zeros(0, np.int64)
-
-    moving = np.zeros(N, dtype=bool)
-    moving[closed_of(hyb)] = True
-    others = np.setdiff1d(cand_rows, hyb)
-    touch = np.zeros(others.size, dtype=bool)
-    for n in np.unique(before.valence[others]):
-        sel = np.flatnonzero(before.valence[others] == n)
-        v = before.vertex[others[sel]]
-        closed = np.concatenate([v[:, None], ring_all[off[v][:, None] + np.arange(int(n))]], axis=1)
-        touch[sel] = moving[closed].any(axis=1)
-    # participants move their whole 1-rings too, except vertices pinned by the 1-ring of a
-    # BCLSS vertex outside the system (which therefore stays exactly as it was)
-    moving[closed_of(others[touch])] = True
-    moving[closed_of(others[~touch])] = False
-    crow = np.concatenate([hyb, others[touch]])  # rows of `before` that carry constraints
+    if system is None or not good.all():
+        system = _constraint_system(before, topo, mod, tables, hyb)
+    cverts, cval, col_of, mv = system["cverts"], system["cval"], system["col_of"], system["mv"]
+    tc, ti, tcol, tw = system["tc"], system["ti"], system["tcol"], system["tw"]
+    n_cl, label, size = system["n_cl"], system["label"], system["size"]
     nh = hyb.size
-    nc = crow.size
-    cverts = before.vertex[crow]
-    cval = before.valence[crow]
-    col_of = np.full(N, -1, dtype=np.int64)
-    mv = np.flatnonzero(moving)
-    col_of[mv] = np.arange(mv.size)
-    # triplets: constraint (c, i) x ring position j -> column
-    trip_c, trip_i, trip_col, trip_w = [], [], [], []
+    nc = cverts.size
     rhs = np.zeros((nc, 6, 3))
     rhs[:nh, 3:6] = (ht - before.h[hyb])[:, :, None] * before.normal[hyb][:, None, :]
-    for n in np.unique(cval):
-        n = int(n)
-        sel = np.flatnonzero(cval == n)
-        W = tables.get(n, "bclss", "W")
-        closed = np.concatenate([cverts[sel, None], ring_all[off[cverts[sel]][:, None] + np.arange(n)]], axis=1)
-        cols = col_of[closed]  # (G, n+1)
-        g, j = np.nonzero(cols >= 0)
-        for i in range(6):
-            trip_c.append(sel[g])
-            trip_i.append(np.full(g.size, i))
-            trip_col.append(cols[g, j])
-            trip_w.append(W[i, j])
-    if nc:
-        tc = np.concatenate(trip_c)
-        ti = np.concatenate(trip_i)
-        tcol = np.concatenate(trip_col)
-        tw = np.concatenate(trip_w)
-    else:
-        tc = ti = tcol = np.zeros(0, np.int64)
-        tw = np.zeros(0)
-    # clusters: components of the bipartite graph constraint-vertex <-> column
-    inc = sp.coo_matrix((np.ones(tc.size), (tc, tcol)), shape=(nc, mv.size)).tocsr()
-    inc.data[:] = 1.0
-    adj = (inc @ inc.T).tocsr()
-    n_cl, label = connected_components(adj, directed=False) if nc else (0, np.zeros(0, np.int64))
-    size = np.bincount(label, minlength=n_cl)
+    N = Vw.shape[0]
     dV = np.zeros((mv.size, 3))
     cluster = np.full(nh, -1, dtype=np.int64)
     dropped = np.zeros(nh, dtype=bool)
@@ -487,8 +589,7 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
         sel = np.flatnonzero(alone & (cval[:nh] == n))
         Wp = tables.get(n, "bclss", "W_pinv")
         dp = ring_displacement(Wp, rhs[sel])
-        closed = np.concatenate([cverts[sel, None], ring_all[off[cverts[sel]][:, None] + np.arange(n)]], axis=1)
-        dV[col_of[closed]] += dp  # isolated: no column is shared
+        dV[col_of[_closed_rings(topo, cverts[sel], n)]] += dp  # isolated: no column is shared
 
     # coupled clusters
     coupled = np.flatnonzero(size > 1)
@@ -504,23 +605,51 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
         dV += dV_c
         dropped = np.where(cluster >= 0, drop_c[np.maximum(cluster, 0)], False)
         exact = np.where(cluster >= 0, exact_c[np.maximum(cluster, 0)], True)
+        if require_exact and (dropped.any() or not exact.all()):
+            return None
 
     Vout = Vw.copy()
     Vout[mv] += dV
-    after = classify(Vout, Fw, tables)
+    after = _reclassified(before, Vout, topo, tables, mv[np.any(dV != 0, axis=1)])
     change = np.zeros(nh)
     for n in np.unique(cval[:nh]):
         sel = np.flatnonzero(cval[:nh] == n)
-        closed = np.concatenate([cverts[sel, None], ring_all[off[cverts[sel]][:, None] + np.arange(int(n))]], axis=1)
+        closed = _closed_rings(topo, cverts[sel], n)
         change[sel] = np.sqrt(((Vout[closed] - Vw[closed]) ** 2).sum(axis=(1, 2)))
     arow = after.of(hverts)
     success = np.isin(after.code[arow], (ELLIPTIC, HYPERBOLIC))
     return OptimizedCorrection(
-        V=Vout, F=Fw, level=level, before=before, after=after, vertex=hverts,
+        V=Vout, F=Fw, level=int(level), before=before, after=after, vertex=hverts,
         valence=before.valence[hyb], h=before.h[hyb], h_target=ht, target=tcode,
         ring_change=change, cluster=cluster, dropped_d0=dropped, exact=exact,
         success=success, uncorrectable=uncorrectable,
     )
+
+
+def _reclassified(before, Vout, topo, tables, moved):
+    """``before`` with the rows whose closed 1-ring contains a moved vertex recomputed.
+
+    Equals :func:`classify` of the corrected mesh: a listed vertex's coefficients depend
+    only on its closed 1-ring (on the working mesh no two BCLSS-modified vertices whose
+    rings are used are adjacent, or the level-1 rings are formed from the same closed
+    ring), and unsupported rows carry no coefficients.
+    """
+    hit = np.zeros(Vout.shape[0], dtype=bool)
+    hit[moved] = True
+    sup = np.flatnonzero(before.code != UNSUPPORTED)
+    affected = np.zeros(len(before), dtype=bool)
+    for n in np.unique(before.valence[sup]):
+        rows = sup[before.valence[sup] == n]
+        closed = _closed_rings(topo, before.vertex[rows], n)
+        affected[rows] = hit[closed].any(axis=1)
+    rows = np.flatnonzero(affected)
+    part = classify_topology(Vout, topo, tables, vertices=before.vertex[rows])
+    fields = {}
+    for name in before.__dataclass_fields__:
+        arr = getattr(before, name).copy()
+        arr[rows] = getattr(part, name)
+        fields[name] = arr
+    return Classification(**fields)
 
 
 def _solve_clusters(ec, ei, ecol, ew, rhs, cl_of_c, n_cl, members, n_cols):

@@ -285,3 +285,79 @@ def subdivide(V, F, levels=1, scheme="bclss"):
     if levels == 0:
         faces = np.array(faces, dtype=np.int64)  # writable copy of the validated input
     return V, faces
+
+
+def subdivide_tracking_rings(conn, V, levels, scheme="bclss"):
+    """Subdivide a validated mesh and carry the 1-rings of its irregular vertices along.
+
+    Internal to the correction modules: they work on the subdivided mesh and need the
+    counter-clockwise 1-rings of the old interior vertices of valence >= 5, != 6 (every
+    new vertex is regular), which this derives by index arithmetic instead of validating
+    the refined mesh again: old vertex v's spoke edge ``e`` becomes its ring vertex
+    ``n + e``, and its spoke edge at the next level is ``2e`` (v the smaller end of e)
+    or ``2e + 1``. The rings start where :func:`~bclss_runtime.mesh.mesh_connectivity`
+    of the refined mesh starts them (the child of the first outgoing half-edge).
+
+    Parameters
+    ----------
+    conn : MeshConnectivity
+        Of the input mesh.
+    V : (n,3) float64 array
+    levels : int, >= 1
+    scheme : {"bclss", "loop"}
+
+    Returns
+    -------
+    V : (n_l,3) float64 array
+    F : (4**levels m,3) int64 array
+        As :func:`subdivide`.
+    topo : RingTopology
+        Valences and boundary flags of every vertex, rings of the old interior vertices
+        of valence >= 5, != 6 (empty rings for all others).
+    """
+    out = None
+    for out in subdivision_levels_tracking_rings(conn, V, levels, scheme):
+        pass
+    return out[1:]
+
+
+def subdivision_levels_tracking_rings(conn, V, levels, scheme="bclss"):
+    """Generator of ``(level, V, F, topo)`` for level = 1 .. ``levels``.
+
+    As :func:`subdivide_tracking_rings`, yielding every level on the way (each one step
+    from the previous one), so a caller can stop at the first level that suits it.
+    """
+    from .eigencoefficients import RingTopology
+
+    _check_scheme(scheme)
+    V = np.array(V, dtype=np.float64, order="C")
+    lev = level_from_connectivity(conn)
+    val = np.asarray(conn.valence)
+    bv = np.asarray(conn.is_boundary_vertex)
+    track = np.flatnonzero(~bv & np.asarray(is_bclss_modified(val)))
+    tv = val[track]
+    toff = np.zeros(track.size + 1, dtype=np.int64)
+    np.cumsum(tv, out=toff[1:])
+    within = np.arange(toff[-1], dtype=np.int64) - np.repeat(toff[:-1], tv)
+    flat = np.repeat(np.asarray(conn.ring_offsets)[track], tv) + within
+    re = np.asarray(conn.ring_edges)[flat]
+    owner = np.repeat(track, tv)
+    for step in range(int(levels)):
+        n_l, E_l = lev.n, lev.edges.shape[1]
+        V = _apply_blocks(_subdivision_blocks(lev, scheme), V, n_l + E_l)
+        ring = n_l + re
+        bnd_edge = (lev.edge_half < 0).any(axis=0)
+        val = np.concatenate([val, np.where(bnd_edge, 4, 6)])
+        bv = np.concatenate([bv, bnd_edge])
+        faces = child_faces(lev)
+        if step + 1 < levels:
+            re = 2 * re + (owner != lev.edges[0, re])
+            lev = refine(lev, faces)
+        N = val.size
+        length = np.zeros(N, dtype=np.int64)
+        length[track] = tv
+        offsets = np.zeros(N + 1, dtype=np.int64)
+        np.cumsum(length, out=offsets[1:])
+        # tracked vertices are ascending, so their rings are already in offset order
+        yield step + 1, V, faces, RingTopology(n_vertices=int(N), valence=val, is_boundary_vertex=bv,
+                                               ring_offsets=offsets, ring=ring)

@@ -33,12 +33,14 @@ def test_classify_table(charted, capsys):
     assert "counts:" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("method", ["symmetric", "optimize"])
-def test_correct_writes_mesh(charted, tmp_path, capsys, method):
+# symmetric S_{0,1}: one step; optimize: two isolation steps (default "auto": on the
+# bunny one step leaves overlapping systems that cannot keep d0..d2 exactly)
+@pytest.mark.parametrize("method,steps", [("symmetric", 1), ("optimize", 2)])
+def test_correct_writes_mesh(charted, tmp_path, capsys, method, steps):
     out = tmp_path / f"c_{method}.obj"
     assert main(["correct", str(data_path("bunny.obj")), "-o", str(out), "--method", method]) == 0
     V, F = read_mesh(out)
-    assert F.shape[0] == 4 * 902
+    assert F.shape[0] == 4**steps * 902
     assert method in capsys.readouterr().out
 
 

@@ -187,7 +187,7 @@ def test_overlapping_rings_single_consistent_solution(tables, nA, nB, shared):
     V = _make_hybrid(V, F, tables)
     c = classify(V, F, tables)
     assert (c.code[c.of([0, 1])] == HYBRID).all()
-    res = correct_optimize(V, F, tables=tables)
+    res = correct_optimize(V, F, tables=tables, isolation_steps=0)  # the paper's setting
     assert res.level == 0
     np.testing.assert_array_equal(np.sort(res.vertex), [0, 1])
     assert (res.cluster >= 0).all() and res.cluster[0] == res.cluster[1]
@@ -215,9 +215,61 @@ def test_overlapping_rings_single_consistent_solution(tables, nA, nB, shared):
     assert rows_free > 0
 
 
-def test_adjacent_vertices_are_isolated_by_one_step(tables):
+def _assert_d012_kept(res):
+    """d0, d1, d2 of every classified extraordinary vertex unchanged to 1e-12 relative."""
+    b, a = res.before, res.after
+    np.testing.assert_array_equal(a.vertex, b.vertex)
+    ok = np.isfinite(b.d).all(axis=(1, 2))
+    scale = np.abs(b.d[ok, :3]).max(axis=(1, 2))
+    err = np.abs(a.d[ok, :3] - b.d[ok, :3]).max(axis=(1, 2))
+    assert (err <= 1e-12 * scale).all(), err.max()
+
+
+@pytest.mark.parametrize("nA,nB,shared", [(5, 7, 1), (5, 5, 1), (5, 5, 2), (7, 8, 2)])
+def test_overlapping_rings_default_is_exact(tables, nA, nB, shared):
+    """Default isolation "auto": level 0 where the joint system holds with its d0 rows
+    (5-7 sharing one vertex, 7-8 sharing two), else isolation, and d0..d2 stay."""
+    V, F = _overlap_net(nA, nB, shared)
+    V = _make_hybrid(V, F, tables)
+    res = correct_optimize(V, F, tables=tables)
+    if (nA, nB, shared) in ((5, 7, 1), (7, 8, 2)):
+        assert res.level == 0 and (res.cluster >= 0).all()
+    else:
+        assert res.level >= 1
+    assert res.exact.all() and not res.dropped_d0.any() and res.success.all()
+    _assert_d012_kept(res)
+
+
+def test_bunny_default_keeps_d012(tables):
+    """Issue 5: after correct_optimize with default arguments, d0, d1, d2 of every
+    extraordinary vertex of the bundled mesh are unchanged to 1e-12 relative."""
     V, F = bundled_mesh()
     res = correct_optimize(V, F, tables=tables)
+    assert res.vertex.size > 0
+    assert res.exact.all() and not res.dropped_d0.any() and res.success.all()
+    _assert_d012_kept(res)
+    # the level is the smallest that is exact: one step is not (overlapping systems)
+    one = correct_optimize(V, F, tables=tables, isolation_steps=1)
+    if not (one.exact.all() and not one.dropped_d0.any()):
+        assert res.level == 2
+    else:
+        assert res.level == 1
+
+
+def test_after_equals_reclassification(tables):
+    """The partial re-classification of `after` equals classify of the corrected mesh."""
+    V, F = bundled_mesh()
+    for steps in ("auto", 1):
+        res = correct_optimize(V, F, tables=tables, isolation_steps=steps)
+        full = classify(res.V, res.F, tables)
+        np.testing.assert_array_equal(full.vertex, res.after.vertex)
+        np.testing.assert_array_equal(full.code, res.after.code)
+        np.testing.assert_allclose(full.d, res.after.d, rtol=0, atol=1e-14 * np.nanmax(np.abs(full.d)))
+
+
+def test_adjacent_vertices_are_isolated_by_one_step(tables):
+    V, F = bundled_mesh()
+    res = correct_optimize(V, F, tables=tables, isolation_steps=1)
     assert res.level == 1
     assert res.success.all()
     assert np.isin(res.after.code[res.after.of(res.vertex)], (ELLIPTIC, HYPERBOLIC)).all()

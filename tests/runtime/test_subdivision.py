@@ -259,3 +259,27 @@ def test_two_ring_block_equals_generator_matrix(n, scheme):
     assert np.abs(np.delete(block, cols, axis=1)).max() == 0.0  # nothing outside the 2-ring
     A = two_ring_matrix(n, scheme)
     assert np.allclose(block[:, cols], A, rtol=0, atol=1e-15)
+
+
+def test_tracked_rings_equal_connectivity_of_the_refined_mesh():
+    """subdivide_tracking_rings: same mesh as subdivide, and the carried 1-rings of the
+    old irregular vertices equal mesh_connectivity's on the refined mesh."""
+    from bclss_runtime.bundled import bundled_mesh
+    from bclss_runtime.mesh import mesh_connectivity
+    from bclss_runtime.stencils import is_bclss_modified
+    from bclss_runtime.subdivision import subdivide_tracking_rings
+
+    V, F = bundled_mesh()
+    conn = mesh_connectivity(V, F)
+    track = np.flatnonzero(~conn.is_boundary_vertex & is_bclss_modified(conn.valence))
+    for levels in (1, 2):
+        V2, F2, topo = subdivide_tracking_rings(conn, V, levels)
+        V3, F3 = subdivide(V, F, levels)
+        np.testing.assert_array_equal(V2, V3)
+        np.testing.assert_array_equal(F2, F3)
+        c3 = mesh_connectivity(V3, F3)
+        np.testing.assert_array_equal(topo.valence, c3.valence)
+        np.testing.assert_array_equal(topo.is_boundary_vertex, c3.is_boundary_vertex)
+        for v in track:
+            np.testing.assert_array_equal(topo.ring[topo.ring_offsets[v]:topo.ring_offsets[v + 1]],
+                                          c3.one_ring(v))
