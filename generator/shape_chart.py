@@ -229,7 +229,6 @@ def _refine(ev, tri, x1, x2, theta, lo0, hi0, lo_s, hi_s, k, rounds=2, m=7):
             B_.append(pb[inside])
         tr, a, b = np.concatenate(T_), np.concatenate(A_), np.concatenate(B_)
         Q, _ = curvature_form(ev.evaluate(tr, a, b))
-        extra_Q.append(Q)
         D0, D1, D2 = polar_coefficients(Q, theta)
         lo_r, hi_r = _both(D0, D1, D2)
         lo0 = np.minimum(lo0, lo_r.min(axis=0))
@@ -241,6 +240,7 @@ def _refine(ev, tri, x1, x2, theta, lo0, hi0, lo_s, hi_s, k, rounds=2, m=7):
         if hi_r[i, t] > best_hi[0]:
             best_hi = (hi_r[i, t], (tr[i], a[i], b[i], theta[t]))
         best = np.union1d(np.unique(lo_r.argmin(axis=0)), np.unique(hi_r.argmax(axis=0)))
+        extra_Q.append(Q[best])  # the points that attain a boundary somewhere
         centres = [(tr[i], a[i], b[i]) for i in best]
         width *= 2.0 / (m - 1)
     return lo0, hi0, best_lo, best_hi, np.concatenate(extra_Q)
