@@ -33,7 +33,7 @@ from .eigencoefficients import (
     ring_groups,
 )
 from .errors import MeshError
-from .mesh import mesh_connectivity
+from .mesh import validated_rings
 from .stencils import is_bclss_modified
 from .table_file import load_tables
 
@@ -226,10 +226,9 @@ def classify(V, F, tables=None, scheme="bclss"):
     """
     if scheme not in ("bclss", "loop"):
         raise ValueError(f"scheme must be 'bclss' or 'loop', got {scheme!r}")
-    conn = mesh_connectivity(V, F)
-    V = np.asarray(V, dtype=np.float64)
+    V, topo = validated_rings(V, F)
     tables = load_tables() if tables is None else tables
-    return classify_topology(V, conn, tables, scheme)
+    return classify_topology(V, topo, tables, scheme)
 
 
 def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
@@ -287,7 +286,7 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
             continue
         W = tables.get(n, scheme, "W")
         bounds = chart_bounds(tables, n, scheme)
-        P = V[grp.closed_rings()]
+        P = np.take(V, grp.closed_rings(), axis=0)
         exact = grp.exact_at_level0
         ne = np.flatnonzero(~exact)
         if ne.size:
@@ -351,7 +350,7 @@ def _ring_groups_of(topo, scheme, valences, subset):
     for n in valences:
         n = int(n)
         verts = subset[~bnd[subset] & (val[subset] == n)]
-        ring = ring_all[off[verts][:, None] + np.arange(n)[None, :]]
+        ring = np.take(ring_all, off[verts][:, None] + np.arange(n)[None, :])
         out[n] = RingGroup(n, verts, ring, modified[verts][:, None] & modified[ring])
     return out
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import mesh_connectivity
+from .mesh import RingTopology, mesh_connectivity
 from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta
 
 __all__ = [
@@ -78,32 +78,6 @@ class RingGroup:
         return np.concatenate([self.vertex[:, None], self.ring], axis=1)
 
 
-@dataclass(frozen=True, eq=False)
-class RingTopology:
-    """What classification needs of a mesh: valences, boundary flags, 1-rings.
-
-    :class:`~bclss_runtime.mesh.MeshConnectivity` has these attributes too; this lighter
-    record is what :func:`~bclss_runtime.subdivision.subdivide_tracking_rings` returns
-    for a subdivided mesh, where only the rings of the old (possibly irregular) vertices
-    are stored: the others have empty rings, and every new vertex is regular.
-
-    Attributes
-    ----------
-    n_vertices : int
-    valence : (n,) int64 array
-    is_boundary_vertex : (n,) bool array
-    ring_offsets : (n+1,) int64 array
-    ring : (R,) int64 array
-        Counter-clockwise 1-ring of v: ``ring[ring_offsets[v]:ring_offsets[v+1]]``.
-    """
-
-    n_vertices: int
-    valence: np.ndarray
-    is_boundary_vertex: np.ndarray
-    ring_offsets: np.ndarray
-    ring: np.ndarray
-
-
 def ring_groups(conn, scheme="bclss", valences=None):
     """Group the interior vertices of a mesh by valence.
 
@@ -135,7 +109,7 @@ def ring_groups(conn, scheme="bclss", valences=None):
     for n in present:
         n = int(n)
         verts = np.flatnonzero(interior & (val == n))
-        ring = ring_all[off[verts][:, None] + np.arange(n)[None, :]]
+        ring = np.take(ring_all, off[verts][:, None] + np.arange(n)[None, :])
         loop_spokes = modified[verts][:, None] & modified[ring]
         out[n] = RingGroup(n, verts, ring, loop_spokes)
     return out
@@ -197,10 +171,14 @@ def first_step_rings(P, loop_spokes, scheme="bclss"):
     out = _ring_matmul(Bb, P)
     ls = np.asarray(loop_spokes, dtype=bool)
     if scheme != "loop" and ls.any():
-        rows = np.nonzero(ls.any(axis=1))[0]
-        alt = _ring_matmul(Bl[1:], P[rows])
-        sel = ls[rows][:, :, None]
-        out[rows, 1:] = np.where(sel, alt, out[rows, 1:])
+        rows = np.flatnonzero(ls.any(axis=1))
+        if 2 * rows.size > ls.shape[0]:  # most rows: no gather/scatter round trip
+            alt = _ring_matmul(Bl[1:], P)
+            np.copyto(out[:, 1:], alt, where=ls[:, :, None])
+        else:
+            alt = _ring_matmul(Bl[1:], P[rows])
+            sel = ls[rows][:, :, None]
+            out[rows, 1:] = np.where(sel, alt, out[rows, 1:])
     return out
 
 
@@ -264,19 +242,21 @@ def oriented_normal_components(d, P, W):
     invariant, and sections 7-8 use this oriented normal.
     """
     c = np.cross(d[:, 1], d[:, 2])
-    cn = np.linalg.norm(c, axis=1)
-    scale = np.einsum("gc,gc->g", d[:, 1], d[:, 1]) + np.einsum("gc,gc->g", d[:, 2], d[:, 2])
+    cn = np.sqrt(np.einsum("gc,gc->g", c, c))
+    scale = np.einsum("gic,gic->g", d[:, 1:3], d[:, 1:3])
     degenerate = ~(cn > DEGENERATE_RTOL * scale)
     with np.errstate(invalid="ignore", divide="ignore"):
         nrm = c / cn[:, None]
-    nrm[degenerate] = np.nan
+    if degenerate.any():
+        nrm[degenerate] = np.nan
     h = np.einsum("gic,gc->gi", d[:, 3:6], nrm)
-    flip = h[:, 0] < 0
-    nrm[flip] *= -1.0
-    h[flip] *= -1.0
-    s = np.linalg.norm(P[:, 1:] - P[:, :1], axis=2).max(axis=1)
+    sign = np.where(h[:, 0] < 0, -1.0, 1.0)[:, None]
+    nrm *= sign
+    h *= sign
+    diff = P[:, 1:] - P[:, :1]
+    s = np.sqrt(np.einsum("gic,gic->gi", diff, diff).max(axis=1))
     wscale = np.linalg.norm(np.asarray(W)[3:6], 2)
-    flat = ~degenerate & ~(np.linalg.norm(h, axis=1) > FLAT_RTOL * s * wscale)
+    flat = ~degenerate & ~(np.sqrt(np.einsum("gi,gi->g", h, h)) > FLAT_RTOL * s * wscale)
     return nrm, h, degenerate, flat
 
 

@@ -28,6 +28,8 @@ from .errors import MeshError
 
 __all__ = [
     "MeshConnectivity",
+    "RingTopology",
+    "validated_rings",
     "coerce_mesh",
     "mesh_connectivity",
     "validate_mesh",
@@ -268,6 +270,32 @@ class MeshConnectivity:
         return self.ring[self.ring_offsets[v] : self.ring_offsets[v + 1]]
 
 
+@dataclass(frozen=True, eq=False)
+class RingTopology:
+    """What classification needs of a mesh: valences, boundary flags, 1-rings.
+
+    :class:`~bclss_runtime.mesh.MeshConnectivity` has these attributes too; this lighter
+    record is what :func:`~bclss_runtime.subdivision.subdivide_tracking_rings` returns
+    for a subdivided mesh (and :func:`validated_rings` for an input mesh), where only the rings of the old (possibly irregular) vertices
+    are stored: the others have empty rings, and every new vertex is regular.
+
+    Attributes
+    ----------
+    n_vertices : int
+    valence : (n,) int64 array
+    is_boundary_vertex : (n,) bool array
+    ring_offsets : (n+1,) int64 array
+    ring : (R,) int64 array
+        Counter-clockwise 1-ring of v: ``ring[ring_offsets[v]:ring_offsets[v+1]]``.
+    """
+
+    n_vertices: int
+    valence: np.ndarray
+    is_boundary_vertex: np.ndarray
+    ring_offsets: np.ndarray
+    ring: np.ndarray
+
+
 def validate_mesh(V, F):
     """Fully validate a mesh and return its coerced arrays.
 
@@ -331,12 +359,38 @@ def mesh_connectivity(V, F):
     return _connectivity(F, V.shape[0])
 
 
+def validated_rings(V, F):
+    """Validate a mesh as :func:`mesh_connectivity` does and return only its 1-rings.
+
+    For callers that need valences, boundary flags and counter-clockwise 1-rings and
+    nothing else (classification): the same checks and the same rings, without the edge
+    list, spoke edges, opposite vertices or boundary loops.
+
+    Parameters
+    ----------
+    V : (n,3) array_like
+    F : (m,3) array_like of int
+
+    Returns
+    -------
+    V : (n,3) float64 array
+    topo : RingTopology
+
+    Raises
+    ------
+    MeshError
+        As :func:`mesh_connectivity`.
+    """
+    V, F = coerce_mesh(V, F)
+    return V, _connectivity(F, V.shape[0], rings_only=True)
+
+
 def _readonly(*arrays):
     for a in arrays:
         a.setflags(write=False)
 
 
-def _connectivity(F, n):
+def _connectivity(F, n, rings_only=False):
     m = F.shape[0]
     nh = 3 * m
     tail = F.ravel()
@@ -345,8 +399,17 @@ def _connectivity(F, n):
     lo = np.minimum(tail, head)
     hi = np.maximum(tail, head)
     direction = (tail > head).astype(np.int64)  # 0: lo -> hi, 1: hi -> lo
-    fast = _sorted_halfedges(lo, hi, direction, n)
-    if fast is not None:
+    fast = _sorted_halfedges(lo, hi, direction, n, with_edges=not rings_only)
+    if fast is not None and rings_only:
+        # twins are neighbours in edge order; no edge numbering needed
+        order, first = fast[0], fast[1]
+        twin = np.full(nh, -1, dtype=np.int64)
+        i = np.flatnonzero(~first[1:])
+        a, b = order[i], order[i + 1]
+        twin[a] = b
+        twin[b] = a
+        face_edges = None
+    elif fast is not None:
         # every (lo, hi, direction) once: at most two half-edges per edge, one each way
         order, first, dir_sorted, edges = fast
         n_edges = edges.shape[0]
@@ -360,8 +423,9 @@ def _connectivity(F, n):
     else:
         face_edges, edges, slot, edge_half = _checked_edges(lo, hi, direction, n)
         n_edges = edges.shape[0]
-    twin = edge_half[slot ^ 1]
-    edge_half = edge_half.reshape(n_edges, 2)
+    if face_edges is not None:
+        twin = edge_half[slot ^ 1]
+        edge_half = edge_half.reshape(n_edges, 2)
     prev = np.arange(nh, dtype=np.int64).reshape(m, 3)[:, [2, 0, 1]].ravel()
     nxt = twin[prev]  # next outgoing half-edge counter-clockwise around the tail
 
@@ -382,7 +446,7 @@ def _connectivity(F, n):
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(valence, out=offsets[1:])
     ring = np.empty(offsets[-1], dtype=np.int64)
-    ring_edges = np.empty(offsets[-1], dtype=np.int64)
+    ring_edges = None if rings_only else np.empty(offsets[-1], dtype=np.int64)
     # walk the fans of all vertices with the same number of faces at once
     bverts = np.flatnonzero(is_bv)
     last = np.empty(n, dtype=np.int64) if bverts.size else None
@@ -408,7 +472,8 @@ def _connectivity(F, n):
         else:
             idx = offsets[verts][None, :] + np.arange(k)[:, None]
             ring[idx] = head[H]
-            ring_edges[idx] = face_edges[H]
+            if not rings_only:
+                ring_edges[idx] = face_edges[H]
             if last is not None:
                 last[verts] = H[k - 1]
     if bad_verts:
@@ -420,7 +485,11 @@ def _connectivity(F, n):
     if bverts.size:
         closing = prev[last[bverts]]
         ring[offsets[bverts + 1] - 1] = tail[closing]
-        ring_edges[offsets[bverts + 1] - 1] = face_edges[closing]
+        if not rings_only:
+            ring_edges[offsets[bverts + 1] - 1] = face_edges[closing]
+    if rings_only:
+        return RingTopology(n_vertices=int(n), valence=valence, is_boundary_vertex=is_bv,
+                            ring_offsets=offsets, ring=ring)
 
     is_be = (edge_half < 0).any(axis=1)
     loops = _boundary_loops(boundary_half, tail, head, start)
@@ -494,7 +563,7 @@ def _checked_edges(lo, hi, direction, n):
     return face_edges, edges, slot, edge_half
 
 
-def _sorted_halfedges(lo, hi, direction, n):
+def _sorted_halfedges(lo, hi, direction, n, with_edges=True):
     """Half-edges sorted by ``(lo, hi, direction)`` in O(m + n), or None if one repeats.
 
     A counting sort by ``lo`` (scipy's COO -> CSR conversion) followed by sorting each
@@ -530,9 +599,10 @@ def _sorted_halfedges(lo, hi, direction, n):
     np.not_equal(hs[1:], hs[:-1], out=first[1:])
     row_start = M.indptr[:-1]
     first[row_start[row_start < nh]] = True
-    rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(M.indptr))
+    if not with_edges:
+        return order, first, None, None
     starts = np.flatnonzero(first)
-    edges = np.stack([rows[starts], hs[starts]], axis=1)
+    edges = np.stack([lo[order[starts]], hs[starts]], axis=1)
     return order, first, col & 1, edges
 
 
