@@ -395,7 +395,6 @@ def _connectivity(F, n, rings_only=False):
     nh = 3 * m
     tail = F.ravel()
     head = F[:, [1, 2, 0]].ravel()
-    third = F[:, [2, 0, 1]].ravel()  # the vertex opposite each half-edge in its face
     lo = np.minimum(tail, head)
     hi = np.maximum(tail, head)
     direction = (tail > head).astype(np.int64)  # 0: lo -> hi, 1: hi -> lo
@@ -495,6 +494,7 @@ def _connectivity(F, n, rings_only=False):
     loops = _boundary_loops(boundary_half, tail, head, start)
 
     edge_faces = np.where(edge_half >= 0, edge_half // 3, -1)
+    third = F[:, [2, 0, 1]].ravel()  # the vertex opposite each half-edge in its face
     edge_opp = np.where(edge_half >= 0, third[edge_half], -1)
     face_edges = face_edges.reshape(m, 3)
     F = F.copy()
