@@ -33,8 +33,9 @@ neighbours); after one BCLSS step they share one (the old edge's midpoint), but 
 most vertices are extraordinary and adjacent (random hulls, the bundled bunny) the
 level-1 clusters are still over-determined: with every participating vertex held by 6
 rows, a cluster of c level-0-adjacent vertices has about 6 c rows for about 5 c
-unknowns. On the bunny, one step leaves 2 of 20 solves exact, all 20 with their d0 rows
-dropped; on a 100k random hull 1348 of 4739. After two steps every extraordinary 1-ring
+unknowns. On the bundled bunny one step leaves 2 of 20 hybrid vertices' solves exact
+(3 of 21 with the tests' Table 1 stand-in charts), every one with its d0 rows dropped,
+so d0..d2 move by up to 5e-3 relative; on a 100k random hull about 1300 of 5000. After two steps every extraordinary 1-ring
 is disjoint from every other and each W p = d' system is solved alone and exactly.
 
 So ``"auto"`` takes the fewest steps, 0 (only if no two BCLSS-modified vertices are
@@ -45,11 +46,13 @@ its d0 rows dropped or was left with a residual. Level 2 always succeeds. Each l
 one more step from the previous one (:func:`~bclss_runtime.subdivision.subdivision_levels_tracking_rings`:
 the 1-rings of the old vertices are carried by index arithmetic, the refined mesh is not
 validated again). We preferred this to relaxing the participants (holding non-hybrid
-neighbours only on d0..d2 and their class instead of all 6 rows): that adds about half
-the unknowns needed on a hull, still fails on dense clusters, and lets the neighbours'
-shape change, which then has to be re-checked; isolation is exact by construction and,
-because only the irregular vertices are classified and solved, cheap even at 16 times
-the size. The price is a finer output mesh (16x the faces at level 2).
+neighbours only on d0..d2 and their class instead of all 6 rows): by the same count a
+participant then brings 3 rows for roughly 3 free unknowns (its centre and the ring
+vertices not pinned by further extraordinary vertices), so dense clusters stay
+borderline, and its d3..d5 move, so its class has to be re-checked after the solve with
+no guarantee; isolation is exact by construction and, because only the irregular
+vertices are classified and solved, cheap even at 16 times the size. The price is a
+finer output mesh (16x the faces at level 2).
 
 ``isolation_steps=0`` keeps the paper's setting on a net without adjacent extraordinary
 vertices: rings may share one (q-type) or two (r-type) vertices (paper 4.3), and the

@@ -34,9 +34,9 @@ def sphere_hull(n, seed=0):
 
 
 def timed(label, fn):
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     out = fn()
-    print(f"{label:<58} {time.perf_counter() - t:8.3f} s")
+    print(f"{label:<58} {time.perf_counter() - t:8.3f} s  (cpu {time.process_time() - c:.3f} s)")
     return out
 
 
@@ -57,7 +57,12 @@ def main(argv=None):
     B, FB = bundled_mesh()
     B2, FB2 = subdivide(B, FB, 2)
     r = timed(f"(ii) correct_optimize, bunny x2 ({B2.shape[0]} vertices)", lambda: correct_optimize(B2, FB2, tables=tables))
-    print(f"    {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, {int(r.exact.sum())} exact")
+    print(f"    level {r.level}; {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, "
+          f"{int(r.exact.sum())} exact, {int(r.dropped_d0.sum())} d0 dropped")
+    r = timed(f"(ii) correct_optimize, bunny ({B.shape[0]} vertices, default isolation)",
+              lambda: correct_optimize(B, FB, tables=tables))
+    print(f"    level {r.level}; {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, "
+          f"{int(r.exact.sum())} exact, {int(r.dropped_d0.sum())} d0 dropped")
     H, FH = sphere_hull(args.hull, seed=1)
     r = timed(f"(ii) correct_optimize, hull ({H.shape[0]} vertices, joint)", lambda: correct_optimize(H, FH, tables=tables))
     print(f"    level {r.level}; {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, "
