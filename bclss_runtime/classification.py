@@ -289,7 +289,12 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         P = np.take(V, grp.closed_rings(), axis=0)
         exact = grp.exact_at_level0
         ne = np.flatnonzero(~exact)
-        if ne.size:
+        if 2 * ne.size > exact.size:  # most rows: transform all, restore the exact ones
+            ex = np.flatnonzero(exact)
+            P1 = first_step_rings(P, grp.loop_spokes, scheme)
+            P1[ex] = P[ex]
+            P = P1
+        elif ne.size:
             P[ne] = first_step_rings(P[ne], grp.loop_spokes[ne], scheme)
         dg = ring_coefficients(P, W)
         nrm, hg, degenerate, flat = oriented_normal_components(dg, P, W)
