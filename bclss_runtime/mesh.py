@@ -425,8 +425,8 @@ def _connectivity(F, n, rings_only=False):
     if face_edges is not None:
         twin = edge_half[slot ^ 1]
         edge_half = edge_half.reshape(n_edges, 2)
-    prev = np.arange(nh, dtype=np.int64).reshape(m, 3)[:, [2, 0, 1]].ravel()
-    nxt = twin[prev]  # next outgoing half-edge counter-clockwise around the tail
+    # prev(3f + k) = 3f + (k + 2) % 3, so twin[prev] is a column rotation of twin
+    nxt = twin.reshape(m, 3)[:, [2, 0, 1]].ravel()  # next outgoing half-edge ccw around the tail
 
     n_faces_at = np.bincount(tail, minlength=n)
     boundary_half = np.flatnonzero(twin < 0)
@@ -482,7 +482,8 @@ def _connectivity(F, n, rings_only=False):
             f"than one fan (vertices {_listing(verts)})"
         )
     if bverts.size:
-        closing = prev[last[bverts]]
+        lb = last[bverts]
+        closing = lb - lb % 3 + (lb + 2) % 3  # prev
         ring[offsets[bverts + 1] - 1] = tail[closing]
         if not rings_only:
             ring_edges[offsets[bverts + 1] - 1] = face_edges[closing]
