@@ -232,13 +232,9 @@ def test_bad_arguments():
     assert np.array_equal(V0, V) and np.array_equal(F0, F)
 
 
-try:
-    from generator.local_net import two_ring_matrix
-except ImportError:  # pragma: no cover
-    two_ring_matrix = None
+from generator.local_net import two_ring_matrix  # noqa: E402  (the generator's A is the reference)
 
 
-@pytest.mark.skipif(two_ring_matrix is None, reason="generator.local_net not importable yet")
 @pytest.mark.parametrize("n", [5, 7, 8])
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_two_ring_block_equals_generator_matrix(n, scheme):
