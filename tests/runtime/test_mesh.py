@@ -175,3 +175,25 @@ def test_bunny_connectivity():
     c = mesh_connectivity(V, F)
     assert (c.n_vertices, c.n_faces, c.genus, len(c.boundary_loops)) == (453, 902, 0, 0)
     assert int((c.valence != 6).sum()) == 299
+
+
+@pytest.mark.parametrize("kind", BAD)
+def test_validated_rings_raises_the_same_errors(kind):
+    from bclss_runtime.mesh import validated_rings
+
+    V, F, _ = _bad(kind)
+    with pytest.raises(MeshError) as full:
+        mesh_connectivity(V, F)
+    with pytest.raises(MeshError) as light:
+        validated_rings(V, F)
+    assert str(light.value) == str(full.value)
+
+
+def test_validated_rings_equal_connectivity():
+    from bclss_runtime.mesh import validated_rings
+
+    for V, F in (icosphere(2), grid(5, 4), cone(9), sector_net(7, 2)):
+        c = mesh_connectivity(V, F)
+        _, t = validated_rings(V, F)
+        for name in ("valence", "is_boundary_vertex", "ring_offsets", "ring"):
+            np.testing.assert_array_equal(getattr(t, name), getattr(c, name))
