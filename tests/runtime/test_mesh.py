@@ -192,7 +192,7 @@ def test_validated_rings_raises_the_same_errors(kind):
 def test_validated_rings_equal_connectivity():
     from bclss_runtime.mesh import validated_rings
 
-    for V, F in (icosphere(2), grid(5, 4), cone(9), sector_net(7, 2)):
+    for V, F in (icosphere(2), grid(5, 4), cone(9), sector_net(7, 2)[:2]):
         c = mesh_connectivity(V, F)
         _, t = validated_rings(V, F)
         for name in ("valence", "is_boundary_vertex", "ring_offsets", "ring"):
