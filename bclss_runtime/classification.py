@@ -26,6 +26,7 @@ import numpy as np
 
 from .chart_bounds import chart_bounds, has_chart
 from .eigencoefficients import (
+    RingGroup,
     first_step_rings,
     oriented_normal_components,
     polar_coordinates,
@@ -341,11 +342,8 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
 
 def _ring_groups_of(topo, scheme, valences, subset):
     """:func:`ring_groups` restricted to ``valences`` and, if given, to ``subset``."""
-    groups = ring_groups(topo, scheme, valences=valences) if subset is None else None
-    if groups is not None:
-        return groups
-    from .eigencoefficients import RingGroup
-
+    if subset is None:
+        return ring_groups(topo, scheme, valences=valences)
     val = np.asarray(topo.valence)
     bnd = np.asarray(topo.is_boundary_vertex)
     modified = ~bnd & np.asarray(is_bclss_modified(val)) if scheme == "bclss" else np.zeros(val.shape, bool)
