@@ -12,8 +12,9 @@ boundaries (``r < r_lo(theta)`` elliptic, ``r > r_hi(theta)`` hyperbolic), and i
 between hybrid when the chart rows are monotone, else the sampled chart cell. ``margin``
 is the distance in r to the boundary that decided (``r_lo - r`` for elliptic,
 ``r - r_hi`` for hyperbolic, ``min(r - r_lo, r_hi - r)`` for hybrid; NaN where the
-sampled chart decided); a sampled boundary can misjudge a vertex within about 1e-5 of it,
-see :attr:`Classification.near_boundary`.
+sampled chart decided); the interpolated boundaries of the shipped tables can misjudge a
+vertex within about 2.5e-4 of them (at their kinks; tables/SCHEMA.md, "Accuracy"), see
+:attr:`Classification.near_boundary`.
 
 The coefficients are taken where they are exact: at level 0 when the vertex's own spoke
 rule acts on all its spokes, else on the level-1 1-ring computed from the level-0 1-ring
@@ -58,8 +59,10 @@ HYPERBOLIC, HYBRID, ELLIPTIC, FLAT, DEGENERATE, UNSUPPORTED = range(6)
 CLASS_NAMES = ("hyperbolic", "hybrid", "elliptic", "flat", "degenerate", "unsupported")
 """Class names by code; codes 0..2 are the chart values of SPEC section 5."""
 DECIDED_BY = ("none", "chart-free bounds", "chart boundaries", "sampled chart")
-NEAR_BOUNDARY = 1e-5
-"""Margins below this are within the accuracy of the stored chart boundaries."""
+NEAR_BOUNDARY = 3e-4
+"""Margins below this are within the accuracy of the stored chart boundaries: linear
+interpolation of r_lo / r_hi errs by up to 2.5e-4 at their kinks, sampling by < 4e-6
+(root attributes ``max_r_lo_interpolation_error`` etc. of the shipped tables)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -162,3 +162,13 @@ def test_bunny_against_brute_force_curvature_sign(bunny, tables):
             assert (K < 0).all(), (c.vertex[row], K.max())
         else:
             assert (K > 0).any() and (K < 0).any()
+
+
+def test_near_boundary_covers_the_shipped_boundary_accuracy():
+    from bclss_runtime import load_tables
+    from bclss_runtime.classification import NEAR_BOUNDARY
+
+    a = load_tables().attrs
+    for side in ("lo", "hi"):
+        err = a[f"max_r_{side}_interpolation_error"] + a[f"max_r_{side}_sampling_error"]
+        assert 0 < err <= NEAR_BOUNDARY
