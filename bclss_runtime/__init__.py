@@ -6,6 +6,7 @@ Depends on numpy, scipy and h5py only; never imports sympy or the generator.
 from .errors import (
     BclssError,
     MeshError,
+    ParameterError,
     TableError,
     TableVersionError,
     UnsupportedValenceError,
@@ -17,6 +18,7 @@ __version__ = "0.1.0"
 __all__ = [
     "BclssError",
     "MeshError",
+    "ParameterError",
     "TableError",
     "TableVersionError",
     "UnsupportedValenceError",

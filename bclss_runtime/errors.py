@@ -8,6 +8,7 @@ The CLIs catch :class:`BclssError`, print its message and exit with status 2.
 __all__ = [
     "BclssError",
     "MeshError",
+    "ParameterError",
     "TableError",
     "TableVersionError",
     "UnsupportedValenceError",
@@ -20,6 +21,10 @@ class BclssError(Exception):
 
 class MeshError(BclssError, ValueError):
     """A mesh is malformed; the message names the offending vertex, edge or face."""
+
+
+class ParameterError(BclssError, ValueError):
+    """A function argument other than the mesh is invalid; the message names it."""
 
 
 class TableError(BclssError, ValueError):

@@ -8,7 +8,6 @@ generation for 5, 7..64 (both schemes, main and check resolution) < 3 minutes.
 
 import argparse
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 from generator.cli import parse_valences
 
@@ -37,7 +36,9 @@ def main():
     print(f"table 1 from scratch (incl. symbolic set-up): {time.perf_counter() - t0:.1f} s (goal < 20 s)")
 
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(args.workers) as pool:
+    from generator.build_tables import worker_pool
+
+    with worker_pool(args.workers) as pool:
         for n, dt in pool.map(_one, valences):
             print(f"n = {n:2d}: {dt:5.2f} s (bclss + loop, chart + check resolution)")
     total = time.perf_counter() - t0

@@ -5,6 +5,8 @@ valences 5 and >= 7 (:mod:`generator.chart_tables`) and the shared box-spline ba
 Valences are processed in a pool of worker processes (one per core).
 """
 
+import contextlib
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
 
@@ -16,7 +18,31 @@ from .chart_tables import CHART_VALENCES, box_spline_datasets, chart_datasets
 from .eigen_tables import eigen_datasets
 from .stencils import SCHEMES
 
-__all__ = ["build_datasets", "valence_datasets"]
+__all__ = ["build_datasets", "valence_datasets", "worker_pool"]
+
+_SINGLE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def worker_pool(workers=None):
+    """A process pool of single-threaded workers (one per core by default).
+
+    Each valence is independent; one BLAS thread per process avoids oversubscribing the
+    cores (the thread-count variables are set only for the spawned workers).
+    """
+    workers = workers or min(2, os.cpu_count() or 1)
+    saved = {k: os.environ.get(k) for k in _SINGLE_THREAD}
+    os.environ.update({k: "1" for k in _SINGLE_THREAD})
+    try:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    with pool:
+        yield pool
 
 
 def _progress(iterable, enabled, desc, total):
@@ -55,8 +81,7 @@ def build_datasets(valences, charts=True, progress=False, workers=None):
         Root attributes: valence lists and the worst convergence figures of the bounds.
     """
     out, evidence = {}, {}
-    workers = workers or min(2, os.cpu_count() or 1)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with worker_pool(workers) as pool:
         jobs = pool.map(valence_datasets, valences, [charts] * len(valences))
         for d, ev in _progress(jobs, progress, "valences", len(valences)):
             out.update(d)
