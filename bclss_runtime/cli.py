@@ -20,7 +20,7 @@ def _cmd_info(args):
         tables = load_tables(args.tables)
         print(tables.summary())
         return 0
-    from .mesh_info import mesh_summary  # provided by the mesh issue
+    from .mesh_info import mesh_summary
 
     print(mesh_summary(args.mesh))
     return 0

@@ -439,6 +439,12 @@ def _connectivity(F, n, rings_only=False):
         )
     is_bv = n_out_boundary == 1
     valence = n_faces_at + is_bv
+    thin = np.flatnonzero((valence < 3) & ~is_bv & (n_faces_at > 0))
+    if thin.size:  # e.g. two faces glued back to back: no surface around the vertex
+        raise MeshError(
+            f"degenerate interior vertex {int(thin[0])}: valence {int(valence[thin[0]])} < 3 "
+            f"(faces glued back to back; vertices {_listing(thin)})"
+        )
     start = np.full(n, nh, dtype=np.int64)  # first outgoing half-edge ...
     np.minimum.at(start, tail, np.arange(nh, dtype=np.int64))
     start[tail[boundary_half]] = boundary_half  # ... or the boundary one

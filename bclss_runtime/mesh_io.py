@@ -120,8 +120,11 @@ def write_mesh(path, V, F):
     """
     path = os.fspath(path)
     fmt = _format_of(path)
-    V, F = coerce_mesh(V, F)
-    mesh_connectivity(V, F)
+    try:
+        V, F = coerce_mesh(V, F)
+        mesh_connectivity(V, F)
+    except MeshError as exc:
+        raise MeshError(f"{path}: not written: {exc}") from None
     meshio = _meshio()
     directory = os.path.dirname(os.path.abspath(path))
     cells = F.astype(np.int32) if F.max() < 2**31 - 1 else F

@@ -5,6 +5,7 @@ with status 2 before any file is touched.
 """
 
 import argparse
+import os
 import shlex
 import sys
 import time
@@ -54,12 +55,36 @@ def default_output():
     raise UsageError("not running from a source checkout: give the output file with -o")
 
 
+_IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
+
+
+def check_output(path, suffixes=None):
+    """Refuse an output path that cannot be written, before any work is done.
+
+    Raises
+    ------
+    UsageError
+        Unsupported suffix, or no writable folder to create the file in.
+    """
+    path = Path(path)
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise UsageError(f"{path}: unsupported file type {path.suffix!r}; use one of {', '.join(suffixes)}")
+    if path.is_dir():
+        raise UsageError(f"{path} is a folder, not a file")
+    parent = path.resolve().parent
+    while not parent.exists():  # the writer creates missing folders
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise UsageError(f"{path}: cannot write into {parent}")
+    return path
+
+
 def _cmd_generate(args):
     from .build_tables import build_datasets
     from .table_writer import write_tables
 
     valences = parse_valences(args.valence)
-    out = Path(args.output) if args.output else default_output()
+    out = check_output(args.output, (".h5", ".hdf5")) if args.output else default_output()
     command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
     t0 = time.perf_counter()
     datasets, extra = build_datasets(valences, charts=not args.no_charts, progress=not args.quiet)
@@ -94,6 +119,7 @@ def _cmd_chart(args):
     from .chart_plot import plot_charts
 
     valences = parse_valences(args.valence, minimum=5)
+    check_output(args.output, _IMAGE_SUFFIXES)
     if valences == [6]:
         raise UsageError("--valence: n = 6 is regular and has no shape chart")
     valences = [n for n in valences if n != 6]  # a range such as 5-14 skips the regular valence

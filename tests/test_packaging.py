@@ -11,8 +11,12 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_runtime_does_not_import_sympy_or_generator():
-    code = "import sys, bclss_runtime, bclss_runtime.table_file; bclss_runtime.table_file.load_tables(); " \
-           "bad = [m for m in sys.modules if m.split('.')[0] in ('sympy', 'generator', 'matplotlib')]; " \
+    # every runtime module, imported; optional libraries (matplotlib, meshio) stay lazy
+    code = "import sys, pkgutil, importlib, bclss_runtime; " \
+           "mods = [m.name for m in pkgutil.iter_modules(bclss_runtime.__path__)]; " \
+           "[importlib.import_module('bclss_runtime.' + m) for m in mods]; " \
+           "bclss_runtime.load_tables(); assert len(mods) > 15, mods; " \
+           "bad = [m for m in sys.modules if m.split('.')[0] in ('sympy', 'generator', 'matplotlib', 'meshio', 'mpmath')]; " \
            "print(bad); sys.exit(1 if bad else 0)"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -26,3 +26,8 @@ def test_chart_rejects_bad_valence(tmp_path, bad, capsys):
     assert main(["chart", "--valence", bad, "-o", str(tmp_path / "c.png")]) == 2
     assert "--valence" in capsys.readouterr().err
     assert not (tmp_path / "c.png").exists()
+
+
+def test_chart_rejects_unknown_image_type(tmp_path, capsys):
+    assert main(["chart", "--valence", "7", "-o", str(tmp_path / "c.xyz")]) == 2
+    assert "unsupported file type" in capsys.readouterr().err

@@ -53,6 +53,17 @@ def test_generate_rejects_bad_valence_and_leaves_file(tmp_path, bad, capsys):
     assert "--valence" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("target", ["afile/x.h5", "out.txt", "."])
+def test_generate_rejects_unwritable_output_before_work(tmp_path, target, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("a file, not a folder")
+    import generator.build_tables as bt
+
+    monkeypatch.setattr(bt, "build_datasets", lambda *a, **k: pytest.fail("computed before checking the output"))
+    assert tables_main(["generate", "--valence", "5", "-o", target, "--quiet"]) == 2
+    assert capsys.readouterr().err.startswith("bclss-tables: error:")
+
+
 def test_generate_cli_exit_code_in_subprocess(tmp_path):
     r = subprocess.run([sys.executable, "-m", "generator.cli", "generate", "--valence", "abc",
                         "-o", str(tmp_path / "x.h5")], capture_output=True, text=True)

@@ -61,6 +61,8 @@ def _bad(kind):
     if kind == "bow-tie (open fans)":
         V2 = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]])
         return V2, np.array([[0, 1, 2], [0, 3, 4]]), "bow-tie) vertex 0"
+    if kind == "pillow (faces back to back)":
+        return V[:3], np.array([[0, 1, 2], [0, 2, 1]]), "degenerate interior vertex 0: valence 2"
     raise AssertionError(kind)
 
 
@@ -68,6 +70,7 @@ BAD = [
     "V shape", "F shape", "V dtype", "F dtype", "ragged", "no faces", "index out of range",
     "negative index", "NaN", "inf", "degenerate face", "unreferenced vertex",
     "non-manifold edge", "inconsistent orientation", "bow-tie vertex", "bow-tie (open fans)",
+    "pillow (faces back to back)",
 ]
 
 
