@@ -34,7 +34,7 @@ from .eigencoefficients import (
     ring_coefficients,
     ring_groups,
 )
-from .errors import MeshError
+from .errors import MeshError, ParameterError
 from .mesh import validated_rings
 from .stencils import is_bclss_modified
 from .table_file import load_tables
@@ -138,7 +138,10 @@ class Classification:
         """Row indices of the given vertex ids; raises MeshError if one is not listed."""
         vertices = np.asarray(vertices, dtype=np.int64)
         pos = np.searchsorted(self.vertex, vertices)
-        ok = (pos < self.vertex.size) & (self.vertex[np.minimum(pos, self.vertex.size - 1)] == vertices)
+        if self.vertex.size == 0:  # nothing listed: every given vertex is absent
+            ok = np.zeros(vertices.shape, dtype=bool)
+        else:
+            ok = (pos < self.vertex.size) & (self.vertex[np.minimum(pos, self.vertex.size - 1)] == vertices)
         if not ok.all():
             raise MeshError(f"vertex {int(vertices[~ok][0])} is regular or absent: not classified")
         return pos
@@ -212,6 +215,8 @@ def classify(V, F, tables=None, scheme="bclss"):
     ------
     MeshError
         Invalid mesh.
+    ParameterError
+        Unknown ``scheme``.
     TableError
         Unreadable tables.
 
@@ -222,14 +227,17 @@ def classify(V, F, tables=None, scheme="bclss"):
 
     Examples
     --------
+    The bundled bunny with the shipped tables: 20 hybrid vertices, and the 36 of
+    valence 3 or 4 reported as unsupported rather than dropped.
+
     >>> from bclss_runtime.bundled import bundled_mesh
     >>> V, F = bundled_mesh()
     >>> c = classify(V, F)
-    >>> sorted(c.counts())[:2]
-    ['degenerate', 'elliptic']
+    >>> c.counts()["hybrid"], c.counts()["unsupported"]
+    (20, 36)
     """
-    if scheme not in ("bclss", "loop"):
-        raise ValueError(f"scheme must be 'bclss' or 'loop', got {scheme!r}")
+    if not isinstance(scheme, str) or scheme not in ("bclss", "loop"):
+        raise ParameterError(f"scheme must be 'bclss' or 'loop', got {scheme!r}")
     V, topo = validated_rings(V, F)
     tables = load_tables() if tables is None else tables
     return classify_topology(V, topo, tables, scheme)
@@ -246,18 +254,23 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     tables : Tables
     scheme : {"bclss", "loop"}
     vertices : (k,) int64 array, optional
-        Only these non-regular vertices (ascending); default all.
+        Only these non-regular vertices (strictly ascending); default all.
 
     Returns
     -------
     result : Classification
+
+    Raises
+    ------
+    ParameterError
+        ``vertices`` is not a strictly ascending 1-D array of vertex ids in range.
     """
     val = np.asarray(topo.valence)
     bnd = np.asarray(topo.is_boundary_vertex)
     if vertices is None:
         listed = np.flatnonzero(np.where(bnd, val != 4, val != 6))
     else:
-        listed = np.asarray(vertices, dtype=np.int64)
+        listed = _checked_subset(vertices, val.size)
     k = listed.size
     lval = val[listed]
     lbnd = bnd[listed]
@@ -341,6 +354,26 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         decided_by=decided,
         note=note,
     )
+
+
+def _checked_subset(vertices, n_vertices):
+    """``vertices`` as an int64 array; ParameterError unless 1-D, in range, strictly ascending."""
+    listed = np.asarray(vertices)
+    if listed.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    if listed.ndim != 1 or not np.issubdtype(listed.dtype, np.integer):
+        raise ParameterError(f"vertices must be a 1-D array of vertex ids, got shape {listed.shape}, "
+                             f"dtype {listed.dtype}")
+    listed = listed.astype(np.int64)
+    out = (listed < 0) | (listed >= n_vertices)
+    if out.any():
+        raise ParameterError(f"vertices: id {int(listed[out][0])} is out of range (0..{n_vertices - 1})")
+    bad = np.flatnonzero(np.diff(listed) <= 0)
+    if bad.size:
+        i = int(bad[0])
+        raise ParameterError(f"vertices must be strictly ascending (unique), got {int(listed[i])} "
+                             f"before {int(listed[i + 1])} at position {i}")
+    return listed
 
 
 def _ring_groups_of(topo, scheme, valences, subset):

@@ -5,6 +5,8 @@ import os
 
 import numpy as np
 
+from .errors import ParameterError
+
 __all__ = ["add_correction_commands", "correct_mesh", "classification_rows"]
 
 _METHODS = ("symmetric", "optimize")
@@ -27,7 +29,14 @@ def classification_rows(cls):
 
 
 def correct_mesh(V, F, method, eps=None, tables=None):
-    """Run one correction method; returns (V_out, F_out, corrected vertex ids, summary str)."""
+    """Run one correction method; returns (V_out, F_out, corrected vertex ids, summary str).
+
+    ``eps`` (tolerance on the limit-point displacement) belongs to ``"symmetric"``;
+    given with ``"optimize"`` it raises ParameterError instead of being ignored.
+    """
+    if method == "optimize" and eps is not None:
+        raise ParameterError("eps applies to method 'symmetric' only; method 'optimize' keeps the limit "
+                             "points of the extraordinary vertices and takes no tolerance")
     if method == "symmetric":
         from .symmetric_correction import correct_symmetric
 
@@ -78,6 +87,9 @@ def _cmd_correct(args):
     from .mesh_io import read_mesh, write_mesh
     from .table_file import load_tables
 
+    if args.method == "optimize" and args.eps is not None:  # checked before the mesh is read
+        raise ParameterError("--eps applies to --method symmetric only (optimize keeps the limit points "
+                             "and takes no tolerance)")
     V, F = read_mesh(args.mesh)
     Vo, Fo, _, summary = correct_mesh(V, F, args.method, args.eps, load_tables(args.tables))
     write_mesh(args.output, Vo, Fo)
@@ -90,7 +102,7 @@ def _figure(V, F, path, tables, levels, eps=None):
 
     panels = [("BCLSS limit surface (before)",) + limit_curvature(V, F, levels) + (np.zeros(0, np.int64),)]
     for method in _METHODS:
-        Vo, Fo, verts, _ = correct_mesh(V, F, method, eps, tables)
+        Vo, Fo, verts, _ = correct_mesh(V, F, method, eps if method == "symmetric" else None, tables)
         lvl = max(levels - _level_of(V, Vo, F, Fo), 0)
         L, Fk, K = limit_curvature(Vo, Fo, lvl)
         panels.append((f"after {method}",  L, Fk, K, verts))
@@ -122,7 +134,7 @@ def _cmd_demo(args):
     print(f"bundled bunny: {V.shape[0]} vertices, {F.shape[0]} faces")
     print(f"hybrid vertices before: {_hybrid_count(V, F, tables)}")
     for method in _METHODS:
-        Vo, Fo, _, summary = correct_mesh(V, F, method, args.eps, tables)
+        Vo, Fo, _, summary = correct_mesh(V, F, method, args.eps if method == "symmetric" else None, tables)
         out = os.path.join(args.output, f"bunny_{method}.obj")
         write_mesh(out, Vo, Fo)
         print(f"{summary}\n  -> {out}; hybrid vertices after {method}: {_hybrid_count(Vo, Fo, tables)}")
@@ -130,6 +142,18 @@ def _cmd_demo(args):
     _figure(V, F, fig, tables, args.levels, args.eps)
     print(f"figure: {fig}")
     return 0
+
+
+def _non_negative_int(text):
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
 
 
 def _positive_float(text):
@@ -158,7 +182,7 @@ def add_correction_commands(sub):
     p.add_argument("-o", "--output", required=True, help="output mesh file")
     p.add_argument("--method", choices=_METHODS, default="optimize")
     p.add_argument("--eps", type=_positive_float, default=None,
-                   help="symmetric: tolerance on the limit-point displacement (chooses a)")
+                   help="--method symmetric only: tolerance on the limit-point displacement (chooses a)")
     p.add_argument("--tables", default=None, help=tables_help)
     p.set_defaults(func=_cmd_correct)
 
@@ -169,7 +193,8 @@ def add_correction_commands(sub):
             p.add_argument("mesh", help="input mesh file")
         p.add_argument("-o", "--output", required=True,
                        help="output PNG" if name == "figure" else "output directory")
-        p.add_argument("--levels", type=int, default=3, help="subdivision levels of the drawn surface (default 3)")
+        p.add_argument("--levels", type=_non_negative_int, default=3,
+                       help="subdivision levels of the drawn surface (default 3)")
         p.add_argument("--eps", type=_positive_float, default=None, help="symmetric: displacement tolerance")
         p.add_argument("--tables", default=None, help=tables_help)
         p.set_defaults(func=_cmd_figure if name == "figure" else _cmd_demo)

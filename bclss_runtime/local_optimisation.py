@@ -57,8 +57,10 @@ finer output mesh (16x the faces at level 2).
 ``isolation_steps=0`` keeps the paper's setting on a net without adjacent extraordinary
 vertices: rings may share one (q-type) or two (r-type) vertices (paper 4.3), and the
 5-5 cases drop their d0 rows (the limit points then move) or are solved in the
-least-squares sense, reported by ``dropped_d0`` and ``exact``. An explicit 1 isolates
-adjacent vertices by one step, as before.
+least-squares sense, reported by ``dropped_d0`` and ``exact``. On a net with adjacent
+BCLSS-modified vertices it raises ParameterError: their coefficients are exact only on
+the level-1 rings, which a level-0 solve does not move consistently. An explicit 1
+isolates adjacent vertices by one step, as before.
 
 Joint minimum-norm solve. Unknowns: the displacements of every vertex of the closed
 1-rings of the hybrid vertices (a shared vertex is one unknown, so it gets a single
@@ -81,6 +83,7 @@ total change.
 """
 
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 import scipy.sparse as sp
@@ -99,9 +102,10 @@ from .classification import (
     classify_topology,
     modified_vertices,
 )
+from .errors import ParameterError
 from .mesh import mesh_connectivity
 from .subdivision import subdivision_levels_tracking_rings
-from .symmetric_correction import DEFAULT_MARGIN, total_scale_factor
+from .symmetric_correction import DEFAULT_MARGIN, TARGETS, total_scale_factor
 from .table_file import load_tables
 
 __all__ = [
@@ -118,6 +122,7 @@ OPTIMIZE_TARGETS = ("min_norm", "paper")
 _DENSE_MAX_ROWS = 48
 _RANK_RTOL = 1e-10
 _COARSE = 360
+_MAX_ISOLATION_STEPS = 3  # 64 times the faces; "auto" never needs more than 2
 
 
 def normal_metric(W_pinv):
@@ -340,8 +345,9 @@ class OptimizedCorrection:
         Corrected control points (a new array).
     F : (M,3) int64 array
     level : int
-        BCLSS steps applied before correcting (0, or 1 when the input was isolated
-        by one step; ``isolation_steps``).
+        BCLSS steps applied before correcting: with ``isolation_steps="auto"`` the
+        fewest of 0, 1, 2 that is exact (2 on the bundled bunny), else
+        ``isolation_steps`` itself (0..3).
     before, after : Classification
         Of the working mesh before and after the correction.
     vertex : (k,) int64 array
@@ -395,7 +401,7 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
     target : {"min_norm", "paper"}
         Target choice (module docstring).
     tables : Tables, optional
-    margin : float
+    margin : float >= 0
         Safety margin in r.
     which : {"nearest", "elliptic", "hyperbolic"}
         Class to aim for.
@@ -403,7 +409,7 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
         ``target="paper"`` only: apply the scaling improvement.
     bounds : {"chart", "chart_free"}
         ``target="paper"`` only: where alpha_T comes from.
-    isolation_steps : "auto" or int, optional
+    isolation_steps : "auto" or int in 0..3, optional
         BCLSS steps applied before correcting. ``"auto"`` (default; ``None`` is the
         same): the fewest steps (0, 1 or 2; 0 only if no two BCLSS-modified vertices
         are adjacent) after which every cluster's system holds exactly with its d0
@@ -412,7 +418,9 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
         systems may be solved by dropping d0 rows or in the least-squares sense
         (``dropped_d0``, ``exact``), as in the paper's n1 = n2 = 5 case. With 2 all
         extraordinary 1-rings are disjoint and every vertex is solved alone, exactly
-        (the result is 16 times larger).
+        (the result is 16 times larger). 0 is refused on a mesh where two
+        BCLSS-modified vertices are adjacent: their coefficients are exact only on
+        the level-1 rings, which the level-0 solve does not move consistently.
 
     Returns
     -------
@@ -422,32 +430,45 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
     ------
     MeshError
         Invalid mesh.
-    ValueError
-        Bad parameters.
+    ParameterError
+        Bad parameters (also a ValueError), or ``isolation_steps=0`` on a mesh with
+        two adjacent BCLSS-modified vertices (the message names the first pair).
 
     Notes
     -----
     SPEC section 8; paper section 4. Adjacency handling and the joint solve: module
     docstring.
     """
-    if target not in OPTIMIZE_TARGETS:
-        raise ValueError(f"target must be one of {OPTIMIZE_TARGETS}, got {target!r}")
-    if bounds not in ("chart", "chart_free"):
-        raise ValueError(f"bounds must be 'chart' or 'chart_free', got {bounds!r}")
+    if not isinstance(target, str) or target not in OPTIMIZE_TARGETS:
+        raise ParameterError(f"target must be one of {OPTIMIZE_TARGETS}, got {target!r}")
+    if not isinstance(which, str) or which not in TARGETS:
+        raise ParameterError(f"which must be one of {TARGETS}, got {which!r}")
+    if isinstance(margin, (bool, np.bool_)) or not isinstance(margin, Real) or not 0 <= margin < np.inf:
+        raise ParameterError(f"margin must be a finite number >= 0, got {margin!r}")
+    if not isinstance(bounds, str) or bounds not in ("chart", "chart_free"):
+        raise ParameterError(f"bounds must be 'chart' or 'chart_free', got {bounds!r}")
     auto = isolation_steps is None or (isinstance(isolation_steps, str) and isolation_steps == "auto")
-    if not auto and (isinstance(isolation_steps, bool) or not isinstance(isolation_steps, (int, np.integer))
-                     or isolation_steps < 0):
-        raise ValueError(f"isolation_steps must be 'auto' or an integer >= 0, got {isolation_steps!r}")
+    if not auto and (isinstance(isolation_steps, (bool, np.bool_))
+                     or not isinstance(isolation_steps, (int, np.integer))
+                     or not 0 <= isolation_steps <= _MAX_ISOLATION_STEPS):
+        raise ParameterError(f"isolation_steps must be 'auto' or an integer in 0..{_MAX_ISOLATION_STEPS}, "
+                             f"got {isolation_steps!r}")
     tables = load_tables() if tables is None else tables
     conn = mesh_connectivity(V, F)
     V0 = np.array(V, dtype=np.float64)
+    mod = modified_vertices(conn)
+    E = np.asarray(conn.edges)
+    adjacent_pairs = E[mod[E[:, 0]] & mod[E[:, 1]]]
     if auto:
-        mod = modified_vertices(conn)
-        E = np.asarray(conn.edges)
-        adjacent = bool((mod[E[:, 0]] & mod[E[:, 1]]).any())
-        plan = [1, 2] if adjacent else [0, 1, 2]
+        plan = [1, 2] if adjacent_pairs.size else [0, 1, 2]
     else:
         plan = [int(isolation_steps)]
+        if plan[0] == 0 and adjacent_pairs.size:
+            a, b = (int(x) for x in adjacent_pairs[0])
+            raise ParameterError(
+                f"isolation_steps=0 needs no two BCLSS-modified vertices adjacent, but vertices {a} and {b} "
+                f"are ({adjacent_pairs.shape[0]} such edges): their coefficients are exact only after one "
+                "step; use isolation_steps='auto' or >= 1")
     opts = (target, margin, which, improve, bounds)
     if plan[0] == 0:
         res = _optimize_level(V0, np.array(conn.faces, dtype=np.int64), conn, 0, tables, opts,

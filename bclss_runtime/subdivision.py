@@ -35,6 +35,7 @@ their indices; positions agree up to summation order).
 import numpy as np
 import scipy.sparse as sp
 
+from .errors import ParameterError
 from .mesh import mesh_connectivity
 from .refinement import child_faces, level_from_connectivity, opposite_vertex, refine
 from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta, loop_kappa
@@ -45,8 +46,8 @@ SCHEMES = ("bclss", "loop")
 
 
 def _check_scheme(scheme):
-    if scheme not in SCHEMES:
-        raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+    if not isinstance(scheme, str) or scheme not in SCHEMES:
+        raise ParameterError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
 
 
 _CHUNK = 16384  # rows per gather: keeps temporaries small and cache-resident
@@ -201,8 +202,8 @@ def subdivision_matrix(V, F, scheme="bclss"):
     ------
     MeshError
         If the mesh is invalid (:func:`~bclss_runtime.mesh.mesh_connectivity`).
-    ValueError
-        Unknown scheme.
+    ParameterError
+        Unknown scheme (also a ValueError).
 
     Notes
     -----
@@ -249,8 +250,8 @@ def subdivide(V, F, levels=1, scheme="bclss"):
     ------
     MeshError
         If the mesh is invalid.
-    ValueError
-        Unknown scheme or negative ``levels``.
+    ParameterError
+        Unknown scheme or negative ``levels`` (also a ValueError).
 
     Notes
     -----
@@ -268,8 +269,8 @@ def subdivide(V, F, levels=1, scheme="bclss"):
     ((34, 3), (64, 3))
     """
     _check_scheme(scheme)
-    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 0:
-        raise ValueError(f"levels must be an integer >= 0, got {levels!r}")
+    if isinstance(levels, (bool, np.bool_)) or not isinstance(levels, (int, np.integer)) or levels < 0:
+        raise ParameterError(f"levels must be an integer >= 0, got {levels!r}")
     conn = mesh_connectivity(V, F)
     V = np.array(V, dtype=np.float64, order="C")
     lev = level_from_connectivity(conn)

@@ -25,12 +25,13 @@ every corrected vertex's bound is below ``eps`` is used.
 """
 
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 
 from .chart_bounds import chart_bounds
 from .classification import ELLIPTIC, HYBRID, HYPERBOLIC, Classification, classify
-from .errors import BclssError
+from .errors import BclssError, MeshError, ParameterError
 from .mesh import mesh_connectivity
 from .stencils import loop_kappa, subdominant_eigenvalue
 from .subdivision import subdivide
@@ -50,6 +51,20 @@ DEFAULT_MARGIN = 0.02
 """Safety margin in r (module docstring)."""
 TARGETS = ("nearest", "elliptic", "hyperbolic")
 _MAX_A = 8
+
+
+def _is_real(value):
+    return isinstance(value, Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _check_choice(value, name, choices):
+    if not isinstance(value, str) or value not in choices:
+        raise ParameterError(f"{name} must be one of {choices}, got {value!r}")
+
+
+def _check_margin(margin):
+    if not _is_real(margin) or not 0 <= margin < np.inf:
+        raise ParameterError(f"margin must be a finite number >= 0, got {margin!r}")
 
 
 def total_scale_factor(h, theta, bounds, target="nearest", margin=DEFAULT_MARGIN, use_chart=True):
@@ -75,15 +90,18 @@ def total_scale_factor(h, theta, bounds, target="nearest", margin=DEFAULT_MARGIN
     target_code : (k,) int8 array
         ELLIPTIC or HYPERBOLIC, -1 where unreachable.
 
+    Raises
+    ------
+    ParameterError
+        Unknown ``target`` or a ``margin`` that is not a finite number >= 0.
+
     Notes
     -----
     SPEC section 7: ``r' = rho/(rho + alpha_T h3)``; solving for ``r' = r_target`` gives
     ``alpha_T = rho (1 - r_target)/(r_target h3)``.
     """
-    if target not in TARGETS:
-        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
-    if not margin >= 0:
-        raise ValueError(f"margin must be >= 0, got {margin!r}")
+    _check_choice(target, "target", TARGETS)
+    _check_margin(margin)
     h = np.asarray(h, dtype=np.float64)
     rho = np.hypot(h[:, 1], h[:, 2])
     h3 = h[:, 0]
@@ -160,16 +178,27 @@ def apply_correction_stencil(V, F, vertices, alpha):
     delta : (k,3) float64 array
         ``p0 - mean(p_i)`` before the stencil.
 
+    Raises
+    ------
+    MeshError
+        Invalid mesh, or a listed vertex that is out of range or on the boundary (the
+        message names it).
+
     Notes
     -----
     SPEC section 7, paper Fig. 1. Vectorised per valence.
     """
     conn = mesh_connectivity(V, F)
     V = np.array(V, dtype=np.float64)
-    vertices = np.asarray(vertices, dtype=np.int64)
+    vertices = np.asarray(vertices, dtype=np.int64).reshape(-1)
     alpha = np.asarray(alpha, dtype=np.float64)
-    if np.asarray(conn.is_boundary_vertex)[vertices].any():
-        raise BclssError("the correction stencil needs interior vertices")
+    out = (vertices < 0) | (vertices >= V.shape[0])
+    if out.any():
+        raise MeshError(f"vertex {int(vertices[out][0])} is out of range: the mesh has {V.shape[0]} vertices")
+    on_boundary = np.asarray(conn.is_boundary_vertex)[vertices]
+    if on_boundary.any():
+        raise MeshError(f"vertex {int(vertices[on_boundary][0])} is a boundary vertex: "
+                        "the correction stencil needs interior vertices")
     off = np.asarray(conn.ring_offsets)
     val = np.asarray(conn.valence)[vertices]
     delta = np.empty((vertices.size, 3))
@@ -235,8 +264,8 @@ class SymmetricCorrection:
 
 
 def _int_param(value, name, minimum):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
@@ -276,8 +305,8 @@ def correct_symmetric(V, F, a=None, b=1, eps=None, target="nearest", tables=None
     BclssError
         ``eps`` needs ``a`` > 8 (the mesh would grow by 4**9), or an explicit ``a``
         violates ``eps``.
-    ValueError
-        Bad parameters.
+    ParameterError
+        Bad parameters (also a ValueError); the message names the parameter.
 
     Notes
     -----
@@ -286,12 +315,11 @@ def correct_symmetric(V, F, a=None, b=1, eps=None, target="nearest", tables=None
     b = _int_param(b, "b", 0)
     if a is not None:
         a = _int_param(a, "a", 0)
-    if eps is not None and not (np.isfinite(eps) and eps > 0):
-        raise ValueError(f"eps must be a positive number, got {eps!r}")
-    if bounds not in ("chart", "chart_free"):
-        raise ValueError(f"bounds must be 'chart' or 'chart_free', got {bounds!r}")
-    if target not in TARGETS:
-        raise ValueError(f"target must be one of {TARGETS}, got {target!r}")
+    if eps is not None and not (_is_real(eps) and 0 < eps < np.inf):
+        raise ParameterError(f"eps must be a positive finite number, got {eps!r}")
+    _check_choice(bounds, "bounds", ("chart", "chart_free"))
+    _check_choice(target, "target", TARGETS)
+    _check_margin(margin)
     tables = load_tables() if tables is None else tables
     V1, F1 = subdivide(V, F, 1, "bclss")
     cls = classify(V1, F1, tables)

@@ -12,11 +12,14 @@ from bclss_runtime.classification import (
     UNSUPPORTED,
     classify,
     classify_polar,
+    classify_topology,
 )
+from bclss_runtime.errors import MeshError, ParameterError
 from bclss_runtime.limit import gauss_curvature, limit_positions
 from bclss_runtime.mesh import mesh_connectivity, remove_unreferenced_vertices
 from bclss_runtime.subdivision import subdivide
 
+from .synthetic_meshes import icosphere
 from .synthetic_tables import chart_tables, has_shipped_chart
 
 
@@ -30,22 +33,50 @@ def bunny():
     return bundled_mesh()
 
 
-def test_bounds_and_chart_agree_where_bounds_decide(tables):
+def _stable_chart_class(tables, n, r, theta):
+    """Class of the stored chart at the cell nearest to (r, theta), read directly from the
+    datasets ``chart``, ``chart_r``, ``chart_theta`` (no ChartBounds lookup, no symmetry
+    reduction: chart_theta covers [0, 2 pi)); -1 where the cell or one of its eight
+    neighbours has another class (within one cell width of a class change)."""
+    chart = np.asarray(tables.get(n, "bclss", "chart"), dtype=np.int64)
+    cr = np.asarray(tables.get(n, "bclss", "chart_r"))
+    ct = np.asarray(tables.get(n, "bclss", "chart_theta"))
+    i = np.argmin(np.abs(r[:, None] - cr[None, :]), axis=1)
+    dt = np.abs(np.mod(np.mod(theta, 2 * np.pi)[:, None] - ct[None, :] + np.pi, 2 * np.pi) - np.pi)
+    j = np.argmin(dt, axis=1)
+    R, T = chart.shape
+    cls = chart[i, j]
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            ii = np.clip(i + di, 0, R - 1)
+            cls = np.where(chart[ii, (j + dj) % T] == cls, cls, -1)
+    return cls
+
+
+def test_bounds_decide_as_the_stored_chart(tables):
+    """Where the chart-free bounds decide, the class is the stored chart's class at the
+    cell containing (r, theta): an independent check of r_min / r_max against the chart
+    (classify_polar's codes themselves come from r_lo / r_hi)."""
     rng = np.random.default_rng(0)
+    checked = 0
     for n in tables.valences("bclss"):
-        if not has_chart(tables, n):
+        if not (has_chart(tables, n) and tables.has(n, "bclss", "chart")):
             continue
         b = chart_bounds(tables, n)
-        r = rng.uniform(0, 1, 4000)
-        th = rng.uniform(0, 2 * np.pi, 4000)
-        c1, _, by = classify_polar(r, th, b, use_bounds=True)
-        c2, _, _ = classify_polar(r, th, b, use_bounds=False)
+        r = np.concatenate([rng.uniform(0, 1, 2000), rng.uniform(0, b.r_min, 1000),
+                            rng.uniform(b.r_max, 1, 1000)])
+        th = rng.uniform(0, 2 * np.pi, r.size)
+        code, _, by = classify_polar(r, th, b)
         decided = by == 1
-        assert ((r < b.r_min) | (r > b.r_max))[decided].all()
-        np.testing.assert_array_equal(c1[r < b.r_min], ELLIPTIC)
-        np.testing.assert_array_equal(c1[r > b.r_max], HYPERBOLIC)
-        np.testing.assert_array_equal(c1, c2)
-        assert b.r_min <= b.r_lo.min() + 1e-12 and b.r_max >= b.r_hi.max() - 1e-12
+        assert decided[(r < b.r_min) | (r > b.r_max)].all()
+        implied = np.where(r < b.r_min, ELLIPTIC, HYPERBOLIC)  # what the bounds say
+        np.testing.assert_array_equal(code[decided], implied[decided], err_msg=f"valence {n}")
+        ref = _stable_chart_class(tables, n, r, th)
+        use = decided & (ref >= 0)
+        assert use.sum() >= 0.9 * decided.sum()  # only cells at a class change are skipped
+        np.testing.assert_array_equal(implied[use], ref[use], err_msg=f"valence {n}")
+        checked += int(use.sum())
+    assert checked > 0
 
 
 def test_bunny_classes_and_reporting(bunny, tables):
@@ -172,3 +203,43 @@ def test_near_boundary_covers_the_shipped_boundary_accuracy():
     for side in ("lo", "hi"):
         err = a[f"max_r_{side}_interpolation_error"] + a[f"max_r_{side}_sampling_error"]
         assert 0 < err <= NEAR_BOUNDARY
+
+
+def test_of_on_an_empty_classification(tables):
+    V, F = icosphere(1)  # every vertex of valence 5 or 6; keep none of them
+    conn = mesh_connectivity(V, F)
+    c = classify_topology(V, conn, tables, vertices=np.zeros(0, np.int64))
+    assert len(c) == 0
+    assert c.of([]).shape == (0,)
+    with pytest.raises(MeshError, match="vertex 3 is regular or absent"):
+        c.of([3])
+
+
+def test_classify_topology_checks_the_vertex_subset(bunny, tables):
+    V, F = bunny
+    conn = mesh_connectivity(V, F)
+    full = classify(V, F, tables)
+    sub = full.vertex[[2, 5, 9]]
+    part = classify_topology(np.asarray(V, dtype=np.float64), conn, tables, vertices=sub)
+    np.testing.assert_array_equal(part.code, full.code[[2, 5, 9]])
+    for bad, what in ((sub[::-1], "ascending"), (sub[[0, 0, 1]], "ascending"),
+                      (np.array([0, V.shape[0]]), "out of range"), (np.array([-1, 0]), "out of range"),
+                      (sub.astype(float), "vertex ids"), (sub[None, :], "vertex ids")):
+        with pytest.raises(ParameterError, match=what):
+            classify_topology(V, conn, tables, vertices=bad)
+
+
+def test_bad_scheme_is_a_parameter_error(bunny, tables):
+    V, F = bunny
+    with pytest.raises(ParameterError, match="scheme"):
+        classify(V, F, tables, scheme="catmull")
+
+
+def test_docstring_examples():
+    """The examples in the module's docstrings run (the bunny's 20 hybrid vertices)."""
+    import doctest
+
+    import bclss_runtime.classification as module
+
+    result = doctest.testmod(module)
+    assert result.attempted > 0 and result.failed == 0

@@ -55,3 +55,33 @@ def test_demo_and_figure(charted, tmp_path, capsys):
     assert "hybrid vertices before:" in text and "after optimize: 0" in text
     assert (tmp_path / "bunny_curvature.png").stat().st_size > 1000
     assert (tmp_path / "bunny_symmetric.obj").exists() and (tmp_path / "bunny_optimize.obj").exists()
+
+
+@pytest.mark.parametrize("argv", [
+    ["figure", "MESH", "-o", "OUT/f.png", "--levels", "-1"],
+    ["demo", "-o", "OUT", "--levels", "-2"],
+    ["figure", "MESH", "-o", "OUT/f.png", "--levels", "two"],
+])
+def test_figure_and_demo_reject_bad_levels(tmp_path, capsys, argv):
+    argv = [a.replace("MESH", str(data_path("bunny.obj"))).replace("OUT", str(tmp_path)) for a in argv]
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--levels" in err and "Traceback" not in err
+    assert not any(tmp_path.iterdir())  # nothing was written
+
+
+def test_correct_optimize_rejects_eps(charted, tmp_path, capsys):
+    out = tmp_path / "c.obj"
+    assert main(["correct", str(data_path("bunny.obj")), "-o", str(out), "--method", "optimize",
+                 "--eps", "1e-3"]) == 2
+    assert "--eps applies to --method symmetric only" in capsys.readouterr().err
+    assert not out.exists()
+    # the library entry point refuses it as well, instead of ignoring eps
+    from bclss_runtime.correction_commands import correct_mesh
+    from bclss_runtime.errors import ParameterError
+
+    V, F = read_mesh(data_path("bunny.obj"))
+    with pytest.raises(ParameterError, match="eps"):
+        correct_mesh(V, F, "optimize", eps=1e-3, tables=charted)

@@ -278,3 +278,44 @@ def test_adjacent_vertices_are_isolated_by_one_step(tables):
     if ex.any():
         scale = np.abs(res.before.d[rb, :3]).max()
         np.testing.assert_allclose(res.after.d[ra, 1:3], res.before.d[rb, 1:3], atol=1e-12 * scale)
+
+
+def test_isolation_steps_zero_refused_when_modified_vertices_are_adjacent(tables):
+    """On the bunny two BCLSS-modified vertices are adjacent: their coefficients are exact
+    only on the level-1 rings, which a level-0 solve cannot move consistently (it used to
+    report 20 corrected with 1 non-hybrid afterwards). isolation_steps=0 is refused,
+    naming the first adjacent pair; the default still works."""
+    from bclss_runtime.classification import modified_vertices
+    from bclss_runtime.errors import ParameterError
+    from bclss_runtime.mesh import mesh_connectivity
+
+    V, F = bundled_mesh("bunny")
+    conn = mesh_connectivity(V, F)
+    mod = modified_vertices(conn)
+    E = np.asarray(conn.edges)
+    a, b = E[mod[E[:, 0]] & mod[E[:, 1]]][0]
+    with pytest.raises(ParameterError, match=rf"isolation_steps=0.* vertices {a} and {b} "):
+        correct_optimize(V, F, tables=tables, isolation_steps=0)
+    assert b in conn.ring[conn.ring_offsets[a]:conn.ring_offsets[a + 1]]
+
+
+@pytest.mark.parametrize("kw,name", [
+    (dict(which="bogus"), "which"), (dict(which=None), "which"),
+    (dict(margin=-0.5), "margin"), (dict(margin=float("nan")), "margin"),
+    (dict(margin=np.inf), "margin"), (dict(margin="0.1"), "margin"), (dict(margin=True), "margin"),
+    (dict(isolation_steps=4), "isolation_steps"), (dict(isolation_steps=-1), "isolation_steps"),
+    (dict(isolation_steps="two"), "isolation_steps"), (dict(isolation_steps=1.0), "isolation_steps"),
+    (dict(target="nearest"), "target"), (dict(bounds="exact"), "bounds"),
+])
+def test_bad_parameters_raise_parameter_error(bunny2, tables, kw, name):
+    from bclss_runtime.errors import ParameterError
+
+    V, F = bunny2
+    with pytest.raises(ParameterError, match=name):
+        correct_optimize(V, F, tables=tables, **kw)
+
+
+def test_isolation_steps_three_is_accepted(tables):
+    V, F = bundled_mesh("bunny")
+    res = correct_optimize(V, F, tables=tables, isolation_steps=3)
+    assert res.level == 3 and res.F.shape[0] == 64 * F.shape[0] and res.success.all()

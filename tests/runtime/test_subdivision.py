@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from bclss_runtime.errors import MeshError
+from bclss_runtime.errors import MeshError, ParameterError
 from bclss_runtime.mesh import mesh_connectivity
 from bclss_runtime.stencils import bclss_spoke_weights, loop_beta
 from bclss_runtime.subdivision import subdivide, subdivision_matrix
@@ -222,10 +222,14 @@ def test_boundary_rules_and_plain_loop_at_boundary():
 
 def test_bad_arguments():
     V, F = cone(5)
-    with pytest.raises(ValueError, match="scheme"):
-        subdivide(V, F, 1, "catmull")
-    with pytest.raises(ValueError, match="levels"):
-        subdivide(V, F, -1)
+    for scheme in ("catmull", None):
+        with pytest.raises(ParameterError, match="scheme"):
+            subdivide(V, F, 1, scheme)
+        with pytest.raises(ParameterError, match="scheme"):
+            subdivision_matrix(V, F, scheme)
+    for levels in (-1, 1.0, "2", True):
+        with pytest.raises(ParameterError, match="levels"):
+            subdivide(V, F, levels)
     with pytest.raises(MeshError):
         subdivide(V, F[:, :2])
     V0, F0 = subdivide(V, F, 0)

@@ -6,11 +6,11 @@ import pytest
 from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.classification import ELLIPTIC, HYBRID, HYPERBOLIC, classify
 from bclss_runtime.eigencoefficients import ring_coefficients, ring_groups
-from bclss_runtime.errors import BclssError
+from bclss_runtime.errors import BclssError, MeshError, ParameterError
 from bclss_runtime.limit import limit_positions
 from bclss_runtime.mesh import mesh_connectivity
 from bclss_runtime.subdivision import subdivide
-from bclss_runtime.symmetric_correction import apply_correction_stencil, correct_symmetric
+from bclss_runtime.symmetric_correction import apply_correction_stencil, correct_symmetric, total_scale_factor
 
 from .synthetic_tables import chart_tables
 
@@ -100,3 +100,42 @@ def test_b_zero_is_plain_bclss(bunny, tables):
     res = correct_symmetric(V, F, a=0, b=0, tables=tables)
     Vp, Fp = subdivide(V, F, 1)
     np.testing.assert_array_equal(res.V, Vp)
+
+
+def test_stencil_rejects_out_of_range_and_boundary_vertices(bunny):
+    from bclss_runtime.mesh import remove_unreferenced_vertices
+
+    V, F = bunny
+    n = V.shape[0]
+    for bad in (n, n + 5, -1):
+        with pytest.raises(MeshError, match=rf"vertex {bad} is out of range"):
+            apply_correction_stencil(V, F, [0, bad], [1.0, 1.0])
+    V2, F2, _ = remove_unreferenced_vertices(V, F[10:])
+    conn = mesh_connectivity(V2, F2)
+    b = int(np.flatnonzero(conn.is_boundary_vertex)[0])
+    inner = int(np.flatnonzero(~conn.is_boundary_vertex)[0])
+    with pytest.raises(MeshError, match=rf"vertex {b} is a boundary vertex"):
+        apply_correction_stencil(V2, F2, [inner, b], [0.5, 0.5])
+
+
+@pytest.mark.parametrize("kw,name", [
+    (dict(eps="1"), "eps"), (dict(eps=-1.0), "eps"), (dict(eps=np.nan), "eps"), (dict(eps=True), "eps"),
+    (dict(a=-1), "a must"), (dict(a=1.5), "a must"), (dict(b=-1), "b must"), (dict(b="2"), "b must"),
+    (dict(bounds="exact"), "bounds"), (dict(target="bogus"), "target"), (dict(target=None), "target"),
+    (dict(margin=-0.5), "margin"), (dict(margin="0.02"), "margin"),
+])
+def test_bad_parameters_raise_parameter_error(bunny, tables, kw, name):
+    V, F = bunny
+    with pytest.raises(ParameterError, match=name):
+        correct_symmetric(V, F, tables=tables, **kw)
+
+
+def test_total_scale_factor_bad_parameters(tables):
+    from bclss_runtime.chart_bounds import chart_bounds
+
+    b = chart_bounds(tables, 7)
+    h, th = np.array([[1.0, 0.5, 0.0]]), np.zeros(1)
+    for kw, name in ((dict(target="bogus"), "target"), (dict(margin=-0.1), "margin"),
+                     (dict(margin="x"), "margin")):
+        with pytest.raises(ParameterError, match=name):
+            total_scale_factor(h, th, b, **kw)
