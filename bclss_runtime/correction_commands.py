@@ -34,6 +34,8 @@ def correct_mesh(V, F, method, eps=None, tables=None):
     ``eps`` (tolerance on the limit-point displacement) belongs to ``"symmetric"``;
     given with ``"optimize"`` it raises ParameterError instead of being ignored.
     """
+    if method not in ("symmetric", "optimize"):
+        raise ParameterError(f"method must be 'symmetric' or 'optimize', got {method!r}")
     if method == "optimize" and eps is not None:
         raise ParameterError("eps applies to method 'symmetric' only; method 'optimize' keeps the limit "
                              "points of the extraordinary vertices and takes no tolerance")
