@@ -8,6 +8,7 @@ Every subcommand is a function ``_cmd_<name>(args) -> int`` registered in
 import argparse
 import sys
 
+from .correction_commands import non_negative_int
 from .errors import BclssError
 
 __all__ = ["main", "build_parser"]
@@ -38,16 +39,6 @@ def _cmd_subdivide(args):
     return 0
 
 
-def _levels(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
-
-
 def build_parser():
     """Return the argparse parser of ``bclss``."""
     parser = argparse.ArgumentParser(
@@ -64,7 +55,7 @@ def build_parser():
     p = sub.add_parser("subdivide", help="subdivide a mesh file (OBJ/PLY/OFF/STL)")
     p.add_argument("mesh", help="input mesh file")
     p.add_argument("-o", "--output", required=True, help="output mesh file (format from its extension)")
-    p.add_argument("--levels", type=_levels, default=1, help="number of subdivision steps (default 1)")
+    p.add_argument("--levels", type=non_negative_int, default=1, help="number of subdivision steps (default 1)")
     p.add_argument("--scheme", choices=("bclss", "loop"), default="bclss",
                    help="bclss (default) or loop (Loop 1987 weights)")
     p.set_defaults(func=_cmd_subdivide)

@@ -146,7 +146,8 @@ def _cmd_demo(args):
     return 0
 
 
-def _non_negative_int(text):
+def non_negative_int(text):
+    """argparse type: an integer >= 0 (subdivision levels)."""
     import argparse
 
     try:
@@ -195,7 +196,7 @@ def add_correction_commands(sub):
             p.add_argument("mesh", help="input mesh file")
         p.add_argument("-o", "--output", required=True,
                        help="output PNG" if name == "figure" else "output directory")
-        p.add_argument("--levels", type=_non_negative_int, default=3,
+        p.add_argument("--levels", type=non_negative_int, default=3,
                        help="subdivision levels of the drawn surface (default 3)")
         p.add_argument("--eps", type=_positive_float, default=None, help="symmetric: displacement tolerance")
         p.add_argument("--tables", default=None, help=tables_help)
