@@ -90,11 +90,14 @@ def polar_coefficients(Q, theta):
 def _roots(D0, D1, D2):
     """Both real roots (NaN where complex), stable: q = -(D1 + sgn(D1) sqrt(disc))/2."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        disc = D1 * D1 - 4 * D0 * D2
-        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
-        q = -0.5 * (D1 + np.where(D1 >= 0, sq, -sq))
+        q = D1 * D1
+        q -= 4 * D0 * D2
+        np.sqrt(q, out=q)  # NaN where the discriminant is negative
+        np.copysign(q, D1, out=q)
+        q += D1
+        q *= -0.5
         r1 = q / D2
-        r2 = D0 / q
+        r2 = np.divide(D0, q)
     return r1, r2
 
 
