@@ -168,15 +168,15 @@ def first_step_rings(P, loop_spokes, scheme="bclss"):
     Bb, Bl = _first_step_matrices(n)
     if scheme == "loop":
         Bb = Bl
-    out = _ring_matmul(Bb, P)
+    out = np.matmul(Bb, P)
     ls = np.asarray(loop_spokes, dtype=bool)
     if scheme != "loop" and ls.any():
         rows = np.flatnonzero(ls.any(axis=1))
         if 2 * rows.size > ls.shape[0]:  # most rows: no gather/scatter round trip
-            alt = _ring_matmul(Bl[1:], P)
+            alt = np.matmul(Bl[1:], P)
             np.copyto(out[:, 1:], alt, where=ls[:, :, None])
         else:
-            alt = _ring_matmul(Bl[1:], P[rows])
+            alt = np.matmul(Bl[1:], P[rows])
             sel = ls[rows][:, :, None]
             out[rows, 1:] = np.where(sel, alt, out[rows, 1:])
     return out
@@ -201,15 +201,7 @@ def ring_coefficients(P, W):
     -----
     SPEC section 6: ``d = W_n p``. One einsum for the whole group.
     """
-    return _ring_matmul(np.asarray(W, dtype=np.float64), np.asarray(P, dtype=np.float64))
-
-
-def _ring_matmul(M, P):
-    """``out[g] = M @ P[g]``: (r, n+1) x (G, n+1, 3) -> (G, r, 3), one broadcast matmul.
-
-    (Faster here than one GEMM on a transposed copy, which costs two full copies.)
-    """
-    return np.matmul(M, P)
+    return np.matmul(np.asarray(W, dtype=np.float64), np.asarray(P, dtype=np.float64))
 
 
 def oriented_normal_components(d, P, W):
@@ -286,10 +278,3 @@ def polar_coordinates(h):
         r = rho / (rho + h[:, 0])
     theta = np.mod(np.arctan2(h[:, 2], h[:, 1]), 2.0 * np.pi)
     return r, theta
-
-
-def mesh_ring_groups(V, F, scheme="bclss"):
-    """Validate a mesh and return ``(V, conn, ring_groups(conn, scheme))``."""
-    conn = mesh_connectivity(V, F)
-    V = np.asarray(V, dtype=np.float64)
-    return V, conn, ring_groups(conn, scheme)

@@ -16,8 +16,7 @@ import numpy as np
 
 from .mesh import mesh_connectivity
 from .refinement import RefinementLevel, child_faces, level_from_connectivity, refine
-from .stencils import is_bclss_modified
-from .subdivision import _CHUNK, _apply_blocks, _check_scheme, _subdivision_blocks, _vertex_blocks
+from .subdivision import _CHUNK, _apply_blocks, _check_scheme, _modified_groups, _subdivision_blocks, _vertex_blocks
 
 __all__ = ["limit_positions", "limit_normals", "gauss_curvature"]
 
@@ -29,8 +28,7 @@ def _exact_level(V, F, scheme):
     V = np.array(V, dtype=np.float64, order="C")
     n = conn.n_vertices
     lev = level_from_connectivity(conn)
-    modified = any(not b and bool(is_bclss_modified(k)) for k, b in lev.groups)
-    if scheme != "bclss" or not modified:
+    if scheme != "bclss" or not _modified_groups(lev):
         return lev, V, n
     V1 = _apply_blocks(_subdivision_blocks(lev, "bclss"), V, n + lev.edges.shape[1])
     lev1 = refine(lev, child_faces(lev))

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MeshError
-from .mesh import coerce_mesh, mesh_connectivity
+from .mesh import validate_mesh
 
 __all__ = ["MESH_FORMATS", "read_mesh", "write_mesh"]
 
@@ -92,8 +92,7 @@ def read_mesh(path):
     if not tris or sum(t.shape[0] for t in tris) == 0:
         raise MeshError(f"{path}: contains no triangles")
     try:
-        V, F = coerce_mesh(mesh.points, np.concatenate(tris))
-        mesh_connectivity(V, F)
+        V, F = validate_mesh(mesh.points, np.concatenate(tris))
     except MeshError as exc:
         raise MeshError(f"{path}: {exc}") from None
     return V, F
@@ -121,8 +120,7 @@ def write_mesh(path, V, F):
     path = os.fspath(path)
     fmt = _format_of(path)
     try:
-        V, F = coerce_mesh(V, F)
-        mesh_connectivity(V, F)
+        V, F = validate_mesh(V, F)
     except MeshError as exc:
         raise MeshError(f"{path}: not written: {exc}") from None
     meshio = _meshio()

@@ -34,7 +34,7 @@ def loop_beta(n):
     SPEC section 2. The new vertex point is ``(1 - n beta) p + beta * sum(neighbours)``.
     """
     n = np.asarray(n, dtype=np.float64)
-    lam = 0.375 + 0.25 * np.cos(2.0 * np.pi / n)
+    lam = subdominant_eigenvalue(n)
     return (0.625 - lam * lam) / n
 
 
