@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import RingTopology, mesh_connectivity
+from .mesh import RingTopology
 from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta
 
 __all__ = [

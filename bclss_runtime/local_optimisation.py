@@ -274,7 +274,6 @@ def min_norm_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nea
     """
     h = np.asarray(h, dtype=np.float64)
     theta = np.asarray(theta, dtype=np.float64)
-    k = h.shape[0]
     s3, s4 = np.sqrt(g3), np.sqrt(g4)
     u3 = s3 * h[:, 0]
     ru = s4 * np.hypot(h[:, 1], h[:, 2])
@@ -600,7 +599,6 @@ def _optimize_level(Vw, Fw, topo, level, tables, opts, require_exact):
     nc = cverts.size
     rhs = np.zeros((nc, 6, 3))
     rhs[:nh, 3:6] = (ht - before.h[hyb])[:, :, None] * before.normal[hyb][:, None, :]
-    N = Vw.shape[0]
     dV = np.zeros((mv.size, 3))
     cluster = np.full(nh, -1, dtype=np.int64)
     dropped = np.zeros(nh, dtype=bool)

@@ -2,8 +2,12 @@
 
 (i) classify on the convex hull of ~1M random sphere points; (ii) correct_optimize on the
 bundled bunny subdivided twice and on a 100k-vertex random hull (joint solve);
-(iii) correct_symmetric on the bundled bunny. Uses the shipped tables when they carry
-shape charts, else the paper's Table 1 stand-in of the tests (printed).
+(iii) correct_symmetric on the bundled bunny, with the shipped tables.
+
+No library classifies or corrects extraordinary vertices, so each stage is printed beside
+the nearest work a peer does on the same mesh in the same run: libigl's discrete Gauss
+curvature (igl.gaussian_curvature) for classification, and libigl's Loop subdivision
+(igl.loop) to the level the correction ends at, with the ratio peer time / ours.
 
     python benchmarks/bench_correct.py [--points 1000000]
 """
@@ -36,8 +40,23 @@ def sphere_hull(n, seed=0):
 def timed(label, fn):
     t, c = time.perf_counter(), time.process_time()
     out = fn()
-    print(f"{label:<58} {time.perf_counter() - t:8.3f} s  (cpu {time.process_time() - c:.3f} s)")
+    timed.last = time.perf_counter() - t
+    print(f"{label:<58} {timed.last:8.3f} s  (cpu {time.process_time() - c:.3f} s)")
     return out
+
+
+def peer(label, fn):
+    """Time a libigl call on the same input; print it with the ratio peer / ours."""
+    ours = timed.last
+    try:
+        import igl
+    except ImportError:
+        print(f"    peer {label}: libigl not installed")
+        return
+    t = time.perf_counter()
+    fn(igl)
+    dt = time.perf_counter() - t
+    print(f"    peer {label:<53} {dt:8.3f} s  (peer / ours = {dt / ours:.2f})")
 
 
 def main(argv=None):
@@ -46,32 +65,33 @@ def main(argv=None):
     ap.add_argument("--hull", type=int, default=100_000)
     args = ap.parse_args(argv)
     tables = load_tables()
-    if not tables.has(7, "bclss", "r_lo"):
-        from tests.runtime.synthetic_tables import chart_tables
-
-        tables = chart_tables()
-        print("tables: shipped tables have no charts yet; using the Table 1 stand-in")
     V, F = timed(f"hull of {args.points} sphere points (setup)", lambda: sphere_hull(args.points))
     c = timed(f"(i) classify, {V.shape[0]} vertices", lambda: classify(V, F, tables))
+    peer("igl.gaussian_curvature (same mesh)", lambda igl: igl.gaussian_curvature(V, F))
     print(f"    {len(c)} listed, {int((c.valence >= 5).sum())} BCLSS-modified, counts {c.counts()}")
     B, FB = bundled_mesh()
     B2, FB2 = subdivide(B, FB, 2)
     r = timed(f"(ii) correct_optimize, bunny x2 ({B2.shape[0]} vertices)", lambda: correct_optimize(B2, FB2, tables=tables))
+    peer(f"igl.loop, bunny x2, {max(r.level, 1)} level(s)", lambda igl: igl.loop(B2, FB2, max(r.level, 1)))
     print(f"    level {r.level}; {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, "
           f"{int(r.exact.sum())} exact, {int(r.dropped_d0.sum())} d0 dropped")
     r = timed(f"(ii) correct_optimize, bunny ({B.shape[0]} vertices, default isolation)",
               lambda: correct_optimize(B, FB, tables=tables))
+    peer(f"igl.loop, bunny, {max(r.level, 1)} level(s)", lambda igl: igl.loop(B, FB, max(r.level, 1)))
     print(f"    level {r.level}; {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, "
           f"{int(r.exact.sum())} exact, {int(r.dropped_d0.sum())} d0 dropped")
     H, FH = sphere_hull(args.hull, seed=1)
     r = timed(f"(ii) correct_optimize, hull ({H.shape[0]} vertices, joint)", lambda: correct_optimize(H, FH, tables=tables))
+    peer(f"igl.loop, hull, {max(r.level, 1)} level(s)", lambda igl: igl.loop(H, FH, max(r.level, 1)))
     print(f"    level {r.level}; {r.vertex.size} corrected, {int(r.success.sum())} non-hybrid after, "
           f"{int(r.exact.sum())} exact, {int((r.cluster >= 0).sum())} in clusters "
           f"({np.unique(r.cluster[r.cluster >= 0]).size}), {int(r.dropped_d0.sum())} d0 dropped; "
           f"after {r.after.counts()['hybrid']} hybrid")
     r = timed("(iii) correct_symmetric, bunny (a=0, b=1)", lambda: correct_symmetric(B, FB, tables=tables))
+    peer(f"igl.loop, bunny, {max(r.level, 1)} level(s)", lambda igl: igl.loop(B, FB, max(r.level, 1)))
     print(f"    {r.vertex.size} corrected, max predicted limit displacement {r.displacement_bound.max():.3g}")
     r = timed("(iii) correct_symmetric, bunny (eps=1e-4, b=2)", lambda: correct_symmetric(B, FB, b=2, eps=1e-4, tables=tables))
+    peer(f"igl.loop, bunny, {max(r.level, 1)} level(s)", lambda igl: igl.loop(B, FB, max(r.level, 1)))
     print(f"    a = {r.a}, level {r.level}, max bound {r.displacement_bound.max():.3g}")
 
 

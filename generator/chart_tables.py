@@ -54,8 +54,8 @@ def chart_datasets(n, scheme):
     ev = {
         "r_min_convergence": abs(c.r_min - f.r_min),
         "r_max_convergence": abs(c.r_max - f.r_max),
-        "r_lo_sampling_error": float(np.abs(c.r_lo - f.r_lo).max()) if c.theta.size == f.theta.size else np.nan,
-        "r_hi_sampling_error": float(np.abs(c.r_hi - f.r_hi).max()) if c.theta.size == f.theta.size else np.nan,
+        "r_lo_sampling_error": float(np.abs(c.r_lo - f.r_lo).max()),  # same theta grid
+        "r_hi_sampling_error": float(np.abs(c.r_hi - f.r_hi).max()),
         "r_lo_interpolation_error": float(interp_lo),
         "r_hi_interpolation_error": float(interp_hi),
         "r_min_unpolished": c.grid_r_min,

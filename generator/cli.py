@@ -95,7 +95,7 @@ def _cmd_generate(args):
 
 
 def _cmd_table1(args):
-    from .table1 import PAPER_TABLE1, format_table1, table1_from_scratch, table1_from_tables
+    from .table1 import format_table1, table1_from_scratch, table1_from_tables
 
     t0 = time.perf_counter()
     if args.from_tables:
@@ -117,12 +117,13 @@ def _cmd_chart(args):
     from bclss_runtime.table_file import load_tables
 
     from .chart_plot import plot_charts
+    from .chart_tables import CHART_VALENCES
 
     valences = parse_valences(args.valence, minimum=5)
     check_output(args.output, _IMAGE_SUFFIXES)
     if valences == [6]:
         raise UsageError("--valence: n = 6 is regular and has no shape chart")
-    valences = [n for n in valences if n != 6]  # a range such as 5-14 skips the regular valence
+    valences = CHART_VALENCES(valences)  # a range such as 5-14 skips the regular valence
     charts = []
     if args.from_scratch:
         from .shape_chart import valence_chart

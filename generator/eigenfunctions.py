@@ -18,7 +18,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from bclss_runtime.box_spline import OFFSETS, evaluate_basis
+from bclss_runtime.box_spline import OFFSETS, down_triangle_offsets, evaluate_basis
 
 from .box_spline import box_spline_coefficients_float
 from .eigen_tables import to_float
@@ -37,7 +37,7 @@ __all__ = [
 
 def _net_indices(n, kind, X, Y, sector):
     """Vector indices of the 12-point net of one triangle (level-(m+1) numbering)."""
-    offs = OFFSETS if kind == "up" else np.array([1, 1]) - OFFSETS
+    offs = OFFSETS if kind == "up" else down_triangle_offsets()
     return np.array([point_index(n, *canonical(n, X + a, Y + b, sector)) for a, b in offs])
 
 
@@ -69,6 +69,7 @@ def naive_ring_triangles(n, sector=0):
     return tris, nets
 
 
+@lru_cache(maxsize=64)
 def refined_ring_net(n, scheme):
     """Level-(m+1) rings 0..5 of the eigenvectors: (15n+1, m) float64.
 
@@ -77,7 +78,7 @@ def refined_ring_net(n, scheme):
     E = eigenstructure(n, scheme)
     ring = to_float(E.right_ring)
     S = subdivision_matrix_float(n, scheme, 5, 3)
-    return S @ ring, np.array([float(x) for x in E.leading])
+    return S @ ring, to_float(E.leading)
 
 
 def sample_points(k):

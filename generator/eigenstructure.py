@@ -28,7 +28,6 @@ from functools import lru_cache
 from typing import Any, List
 
 import mpmath
-import numpy as np
 import sympy as sp
 
 from .arithmetic import MP_DPS, mp_arithmetic

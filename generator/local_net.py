@@ -26,7 +26,7 @@ import scipy.sparse as sps
 import sympy as sp
 
 from .arithmetic import SYMPY, mp_arithmetic
-from .stencils import is_modified, scheme_weights
+from .stencils import scheme_weights
 
 __all__ = [
     "CENTER",
@@ -38,7 +38,6 @@ __all__ = [
     "neighbours",
     "subdivision_rows",
     "subdivision_matrix_sympy",
-    "subdivision_matrix_mp",
     "subdivision_matrix_float",
     "two_ring_matrix",
     "spline_ring_matrix",
@@ -198,20 +197,6 @@ def subdivision_matrix_sympy(n, scheme, rings_out=2, rings_in=None):
     for i, row in enumerate(rows):
         for c, wgt in row.items():
             M[i, c] = sp.nsimplify(wgt) if isinstance(wgt, int) else wgt
-    return M
-
-
-def subdivision_matrix_mp(n, scheme, rings_out=2, rings_in=None, dps=None):
-    """The same matrix in mpmath (``mpmath.matrix``) at the generator's precision."""
-    import mpmath
-
-    ar = mp_arithmetic() if dps is None else mp_arithmetic(dps)
-    rings_in = _rings_in(rings_out) if rings_in is None else rings_in
-    rows = subdivision_rows(n, scheme, rings_out, ar)
-    M = mpmath.zeros(len(rows), net_size(n, rings_in))
-    for i, row in enumerate(rows):
-        for c, wgt in row.items():
-            M[i, c] = wgt
     return M
 
 

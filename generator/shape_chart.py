@@ -32,6 +32,7 @@ __all__ = [
     "theta_grid",
     "ring_samples",
     "ring_boundaries",
+    "brute_force_chart",
     "ValenceChart",
     "valence_chart",
 ]
@@ -188,21 +189,37 @@ def _last(D1sum, r1, r2):
     return cand
 
 
-def _boundaries(n, D0, D1, D2):
-    lo_s, hi_s = _both(D0, D1, D2)  # (S, T)
-    r_lo = _shift_extreme(lo_s.min(axis=0), n, np.minimum)
-    r_hi = _shift_extreme(hi_s.max(axis=0), n, np.maximum)
-    return lo_s, hi_s, r_lo, r_hi
-
-
 def ring_boundaries(n, Q, theta):
     """r_lo(theta), r_hi(theta) of the ring from segment-0 forms Q (S, 3, 3).
 
     ``theta`` must be a uniform grid of size T (a multiple of 2n') possibly offset,
     so that shifts by 4 pi j/n are whole steps.
     """
-    D0, D1, D2 = polar_coefficients(Q, theta)
-    return _boundaries(n, D0, D1, D2)[2:]
+    lo_s, hi_s = _both(*polar_coefficients(Q, theta))
+    return _shift_extreme(lo_s.min(axis=0), n, np.minimum), _shift_extreme(hi_s.max(axis=0), n, np.maximum)
+
+
+def brute_force_chart(n, scheme, k, chart_r, theta):
+    """Reference chart by direct evaluation of every segment at every cell (slow).
+
+    Evaluates D at the k-grid samples of all n sectors (no rotation shortcut, no
+    interval counting) at each (r, theta) cell centre: the way the paper sampled its
+    charts. Used to check :func:`valence_chart` and as the benchmark's baseline.
+
+    Returns
+    -------
+    chart : (r.size, theta.size) uint8
+    """
+    pos = np.ones((chart_r.size, theta.size), bool)
+    neg = np.ones_like(pos)
+    R = chart_r[None, :, None]
+    for sector in range(n):
+        Q, _ = curvature_form(ring_samples(n, scheme, k, sector)[3])
+        D0, D1, D2 = polar_coefficients(Q, theta)  # (S, 1), (S, T)
+        D = D0[:, None, :] + D1[:, None, :] * R + D2[:, None, :] * R * R  # (S, R, T)
+        pos &= (D > 0).all(axis=0)
+        neg &= (D < 0).all(axis=0)
+    return np.where(pos, ELLIPTIC, np.where(neg, HYPERBOLIC, HYBRID)).astype(np.uint8)
 
 
 def _refine(ev, tri, x1, x2, theta, lo0, hi0, lo_s, hi_s, k, rounds=2, m=7):
@@ -321,12 +338,7 @@ def _polish(ev, tri, x1, x2, theta, sign, kind):
     down = ev.tris[tri][0] == "down"
 
     def root(z):
-        a, b, th = z
-        d = ev.evaluate([tri], [a], [b])
-        Q, _ = curvature_form(d)
-        D0, D1, D2 = polar_coefficients(Q, np.array([th]))
-        r = first_nonpositive(D0, D1, D2) if kind == "lo" else last_nonnegative(D0, D1, D2)
-        return sign * float(r[0, 0])
+        return sign * _root_at(ev, (tri, *z), kind)
 
     if down:  # x1, x2 <= 1, x1 + x2 >= 1
         cons = [{"type": "ineq", "fun": lambda z: 1 - z[0]}, {"type": "ineq", "fun": lambda z: 1 - z[1]},
@@ -339,7 +351,6 @@ def _polish(ev, tri, x1, x2, theta, sign, kind):
     res = minimize(root, z0, method="SLSQP", constraints=cons,
                    options={"ftol": 1e-15, "maxiter": 200, "eps": 1e-8})
     z = res.x if res.fun <= f0 else z0
-    # a feasible final point: clip into the triangle
     return sign * min(res.fun, f0), z
 
 
@@ -369,12 +380,12 @@ def valence_chart(n, scheme="bclss", k=16, n_theta=1440, n_r=256, polish=True, c
     -------
     ValenceChart
     """
-    ev = ring_evaluator(n, scheme)
+    ev = ring_evaluator(n, scheme, 0)  # the same cache entry as ring_samples' sector 0
     tri, x1, x2, d = ring_samples(n, scheme, k)
     Q, J = curvature_form(d)
     theta = theta_grid(n, n_theta)
     D0, D1, D2 = polar_coefficients(Q, theta)
-    lo_s, hi_s, _, _ = _boundaries(n, D0, D1, D2)
+    lo_s, hi_s = _both(D0, D1, D2)  # (S, T)
     lo0, hi0, best_lo, best_hi = lo_s.min(axis=0), hi_s.max(axis=0), (np.inf, None), (-np.inf, None)
     Q_all = Q
     if refine:

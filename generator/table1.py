@@ -40,20 +40,14 @@ def table1_from_scratch(valences=tuple(PAPER_TABLE1), k=16, progress=False):
     -------
     rows : list of Table1Row
     """
-    from .eigenfunctions import ring_evaluator
+    from .build_tables import _progress
+    from .eigenfunctions import refined_ring_net, ring_evaluator
     from .shape_chart import valence_chart
 
     ring_evaluator.cache_clear()
-    it = valences
-    if progress:
-        try:
-            from tqdm import tqdm
-
-            it = tqdm(valences, desc="table 1", unit="valence")
-        except ImportError:
-            pass
+    refined_ring_net.cache_clear()
     rows = []
-    for n in it:
+    for n in _progress(valences, progress, "table 1", len(valences)):
         c = valence_chart(n, "bclss", k=k, chart=False)
         rows.append(Table1Row(n, c.r_min, c.r_max, *PAPER_TABLE1[n]))
     return rows

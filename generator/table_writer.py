@@ -75,7 +75,7 @@ def write_tables(path, datasets, command, extra_attrs=None):
             for k, v in (extra_attrs or {}).items():
                 f.attrs[k] = v
             for name in sorted(datasets):
-                data, attrs = datasets[name]
+                _, attrs = datasets[name]
                 a = arrays[name]
                 kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if a.size > 256 else {}
                 ds = f.create_dataset(name, data=a, **kw)

@@ -1,6 +1,5 @@
 """Eigenstructure of A (SPEC section 3) against identities and independent closed forms."""
 
-import mpmath
 import numpy as np
 import pytest
 import sympy as sp

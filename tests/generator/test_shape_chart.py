@@ -6,6 +6,7 @@ import pytest
 from generator.eigenfunctions import ring_evaluator
 from generator.shape_chart import (
     ELLIPTIC,
+    brute_force_chart,
     HYPERBOLIC,
     curvature_form,
     first_nonpositive,
@@ -156,15 +157,5 @@ def test_chart_equals_brute_force_on_all_segments(n):
     """The interval-counting chart equals point-by-point evaluation on every segment."""
     c = valence_chart(n, "bclss", k=6, n_theta=96 * n, n_r=64, polish=False, refine=False)
     cols = np.arange(0, c.chart_theta.size, max(1, c.chart_theta.size // 40))
-    Qs = [curvature_form(ring_samples(n, "bclss", 6, sector)[3])[0] for sector in range(n)]
-    for t in cols:
-        th = np.array([c.chart_theta[t]])
-        pos = np.ones(c.chart_r.size, bool)
-        neg = np.ones(c.chart_r.size, bool)
-        for Q in Qs:
-            D0, D1, D2 = polar_coefficients(Q, th)
-            D = D0 + D1 * c.chart_r[None, :] + D2 * c.chart_r[None, :] ** 2
-            pos &= (D > 0).all(axis=0)
-            neg &= (D < 0).all(axis=0)
-        want = np.where(pos, ELLIPTIC, np.where(neg, HYPERBOLIC, 1))
-        assert np.array_equal(c.chart[:, t], want), (n, t)
+    want = brute_force_chart(n, "bclss", 6, c.chart_r, c.chart_theta[cols])
+    assert np.array_equal(c.chart[:, cols], want)

@@ -2,7 +2,6 @@
 
 import json
 
-import numpy as np
 import pytest
 
 import bclss_runtime.table_file as table_file
