@@ -44,7 +44,7 @@ def test_root_metadata(shipped_tables):
         assert attrs, f"dataset {name} has no attributes saying what it holds"
 
 
-@pytest.mark.parametrize("bad", ["2", "abc", "9-5", "1-4", "5-"])
+@pytest.mark.parametrize("bad", ["2", "abc", "9-5", "1-4", "5-", "600"])
 def test_generate_rejects_bad_valence_and_leaves_file(tmp_path, bad, capsys):
     out = tmp_path / "t.h5"
     out.write_bytes(b"keep me")
@@ -134,3 +134,18 @@ def test_writer_is_atomic(tmp_path, monkeypatch):
         table_writer.write_tables(out, {"bclss/x": (np.zeros(3), {"meaning": "x"})}, "cmd")
     assert out.read_bytes() == b"old"
     assert list(tmp_path.iterdir()) == [out]  # no temporary left behind
+
+
+def test_missing_dataset_of_a_present_valence(shipped_tables):
+    # n = 3 has no chart (index-2 pair missing): a TableError naming the file and dataset
+    with pytest.raises(TableError, match=r"valence 3 \(bclss\) has no dataset 'r_min'"):
+        shipped_tables.get(3, "bclss", "r_min")
+
+
+def test_bclss_info_rejects_a_bad_table_file(tmp_path, capsys):
+    from bclss_runtime.cli import main as bclss_main
+
+    bad = tmp_path / "bad.h5"
+    bad.write_text("not hdf5")
+    assert bclss_main(["info", "--tables", str(bad)]) == 2
+    assert "bad.h5" in capsys.readouterr().err

@@ -71,7 +71,7 @@ def test_write_rejects_invalid_mesh_and_keeps_target(tmp_path, bunny):
     path = tmp_path / "out.obj"
     path.write_text("keep me")
     V, F = bunny
-    with pytest.raises(MeshError):
+    with pytest.raises(MeshError, match="out.obj: not written"):
         write_mesh(path, V, F[:, :2])
     with pytest.raises(MeshError, match="extension"):
         write_mesh(tmp_path / "out.vtk", V, F)
