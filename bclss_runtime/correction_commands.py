@@ -2,6 +2,7 @@
 
 import json
 import os
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,8 +29,18 @@ def classification_rows(cls):
     return out
 
 
+class Corrected(NamedTuple):
+    """What :func:`correct_mesh` returns."""
+
+    V: np.ndarray  #: (N,3) corrected control points
+    F: np.ndarray  #: (M,3) faces
+    vertex: np.ndarray  #: ids of the corrected vertices (in V)
+    level: int  #: subdivision level of V, F relative to the input
+    summary: str  #: one-line report
+
+
 def correct_mesh(V, F, method, eps=None, tables=None):
-    """Run one correction method; returns (V_out, F_out, corrected vertex ids, summary str).
+    """Run one correction method; returns a :class:`Corrected`.
 
     ``eps`` (tolerance on the limit-point displacement) belongs to ``"symmetric"``;
     given with ``"optimize"`` it raises ParameterError instead of being ignored.
@@ -46,13 +57,18 @@ def correct_mesh(V, F, method, eps=None, tables=None):
         s = (f"symmetric S_(a={res.a},b={res.b}): {res.vertex.size} corrected, "
              f"{res.uncorrectable.size} uncorrectable, max predicted limit displacement "
              f"{res.displacement_bound.max() if res.vertex.size else 0.0:.3g}, level {res.level}")
-        return res.V, res.F, res.vertex, s
+        return Corrected(res.V, res.F, res.vertex, res.level, s)
     from .local_optimisation import correct_optimize
 
     res = correct_optimize(V, F, tables=tables)
     s = (f"optimize (min_norm): {res.vertex.size} corrected ({int(res.success.sum())} non-hybrid after, "
          f"{int(res.exact.sum())} exact), {res.uncorrectable.size} uncorrectable, level {res.level}")
-    return res.V, res.F, res.vertex, s
+    return Corrected(res.V, res.F, res.vertex, res.level, s)
+
+
+def _corrections(V, F, tables, eps):
+    """Both methods on one mesh: dict method -> Corrected (eps goes to symmetric only)."""
+    return {m: correct_mesh(V, F, m, eps if m == "symmetric" else None, tables) for m in _METHODS}
 
 
 def _hybrid_count(V, F, tables):
@@ -93,26 +109,21 @@ def _cmd_correct(args):
         raise ParameterError("--eps applies to --method symmetric only (optimize keeps the limit points "
                              "and takes no tolerance)")
     V, F = read_mesh(args.mesh)
-    Vo, Fo, _, summary = correct_mesh(V, F, args.method, args.eps, load_tables(args.tables))
-    write_mesh(args.output, Vo, Fo)
-    print(f"{args.output}: {Vo.shape[0]} vertices, {Fo.shape[0]} faces; {summary}")
+    c = correct_mesh(V, F, args.method, args.eps, load_tables(args.tables))
+    write_mesh(args.output, c.V, c.F)
+    print(f"{args.output}: {c.V.shape[0]} vertices, {c.F.shape[0]} faces; {c.summary}")
     return 0
 
 
-def _figure(V, F, path, tables, levels, eps=None):
+def _figure(V, F, path, levels, corrected):
+    """Draw before / after panels; ``corrected`` from :func:`_corrections`."""
     from .curvature_figure import curvature_figure, limit_curvature
 
     panels = [("BCLSS limit surface (before)",) + limit_curvature(V, F, levels) + (np.zeros(0, np.int64),)]
-    for method in _METHODS:
-        Vo, Fo, verts, _ = correct_mesh(V, F, method, eps if method == "symmetric" else None, tables)
-        lvl = max(levels - _level_of(V, Vo, F, Fo), 0)
-        L, Fk, K = limit_curvature(Vo, Fo, lvl)
-        panels.append((f"after {method}",  L, Fk, K, verts))
+    for method, c in corrected.items():
+        L, Fk, K = limit_curvature(c.V, c.F, max(levels - c.level, 0))
+        panels.append((f"after {method}", L, Fk, K, c.vertex))
     curvature_figure(panels, path)
-
-
-def _level_of(V, Vo, F, Fo):
-    return int(round(np.log(Fo.shape[0] / F.shape[0]) / np.log(4)))
 
 
 def _cmd_figure(args):
@@ -120,7 +131,7 @@ def _cmd_figure(args):
     from .table_file import load_tables
 
     V, F = read_mesh(args.mesh)
-    _figure(V, F, args.output, load_tables(args.tables), args.levels, args.eps)
+    _figure(V, F, args.output, args.levels, _corrections(V, F, load_tables(args.tables), args.eps))
     print(f"{args.output}: Gauss curvature before / after symmetric / after optimize")
     return 0
 
@@ -135,13 +146,13 @@ def _cmd_demo(args):
     V, F = bundled_mesh("bunny")
     print(f"bundled bunny: {V.shape[0]} vertices, {F.shape[0]} faces")
     print(f"hybrid vertices before: {_hybrid_count(V, F, tables)}")
-    for method in _METHODS:
-        Vo, Fo, _, summary = correct_mesh(V, F, method, args.eps if method == "symmetric" else None, tables)
+    corrected = _corrections(V, F, tables, args.eps)
+    for method, c in corrected.items():
         out = os.path.join(args.output, f"bunny_{method}.obj")
-        write_mesh(out, Vo, Fo)
-        print(f"{summary}\n  -> {out}; hybrid vertices after {method}: {_hybrid_count(Vo, Fo, tables)}")
+        write_mesh(out, c.V, c.F)
+        print(f"{c.summary}\n  -> {out}; hybrid vertices after {method}: {_hybrid_count(c.V, c.F, tables)}")
     fig = os.path.join(args.output, "bunny_curvature.png")
-    _figure(V, F, fig, tables, args.levels, args.eps)
+    _figure(V, F, fig, args.levels, corrected)
     print(f"figure: {fig}")
     return 0
 
