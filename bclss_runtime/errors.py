@@ -20,7 +20,23 @@ class BclssError(Exception):
 
 
 class MeshError(BclssError, ValueError):
-    """A mesh is malformed; the message names the offending vertex, edge or face."""
+    """A mesh is malformed; the message names the offending vertex, edge or face.
+
+    Parameters
+    ----------
+    message : str
+    vertex, face : int, optional
+        0-based index of the first offending vertex / face, for callers that re-word the
+        message in another numbering (a file reader names them as the file does).
+    edge : (int, int), optional
+        The offending edge's two vertices.
+    """
+
+    def __init__(self, message, *, vertex=None, face=None, edge=None):
+        super().__init__(message)
+        self.vertex = None if vertex is None else int(vertex)
+        self.face = None if face is None else int(face)
+        self.edge = None if edge is None else (int(edge[0]), int(edge[1]))
 
 
 class ParameterError(BclssError, ValueError):

@@ -103,7 +103,7 @@ def coerce_mesh(V, F):
         f = int(faces[0])
         raise MeshError(
             f"face {f} has vertex index {int(F[f][bad[f]][0])} outside [0, {n}) "
-            f"(faces {_listing(faces)})"
+            f"(faces {_listing(faces)})", face=f
         )
     V = np.array(V, dtype=np.float64, order="C", copy=True)
     F = np.array(F, dtype=np.int64, order="C", copy=True)
@@ -112,7 +112,7 @@ def coerce_mesh(V, F):
         verts = np.flatnonzero(~finite)
         raise MeshError(
             f"vertex {int(verts[0])} has a NaN or infinite coordinate "
-            f"(vertices {_listing(verts)})"
+            f"(vertices {_listing(verts)})", vertex=verts[0]
         )
     degenerate = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
     if degenerate.any():
@@ -120,14 +120,14 @@ def coerce_mesh(V, F):
         f = int(faces[0])
         raise MeshError(
             f"face {f} is degenerate (repeated vertex index: {F[f].tolist()}) "
-            f"(faces {_listing(faces)})"
+            f"(faces {_listing(faces)})", face=f
         )
     used = np.bincount(F.ravel(), minlength=n)
     if (used == 0).any():
         verts = np.flatnonzero(used == 0)
         raise MeshError(
             f"vertex {int(verts[0])} is not used by any face (unreferenced vertices "
-            f"{_listing(verts)}); drop them with remove_unreferenced_vertices(V, F)"
+            f"{_listing(verts)}); drop them with remove_unreferenced_vertices(V, F)", vertex=verts[0]
         )
     return V, F
 
@@ -435,7 +435,7 @@ def _connectivity(F, n, rings_only=False):
         verts = np.flatnonzero(n_out_boundary > 1)
         raise MeshError(
             f"non-manifold (bow-tie) vertex {int(verts[0])}: its faces form "
-            f"{int(n_out_boundary[verts[0]])} separate fans (vertices {_listing(verts)})"
+            f"{int(n_out_boundary[verts[0]])} separate fans (vertices {_listing(verts)})", vertex=verts[0]
         )
     is_bv = n_out_boundary == 1
     valence = n_faces_at + is_bv
@@ -443,7 +443,7 @@ def _connectivity(F, n, rings_only=False):
     if thin.size:  # e.g. two faces glued back to back: no surface around the vertex
         raise MeshError(
             f"degenerate interior vertex {int(thin[0])}: valence {int(valence[thin[0]])} < 3 "
-            f"(faces glued back to back; vertices {_listing(thin)})"
+            f"(faces glued back to back; vertices {_listing(thin)})", vertex=thin[0]
         )
     start = np.full(n, nh, dtype=np.int64)  # first outgoing half-edge ...
     np.minimum.at(start, tail, np.arange(nh, dtype=np.int64))
@@ -485,7 +485,7 @@ def _connectivity(F, n, rings_only=False):
         verts = np.sort(np.concatenate(bad_verts))
         raise MeshError(
             f"non-manifold (bow-tie) vertex {int(verts[0])}: its faces form more "
-            f"than one fan (vertices {_listing(verts)})"
+            f"than one fan (vertices {_listing(verts)})", vertex=verts[0]
         )
     if bverts.size:
         lb = last[bverts]
@@ -552,7 +552,7 @@ def _checked_edges(lo, hi, direction, n):
         faces = np.sort(order[starts[e] : starts[e] + count[e]] // 3)
         raise MeshError(
             f"non-manifold edge {e} ({edges[e, 0]}, {edges[e, 1]}) is shared by "
-            f"{count[e]} faces {faces.tolist()} (non-manifold edges {_listing(over)})"
+            f"{count[e]} faces {faces.tolist()} (non-manifold edges {_listing(over)})", edge=edges[e], face=faces[0]
         )
     slot = 2 * face_edges + direction
     per_slot = np.bincount(slot, minlength=2 * n_edges)
@@ -563,7 +563,7 @@ def _checked_edges(lo, hi, direction, n):
         raise MeshError(
             f"inconsistent orientation at edge {e} ({edges[e, 0]}, {edges[e, 1]}): "
             f"faces {faces.tolist()} both traverse it in the same direction "
-            f"(flipped or duplicated face; edges {_listing(clash // 2)})"
+            f"(flipped or duplicated face; edges {_listing(clash // 2)})", edge=edges[e], face=faces[-1]
         )
     edge_half = np.full(2 * n_edges, -1, dtype=np.int64)
     edge_half[slot] = np.arange(nh, dtype=np.int64)
