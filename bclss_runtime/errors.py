@@ -12,6 +12,8 @@ __all__ = [
     "TableError",
     "TableVersionError",
     "UnsupportedValenceError",
+    "OptionalDependencyError",
+    "UsageError",
 ]
 
 
@@ -56,3 +58,38 @@ class UnsupportedValenceError(BclssError, KeyError):
 
     def __str__(self):  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
+
+
+class OptionalDependencyError(BclssError, ImportError):
+    """An optional package a feature needs is not installed; the message gives the
+    install command (for example ``pip install 'bclss[figures]'``)."""
+
+
+def require(module, extra, feature):
+    """Import an optional module or raise :class:`OptionalDependencyError`.
+
+    Parameters
+    ----------
+    module : str
+        Import name, e.g. ``"matplotlib"``.
+    extra : str
+        The bclss extra that installs it, e.g. ``"figures"``.
+    feature : str
+        What needs it, for the message (e.g. ``"drawing figures"``).
+
+    Returns
+    -------
+    module : the imported module
+    """
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise OptionalDependencyError(
+            f"{feature} needs {module.split('.')[0]}, which is not installed: pip install 'bclss[{extra}]'"
+        ) from None
+
+
+class UsageError(BclssError, ValueError):
+    """A command-line usage error found after argument parsing (e.g. an unusable output path)."""

@@ -11,15 +11,11 @@ import sys
 import time
 from pathlib import Path
 
-from bclss_runtime.errors import BclssError
+from bclss_runtime.errors import BclssError, UsageError
 
 __all__ = ["main", "parse_valences", "default_output"]
 
 MIN_VALENCE, MAX_VALENCE = 3, 512
-
-
-class UsageError(BclssError, ValueError):
-    """A command-line argument is malformed."""
 
 
 def parse_valences(text, minimum=MIN_VALENCE):
