@@ -18,7 +18,8 @@ vertex within about 2.5e-4 of them (at their kinks; tables/SCHEMA.md, "Accuracy"
 
 The coefficients are taken where they are exact: at level 0 when the vertex's own spoke
 rule acts on all its spokes, else on the level-1 1-ring computed from the level-0 1-ring
-(:mod:`bclss_runtime.eigencoefficients`); ``level`` says which.
+(:mod:`bclss_runtime.eigencoefficients`); ``level`` says which. The mathematics:
+docs/classification.md.
 """
 
 from dataclasses import dataclass
@@ -27,17 +28,15 @@ import numpy as np
 
 from .chart_bounds import chart_bounds, has_chart
 from .eigencoefficients import (
-    RingGroup,
     first_step_rings,
     oriented_normal_components,
     polar_coordinates,
     ring_coefficients,
-    ring_groups,
 )
-from .errors import MeshError, ParameterError
+from .errors import MeshError, ParameterError, TableError
 from .mesh import validated_rings
-from .stencils import is_bclss_modified
-from .table_file import load_tables
+from .parameters import check_scheme, resolve_tables
+from .rings import ring_groups
 
 __all__ = [
     "HYPERBOLIC",
@@ -191,19 +190,24 @@ def classify_polar(r, theta, bounds, use_bounds=True):
     return code, margin, decided
 
 
-def classify(V, F, tables=None, scheme="bclss"):
+def classify(V, F=None, tables=None, scheme="bclss", require_charts=True):
     """Classify the non-regular vertices of a triangle mesh.
 
     Parameters
     ----------
-    V : (n,3) array_like
+    V : (n,3) array_like, or Mesh
         Vertex positions; never modified.
     F : (m,3) array_like of int
-        Faces, counter-clockwise.
-    tables : Tables, optional
-        Default: :func:`~bclss_runtime.table_file.load_tables` (the embedded tables).
+        Faces, counter-clockwise (omit when ``V`` is a Mesh).
+    tables : Tables, str or os.PathLike, optional
+        Default: :func:`~bclss_runtime.table_file.load_tables` (the embedded tables,
+        loaded once per process); a path is loaded.
     scheme : {"bclss", "loop"}
         Table group (and subdivision rules) to use.
+    require_charts : bool
+        True (default): a table file without any shape chart for ``scheme`` (made by
+        ``bclss-tables generate --no-charts``) raises TableError. False: such a file
+        gives eigencoefficients only, every vertex "unsupported" with a note.
 
     Returns
     -------
@@ -216,9 +220,9 @@ def classify(V, F, tables=None, scheme="bclss"):
     MeshError
         Invalid mesh.
     ParameterError
-        Unknown ``scheme``.
+        Unknown ``scheme``, or ``tables`` of a wrong type.
     TableError
-        Unreadable tables.
+        Unreadable tables, or tables without charts (see ``require_charts``).
 
     Notes
     -----
@@ -236,11 +240,21 @@ def classify(V, F, tables=None, scheme="bclss"):
     >>> c.counts()["hybrid"], c.counts()["unsupported"]
     (20, 36)
     """
-    if not isinstance(scheme, str) or scheme not in ("bclss", "loop"):
-        raise ParameterError(f"scheme must be 'bclss' or 'loop', got {scheme!r}")
+    check_scheme(scheme)
     V, topo = validated_rings(V, F)
-    tables = load_tables() if tables is None else tables
+    tables = resolve_tables(tables)
+    if require_charts:
+        check_has_charts(tables, scheme)
     return classify_topology(V, topo, tables, scheme)
+
+
+def check_has_charts(tables, scheme="bclss"):
+    """Raise TableError if ``tables`` carries no shape chart at all for ``scheme``."""
+    if not any(has_chart(tables, n, scheme) for n in tables.valences(scheme) if n >= 5 and n != 6):
+        raise TableError(
+            f"{tables.path} has no shape charts ({scheme}), so no vertex can be classified; it was "
+            "made with 'bclss-tables generate --no-charts'. Use the embedded tables (omit --tables) or "
+            "make a file with charts: bclss-tables generate --valence 3-64 -o FILE")
 
 
 def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
@@ -292,7 +306,7 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
     wanted = np.unique(lval[~lbnd & (lval >= 5) & (lval != 6)])
-    groups = _ring_groups_of(topo, scheme, wanted, listed if vertices is not None else None)
+    groups = ring_groups(topo, scheme, valences=wanted, subset=listed if vertices is not None else None)
     for n, grp in groups.items():
         rows = np.searchsorted(listed, grp.vertex)
         if n not in have:
@@ -374,26 +388,3 @@ def _checked_subset(vertices, n_vertices):
         raise ParameterError(f"vertices must be strictly ascending (unique), got {int(listed[i])} "
                              f"before {int(listed[i + 1])} at position {i}")
     return listed
-
-
-def _ring_groups_of(topo, scheme, valences, subset):
-    """:func:`ring_groups` restricted to ``valences`` and, if given, to ``subset``."""
-    if subset is None:
-        return ring_groups(topo, scheme, valences=valences)
-    val = np.asarray(topo.valence)
-    bnd = np.asarray(topo.is_boundary_vertex)
-    modified = ~bnd & np.asarray(is_bclss_modified(val)) if scheme == "bclss" else np.zeros(val.shape, bool)
-    off = np.asarray(topo.ring_offsets)
-    ring_all = np.asarray(topo.ring)
-    out = {}
-    for n in valences:
-        n = int(n)
-        verts = subset[~bnd[subset] & (val[subset] == n)]
-        ring = np.take(ring_all, off[verts][:, None] + np.arange(n)[None, :])
-        out[n] = RingGroup(n, verts, ring, modified[verts][:, None] & modified[ring])
-    return out
-
-
-def modified_vertices(conn):
-    """(n,) bool: interior vertices of valence >= 5, != 6 (those the BCLSS modifies)."""
-    return ~np.asarray(conn.is_boundary_vertex) & np.asarray(is_bclss_modified(conn.valence))

@@ -29,55 +29,20 @@ def classification_rows(cls):
     return out
 
 
-class Corrected(NamedTuple):
-    """What :func:`correct_mesh` returns."""
+def _corrections(mesh, tables, eps):
+    """Both methods on one mesh: dict method -> result (eps goes to symmetric only)."""
+    from .correction import correct_mesh
 
-    V: np.ndarray  #: (N,3) corrected control points
-    F: np.ndarray  #: (M,3) faces
-    vertex: np.ndarray  #: ids of the corrected vertices (in V)
-    level: int  #: subdivision level of V, F relative to the input
-    summary: str  #: one-line report
+    return {m: correct_mesh(mesh, method=m, tables=tables, eps=eps if m == "symmetric" else None)
+            for m in _METHODS}
 
 
-def correct_mesh(V, F, method, eps=None, tables=None):
-    """Run one correction method; returns a :class:`Corrected`.
+def _hybrid_count(result):
+    """Hybrid vertices before and after a correction, counted exactly (docs/classification.md)."""
+    from .classification import HYBRID
 
-    ``eps`` (tolerance on the limit-point displacement) belongs to ``"symmetric"``;
-    given with ``"optimize"`` it raises ParameterError instead of being ignored.
-    """
-    if method not in ("symmetric", "optimize"):
-        raise ParameterError(f"method must be 'symmetric' or 'optimize', got {method!r}")
-    if method == "optimize" and eps is not None:
-        raise ParameterError("eps applies to method 'symmetric' only; method 'optimize' keeps the limit "
-                             "points of the extraordinary vertices and takes no tolerance")
-    if method == "symmetric":
-        from .symmetric_correction import correct_symmetric
-
-        res = correct_symmetric(V, F, eps=eps, tables=tables)
-        s = (f"symmetric S_(a={res.a},b={res.b}): {res.vertex.size} corrected, "
-             f"{res.uncorrectable.size} uncorrectable, max predicted limit displacement "
-             f"{res.displacement_bound.max() if res.vertex.size else 0.0:.3g}, level {res.level}")
-        return Corrected(res.V, res.F, res.vertex, res.level, s)
-    from .local_optimisation import correct_optimize
-
-    res = correct_optimize(V, F, tables=tables)
-    s = (f"optimize (min_norm): {res.vertex.size} corrected ({int(res.success.sum())} non-hybrid after, "
-         f"{int(res.exact.sum())} exact), {res.uncorrectable.size} uncorrectable, level {res.level}")
-    return Corrected(res.V, res.F, res.vertex, res.level, s)
-
-
-def _corrections(V, F, tables, eps):
-    """Both methods on one mesh: dict method -> Corrected (eps goes to symmetric only)."""
-    return {m: correct_mesh(V, F, m, eps if m == "symmetric" else None, tables) for m in _METHODS}
-
-
-def _hybrid_count(V, F, tables):
-    from .classification import HYBRID, classify
-    from .subdivision import subdivide
-
-    # counted after one BCLSS step, where every classification is exact (SPEC 6)
-    V1, F1 = subdivide(V, F, 1, "bclss")
-    return int((classify(V1, F1, tables).code == HYBRID).sum())
+    before = result.classification if result.method == "symmetric" else result.before
+    return int((before.code == HYBRID).sum()), int((result.after.code == HYBRID).sum())
 
 
 def _cmd_classify(args):

@@ -9,8 +9,9 @@ lazily. Rendering is a painter's-algorithm orthographic projection in 2-D (fast 
 
 import numpy as np
 
-from .limit import gauss_curvature, limit_positions
-from .subdivision import subdivide
+from .limit import gauss_curvature_on, limit_positions_on
+from .mesh import as_mesh
+from .subdivision import Refiner
 
 __all__ = ["limit_curvature", "curvature_figure"]
 
@@ -26,7 +27,7 @@ def _pyplot():
     return plt
 
 
-def limit_curvature(V, F, levels=2):
+def limit_curvature(V, F=None, levels=2):
     """Discrete Gauss curvature of the limit surface, sampled after ``levels`` steps.
 
     Parameters
@@ -44,9 +45,13 @@ def limit_curvature(V, F, levels=2):
     K : (N,) float64 array
         :func:`~bclss_runtime.limit.gauss_curvature` of ``(L, F)``.
     """
-    Vk, Fk = subdivide(V, F, levels, "bclss")
-    L = limit_positions(Vk, Fk, "bclss")
-    return L, Fk, gauss_curvature(L, Fk)
+    mesh = as_mesh(V, F)
+    ref = Refiner(mesh.connectivity, "bclss")
+    Vk = mesh.V
+    for _ in range(levels):
+        Vk = ref.step(Vk)
+    L = limit_positions_on(ref.lev, Vk, "bclss")
+    return L, ref.faces, gauss_curvature_on(L, ref.faces, ref.is_boundary_vertex)
 
 
 def _view_basis(azim, elev):

@@ -17,21 +17,21 @@ that fails exactly on spokes to another BCLSS-modified vertex (interior, valence
 after that step every such vertex has only regular spokes: ``W (B p)`` classifies
 exactly without subdividing the mesh.
 
-Everything is vectorised per valence: rings are gathered into ``(G, n+1, 3)`` arrays and
-transformed with one einsum per group.
-"""
+Everything is vectorised per valence: rings (:mod:`bclss_runtime.rings`) are gathered
+into ``(G, n+1, 3)`` arrays and transformed with one einsum per group. The mathematics:
+docs/classification.md.
 
-from dataclasses import dataclass
+Scale. The normal and the flatness test are computed on rings rescaled by a power of two
+per vertex (exact in floating point), so a mesh gives the same classes at every finite
+scale (1e-300 .. 1e300): the cross product ``d1 x d2`` and the squared ring radius would
+otherwise overflow above about 1e77 or underflow below 1e-77.
+"""
 
 import numpy as np
 
-from .mesh import RingTopology
 from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta
 
 __all__ = [
-    "RingGroup",
-    "RingTopology",
-    "ring_groups",
     "first_step_rings",
     "ring_coefficients",
     "oriented_normal_components",
@@ -45,74 +45,6 @@ DEGENERATE_RTOL = 1e-10
 
 FLAT_RTOL = 1e-10
 """Flat if ``|h| <= FLAT_RTOL * s * |W[3:6]|_2``, s the ring radius ``max |p_i - p0|``."""
-
-
-@dataclass(frozen=True, eq=False)
-class RingGroup:
-    """Interior vertices of one valence with their counter-clockwise 1-rings.
-
-    Attributes
-    ----------
-    n : int
-        Valence.
-    vertex : (G,) int64 array
-    ring : (G,n) int64 array
-        Counter-clockwise neighbours (arbitrary start).
-    loop_spokes : (G,n) bool array
-        Spoke j joins two BCLSS-modified vertices, so it takes Loop's edge rule at the
-        first step (always False for ``scheme="loop"`` and for unmodified valences).
-    """
-
-    n: int
-    vertex: np.ndarray
-    ring: np.ndarray
-    loop_spokes: np.ndarray
-
-    @property
-    def exact_at_level0(self):
-        """(G,) bool: no spoke takes Loop's rule, so ``W p`` is exact at level 0."""
-        return ~self.loop_spokes.any(axis=1)
-
-    def closed_rings(self):
-        """(G, n+1) int64: ``[vertex, ring]``, the column order of ``W``."""
-        return np.concatenate([self.vertex[:, None], self.ring], axis=1)
-
-
-def ring_groups(conn, scheme="bclss", valences=None):
-    """Group the interior vertices of a mesh by valence.
-
-    Parameters
-    ----------
-    conn : MeshConnectivity or RingTopology
-        From :func:`~bclss_runtime.mesh.mesh_connectivity` (or any object with
-        ``valence``, ``is_boundary_vertex``, ``ring_offsets`` and ``ring`` holding at
-        least the rings of the valences asked for).
-    scheme : {"bclss", "loop"}
-    valences : iterable of int, optional
-        Only these valences (default: all).
-
-    Returns
-    -------
-    groups : dict of int -> RingGroup
-        Every interior valence present (6 included unless ``valences`` excludes it),
-        ascending.
-    """
-    interior = ~np.asarray(conn.is_boundary_vertex)
-    val = np.asarray(conn.valence)
-    modified = interior & np.asarray(is_bclss_modified(val)) if scheme == "bclss" else np.zeros_like(interior)
-    off = np.asarray(conn.ring_offsets)
-    ring_all = np.asarray(conn.ring)
-    present = np.flatnonzero(np.bincount(val[interior]))
-    if valences is not None:
-        present = np.intersect1d(present, np.asarray(list(valences), dtype=np.int64))
-    out = {}
-    for n in present:
-        n = int(n)
-        verts = np.flatnonzero(interior & (val == n))
-        ring = np.take(ring_all, off[verts][:, None] + np.arange(n)[None, :])
-        loop_spokes = modified[verts][:, None] & modified[ring]
-        out[n] = RingGroup(n, verts, ring, loop_spokes)
-    return out
 
 
 def _first_step_matrices(n):
@@ -233,6 +165,13 @@ def oriented_normal_components(d, P, W):
     SPEC section 6. Replacing nrm by -nrm negates h; the Gauss curvature sign is
     invariant, and sections 7-8 use this oriented normal.
     """
+    # rescale each vertex's data by a power of two (exact) to ring radius in [0.5, 1)
+    diff = P[:, 1:] - P[:, :1]
+    with np.errstate(invalid="ignore"):
+        big = np.abs(diff).max(axis=(1, 2))
+    _, e = np.frexp(np.where(np.isfinite(big) & (big > 0), big, 1.0))
+    d = np.ldexp(d, -e[:, None, None])
+    diff = np.ldexp(diff, -e[:, None, None])
     c = np.cross(d[:, 1], d[:, 2])
     cn = np.sqrt(np.einsum("gc,gc->g", c, c))
     scale = np.einsum("gic,gic->g", d[:, 1:3], d[:, 1:3])
@@ -245,10 +184,10 @@ def oriented_normal_components(d, P, W):
     sign = np.where(h[:, 0] < 0, -1.0, 1.0)[:, None]
     nrm *= sign
     h *= sign
-    diff = P[:, 1:] - P[:, :1]
     s = np.sqrt(np.einsum("gic,gic->gi", diff, diff).max(axis=1))
     wscale = np.linalg.norm(np.asarray(W)[3:6], 2)
     flat = ~degenerate & ~(np.sqrt(np.einsum("gi,gi->g", h, h)) > FLAT_RTOL * s * wscale)
+    h = np.ldexp(h, e[:, None])
     return nrm, h, degenerate, flat
 
 

@@ -1,7 +1,7 @@
 """Limit positions, limit normals and a Gauss-curvature estimate.
 
 Exactness. A vertex's limit point and tangents are left-eigenvector stencils on its
-1-ring (SPEC section 3: w0 = Loop's kappa stencil, w1, w2 = cos/sin on the ring), valid
+1-ring (docs/eigenstructure.md: w0 = Loop's kappa stencil, w1, w2 = cos/sin on the ring), valid
 when the 1-ring evolves by the vertex's own rules. For Loop that holds at every vertex.
 For the BCLSS it fails at level 0 wherever a vertex's 1-ring contains an extraordinary
 vertex (valence >= 5, != 6) whose modified spoke rule reaches outside it, or where two
@@ -10,27 +10,32 @@ extraordinary vertices are adjacent (their shared spoke takes Loop's rule). So f
 which are then pairwise non-adjacent; the index-0 and index-1 Fourier blocks of the BCLSS
 equal Loop's, so the same stencils are exact there. Boundary vertices follow the crease
 rules (their limit is that of a uniform cubic B-spline boundary curve).
+
+Scale. Tangents are rescaled by powers of two before their cross product (exact in
+floating point), so normals are right at every finite scale (1e-300 .. 1e300), not only
+where the products neither overflow nor underflow.
 """
 
 import numpy as np
 
-from .mesh import mesh_connectivity
+from .mesh import as_mesh
+from .parameters import check_scheme
 from .refinement import RefinementLevel, child_faces, level_from_connectivity, refine
-from .subdivision import _CHUNK, _apply_blocks, _check_scheme, _modified_groups, _subdivision_blocks, _vertex_blocks
+from .stencil_engine import CHUNK, apply_blocks, modified_groups, subdivision_blocks, vertex_blocks
 
 __all__ = ["limit_positions", "limit_normals", "gauss_curvature"]
 
 
-def _exact_level(V, F, scheme):
-    """(level, positions, n): a level on which the 1-ring stencils of old vertices are exact."""
-    _check_scheme(scheme)
-    conn = mesh_connectivity(V, F)
-    V = np.array(V, dtype=np.float64, order="C")
-    n = conn.n_vertices
-    lev = level_from_connectivity(conn)
-    if scheme != "bclss" or not _modified_groups(lev):
+def exact_level(lev, V, scheme):
+    """(level, positions, n): a level on which the 1-ring stencils of ``lev``'s vertices are exact.
+
+    ``lev`` itself, or for the BCLSS with modified vertices one step further, restricted
+    to the groups of ``lev``'s own (old) vertices (module docstring).
+    """
+    n = lev.n
+    if scheme != "bclss" or not modified_groups(lev):
         return lev, V, n
-    V1 = _apply_blocks(_subdivision_blocks(lev, "bclss"), V, n + lev.edges.shape[1])
+    V1 = apply_blocks(subdivision_blocks(lev, "bclss"), V, n + lev.edges.shape[1])
     lev1 = refine(lev, child_faces(lev))
     groups = {}
     for key, (verts, ring, ring_e) in lev1.groups.items():
@@ -41,7 +46,19 @@ def _exact_level(V, F, scheme):
     return lev1, V1, n
 
 
-def limit_positions(V, F, scheme="bclss"):
+def _exact_level(V, F, scheme):
+    check_scheme(scheme)
+    mesh = as_mesh(V, F)
+    return exact_level(level_from_connectivity(mesh.connectivity), mesh.V, scheme)
+
+
+def limit_positions_on(lev, V, scheme):
+    """:func:`limit_positions` of a level's vertices from its RefinementLevel (no validation)."""
+    lev, Vl, n = exact_level(lev, V, scheme)
+    return apply_blocks(vertex_blocks(lev, limit=True), Vl, n)
+
+
+def limit_positions(V, F=None, scheme="bclss"):
     """Limit positions of the vertices of a control mesh.
 
     Parameters
@@ -80,7 +97,7 @@ def limit_positions(V, F, scheme="bclss"):
     (4, 3)
     """
     lev, Vl, n = _exact_level(V, F, scheme)
-    return _apply_blocks(_vertex_blocks(lev, limit=True), Vl, n)
+    return apply_blocks(vertex_blocks(lev, limit=True), Vl, n)
 
 
 def _hoppe_across(k):
@@ -102,7 +119,7 @@ def _hoppe_across(k):
     return -w, 0.0
 
 
-def limit_normals(V, F, scheme="bclss"):
+def limit_normals(V, F=None, scheme="bclss"):
     """Unit limit normals at the vertices of a control mesh.
 
     Parameters
@@ -150,12 +167,13 @@ def limit_normals(V, F, scheme="bclss"):
         else:
             phi = 2.0 * np.pi * np.arange(k) / k
             cw = (np.cos(phi), 0.0), (np.sin(phi), 0.0)
-        step = max(1, _CHUNK // k)
+        step = max(1, CHUNK // k)
         for s in range(0, verts.size, step):
             v, r = verts[s : s + step], ring[:, s : s + step]
             P = Vl[r]  # (k,G,3)
             for out, (w, wc) in zip((t1, t2), cw):
                 out[v] = np.tensordot(w, P, axes=(0, 0)) + wc * Vl[v]
+    t1, t2 = _binary_normalised(t1), _binary_normalised(t2)
     N = np.cross(t1, t2)
     if boundary:
         bv = np.concatenate(boundary)
@@ -176,7 +194,15 @@ def limit_normals(V, F, scheme="bclss"):
     return N
 
 
-def gauss_curvature(V, F):
+def _binary_normalised(t):
+    """Rows of ``t`` scaled by powers of two to a largest entry in [0.5, 1) (exact)."""
+    with np.errstate(invalid="ignore"):
+        m = np.max(np.abs(t), axis=1)
+    _, e = np.frexp(np.where(np.isfinite(m) & (m > 0), m, 1.0))
+    return np.ldexp(t, -e[:, None])
+
+
+def gauss_curvature(V, F=None):
     """Discrete Gauss curvature: angle defect over mixed Voronoi area.
 
     Parameters
@@ -207,10 +233,13 @@ def gauss_curvature(V, F):
     the smooth, regular parts of a subdivided limit surface; good for colour maps, not
     the exact curvature of the limit surface (SPEC section 5 classifies shape exactly).
     """
-    conn = mesh_connectivity(V, F)
-    V = np.asarray(V, dtype=np.float64)
-    Fa = conn.faces
-    n = conn.n_vertices
+    mesh = as_mesh(V, F)
+    return gauss_curvature_on(mesh.V, mesh.F, mesh.connectivity.is_boundary_vertex)
+
+
+def gauss_curvature_on(V, Fa, is_boundary):
+    """:func:`gauss_curvature` of arrays the library built itself (no validation)."""
+    n = V.shape[0]
     P = V[Fa]  # (m,3,3)
     e_next = np.roll(P, -1, axis=1) - P  # corner k -> k+1
     e_prev = np.roll(P, 1, axis=1) - P  # corner k -> k-1
@@ -232,5 +261,5 @@ def gauss_curvature(V, F):
     a_mixed = np.bincount(Fa.ravel(), mixed.ravel(), minlength=n)
     with np.errstate(divide="ignore", invalid="ignore"):
         K = (2.0 * np.pi - angle_sum) / a_mixed
-    K[conn.is_boundary_vertex] = np.nan
+    K[is_boundary] = np.nan
     return K

@@ -83,11 +83,9 @@ total change.
 """
 
 from dataclasses import dataclass
-from numbers import Real
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import connected_components
 
 from .chart_bounds import chart_bounds
@@ -99,46 +97,31 @@ from .classification import (
     HYPERBOLIC,
     UNSUPPORTED,
     Classification,
+    check_has_charts,
     classify_topology,
-    modified_vertices,
 )
+from .correction_report import uncorrectable_reasons
 from .errors import ParameterError
-from .mesh import mesh_connectivity
-from .subdivision import subdivision_levels_tracking_rings
-from .symmetric_correction import DEFAULT_MARGIN, TARGETS, total_scale_factor
-from .table_file import load_tables
+from .joint_solve import solve_clusters
+from .mesh import as_mesh
+from .optimisation_targets import min_norm_targets, normal_metric, paper_targets
+from .parameters import (
+    BOUNDS,
+    DEFAULT_MARGIN,
+    OPTIMIZE_TARGETS,
+    TARGETS,
+    check_choice,
+    check_int,
+    check_margin,
+    check_output_size,
+    resolve_tables,
+)
+from .rings import closed_rings, modified_vertices
+from .subdivision import Refiner
 
-__all__ = [
-    "OPTIMIZE_TARGETS",
-    "OptimizedCorrection",
-    "normal_metric",
-    "min_norm_targets",
-    "paper_targets",
-    "ring_displacement",
-    "correct_optimize",
-]
+__all__ = ["OptimizedCorrection", "ring_displacement", "correct_optimize"]
 
-OPTIMIZE_TARGETS = ("min_norm", "paper")
-_DENSE_MAX_ROWS = 48
-_RANK_RTOL = 1e-10
-_COARSE = 360
 _MAX_ISOLATION_STEPS = 3  # 64 times the faces; "auto" never needs more than 2
-
-
-def normal_metric(W_pinv):
-    """``(g3, g4)`` of ``G = P^T P``, ``P = W_pinv[:, 3:6]`` (G = diag(g3, g4, g4)).
-
-    Parameters
-    ----------
-    W_pinv : (n+1, 6) float64 array
-
-    Returns
-    -------
-    g3, g4 : float
-    """
-    P = np.asarray(W_pinv)[:, 3:6]
-    G = P.T @ P
-    return float(G[0, 0]), float(0.5 * (G[1, 1] + G[2, 2]))
 
 
 def ring_displacement(W_pinv, delta_d):
@@ -160,178 +143,6 @@ def ring_displacement(W_pinv, delta_d):
     SPEC section 8 (exact for n = 5, minimum norm for n > 5).
     """
     return np.einsum("ij,gjc->gic", np.asarray(W_pinv, dtype=np.float64), np.asarray(delta_d, dtype=np.float64))
-
-
-def _wedge_best(u3, ru, th, cand, bounds, sq, margin, which):
-    """Best target over candidate half-planes; returns (dist2, x3, xr, theta', sign, code).
-
-    ``cand`` is (M,) (one grid shared by all k vertices: the wedges are computed once)
-    or (k, M). In the half-plane of theta' the vertex is the point
-    ``y = sign (u3, ru cos(theta - theta'))`` at squared distance
-    ``ru^2 sin^2(theta - theta')`` from it; the distance from y to a wedge between the
-    rays ``e_a, e_b`` (polar angles in [0, pi/2]) is 0 inside, else
-    ``|y|^2 - max(y.e_a, y.e_b, 0)^2``. Since ``|y|^2 + ru^2 sin^2 = |u|^2`` the total
-    is ``|u|^2 - t^2`` outside. Only the minimiser's projection is formed.
-    """
-    k = u3.size
-    shared = cand.ndim == 1
-    flat_c = cand.ravel()
-    r_e = (bounds.r_lo_at(flat_c) - margin).reshape(cand.shape)
-    r_h = (bounds.r_hi_at(flat_c) + margin).reshape(cand.shape)
-    cb = cand[None, :] if shared else cand
-    delta = th[:, None] - cb
-    c = np.cos(delta)
-    const = (ru[:, None] * np.sin(delta)) ** 2
-    U2 = (u3 * u3 + ru * ru)[:, None]
-    rows = np.arange(k)
-    best = np.full(k, np.inf)
-    bj = np.zeros(k, dtype=np.int64)
-    bsign = np.ones(k)
-    bcode = np.full(k, -1, dtype=np.int8)
-    bwedge = np.zeros(k, dtype=np.int64)
-    wedges = []
-    with np.errstate(invalid="ignore", divide="ignore"):
-        if which in ("nearest", "elliptic"):
-            phi = np.arctan(sq * r_e / (1.0 - r_e))
-            wedges.append((ELLIPTIC, np.zeros_like(phi), phi, r_e > 0))
-        if which in ("nearest", "hyperbolic"):
-            phi = np.arctan(sq * r_h / (1.0 - r_h))
-            wedges.append((HYPERBOLIC, phi, np.full_like(phi, 0.5 * np.pi), r_h < 1))
-    wedges = [(code, pa, pb, valid, np.cos(pa), np.sin(pa), np.cos(pb), np.sin(pb))
-              for code, pa, pb, valid in wedges]
-    if shared:
-        wedges = [(w[0],) + tuple(a[None, :] for a in w[1:]) for w in wedges]
-    for sign in (1.0, -1.0):
-        y3 = sign * u3[:, None]
-        yr = sign * ru[:, None] * c
-        for w_i, (code, pa, pb, valid, ea3, ear, eb3, ebr) in enumerate(wedges):
-            inside = (ea3 * yr - ear * y3 >= 0) & (y3 * ebr - yr * eb3 >= 0)
-            t = np.maximum(np.maximum(y3 * ea3 + yr * ear, y3 * eb3 + yr * ebr), 0.0)
-            dist = np.where(inside, const, U2 - t * t)
-            ok = valid & np.where(inside, U2 - const > 1e-300, t > 1e-300)
-            dist = np.where(ok, dist, np.inf)
-            j = np.argmin(dist, axis=1)
-            dj = dist[rows, j]
-            better = dj < best
-            best = np.where(better, dj, best)
-            bj = np.where(better, j, bj)
-            bsign = np.where(better, sign, bsign)
-            bcode = np.where(better, code, bcode)
-            bwedge = np.where(better, w_i, bwedge)
-    # the projection at the minimiser
-    def pick(a):
-        return a[0, bj] if shared else a[rows, bj]
-
-    bth = cand[bj] if shared else cand[rows, bj]
-    cj = c[rows, bj]
-    y3 = bsign * u3
-    yr = bsign * ru * cj
-    x3 = np.zeros(k)
-    xr = np.zeros(k)
-    for w_i, (code, pa, pb, valid, ea3, ear, eb3, ebr) in enumerate(wedges):
-        m = bwedge == w_i
-        if not m.any():
-            continue
-        a3, ar, b3, br = (pick(a)[m] for a in (ea3, ear, eb3, ebr))
-        Y3, YR = y3[m], yr[m]
-        inside = (a3 * YR - ar * Y3 >= 0) & (Y3 * br - YR * b3 >= 0)
-        ta = np.maximum(0.0, Y3 * a3 + YR * ar)
-        tb = np.maximum(0.0, Y3 * b3 + YR * br)
-        use_a = ta >= tb
-        x3[m] = np.where(inside, Y3, np.where(use_a, ta * a3, tb * b3))
-        xr[m] = np.where(inside, YR, np.where(use_a, ta * ar, tb * br))
-    none = ~np.isfinite(best)
-    bth = np.where(none, th, bth)
-    return best, x3, xr, bth, bsign, bcode
-
-
-def min_norm_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nearest"):
-    """Targets ``h'`` of least ``|P (h' - h)|`` in the non-hybrid region (module docstring).
-
-    Parameters
-    ----------
-    h : (k,3) float64 array
-        Oriented normal components (h3 >= 0).
-    theta : (k,) float64 array
-    bounds : ChartBounds
-    g3, g4 : float
-        :func:`normal_metric`.
-    margin : float
-        Safety margin in r.
-    which : {"nearest", "elliptic", "hyperbolic"}
-        Region searched.
-
-    Returns
-    -------
-    h_target : (k,3) float64 array
-        NaN where no target exists.
-    code : (k,) int8 array
-        ELLIPTIC, HYPERBOLIC, or -1 (none).
-
-    Notes
-    -----
-    SPEC section 8 (default target).
-    """
-    h = np.asarray(h, dtype=np.float64)
-    theta = np.asarray(theta, dtype=np.float64)
-    s3, s4 = np.sqrt(g3), np.sqrt(g4)
-    u3 = s3 * h[:, 0]
-    ru = s4 * np.hypot(h[:, 1], h[:, 2])
-    sq = np.sqrt(g4 / g3)
-    grid = np.arange(_COARSE) * (2 * np.pi / _COARSE)
-    res = _wedge_best(u3, ru, theta, grid, bounds, sq, margin, which)
-    own = _wedge_best(u3, ru, theta, theta[:, None], bounds, sq, margin, which)
-    better = own[0] < res[0]
-    res = tuple(np.where(better, a, b) for a, b in zip(own, res))
-    step = 2 * np.pi / _COARSE
-    for _ in range(2):
-        local = res[3][:, None] + np.linspace(-step, step, 17)[None, :]
-        new = _wedge_best(u3, ru, theta, local, bounds, sq, margin, which)
-        better = new[0] < res[0]
-        res = tuple(np.where(better, a, b) for a, b in zip(new, res))
-        step /= 8
-    dist, x3, xr, th, sign, code = res
-    out = np.stack([sign * x3 / s3, sign * xr / s4 * np.cos(th), sign * xr / s4 * np.sin(th)], axis=1)
-    bad = ~np.isfinite(dist)
-    out[bad] = np.nan
-    code = np.asarray(code, dtype=np.int8)
-    code[bad] = -1
-    return out, code
-
-
-def paper_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nearest",
-                  improve=True, use_chart=True):
-    """The paper's targets ``h' = t* (alpha_T h3, h4, h5)`` (SPEC section 8).
-
-    Parameters
-    ----------
-    h : (k,3) float64 array
-    theta : (k,) float64 array
-    bounds : ChartBounds
-    g3, g4 : float
-    margin : float
-    which : {"nearest", "elliptic", "hyperbolic"}
-    improve : bool
-        Apply the scaling improvement (paper 4.2, SPEC's corrected formula); False gives
-        the un-improved ``(alpha_T h3, h4, h5)``.
-    use_chart : bool
-        ``alpha_T`` from ``r_lo``/``r_hi`` (True) or from ``r_min``/``r_max``.
-
-    Returns
-    -------
-    h_target : (k,3) float64 array
-    code : (k,) int8 array
-    """
-    h = np.asarray(h, dtype=np.float64)
-    alpha_T, code = total_scale_factor(h, theta, bounds, which, margin, use_chart)
-    ht = h.copy()
-    ht[:, 0] *= alpha_T
-    if improve:
-        g = np.array([g3, g4, g4])
-        t = np.einsum("ki,i,ki->k", h, g, ht) / np.einsum("ki,i,ki->k", ht, g, ht)
-        ht *= t[:, None]
-    ht[code < 0] = np.nan
-    return ht, code
 
 
 @dataclass(frozen=True, eq=False)
@@ -367,6 +178,8 @@ class OptimizedCorrection:
         Non-hybrid afterwards.
     uncorrectable : (u,) int64 array
         Hybrid vertices without a reachable target.
+    uncorrectable_reason : (u,) object array of str
+        Why, per uncorrectable vertex.
     """
 
     V: np.ndarray
@@ -385,10 +198,20 @@ class OptimizedCorrection:
     exact: np.ndarray
     success: np.ndarray
     uncorrectable: np.ndarray
+    uncorrectable_reason: np.ndarray
+
+    method = "optimize"
+
+    def summary(self):
+        """One-line report: counts, exactness, level."""
+        return (f"optimize: {self.vertex.size} corrected "
+                f"({int(self.success.sum())} non-hybrid after, {int(self.exact.sum())} exact), "
+                f"{self.uncorrectable.size} uncorrectable, level {self.level}")
 
 
-def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN,
-                     which="nearest", improve=True, bounds="chart", isolation_steps="auto"):
+def correct_optimize(V, F=None, target="min_norm", tables=None, margin=DEFAULT_MARGIN,
+                     which="nearest", improve=True, bounds="chart", isolation_steps="auto",
+                     max_faces=None):
     """Correct hybrid vertices by local optimisation of their 1-rings.
 
     Parameters
@@ -420,6 +243,9 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
         (the result is 16 times larger). 0 is refused on a mesh where two
         BCLSS-modified vertices are adjacent: their coefficients are exact only on
         the level-1 rings, which the level-0 solve does not move consistently.
+    max_faces : int, optional
+        Refuse isolation steps that would make more faces than this (default
+        :data:`~bclss_runtime.parameters.MAX_FACES`).
 
     Returns
     -------
@@ -438,23 +264,20 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
     SPEC section 8; paper section 4. Adjacency handling and the joint solve: module
     docstring.
     """
-    if not isinstance(target, str) or target not in OPTIMIZE_TARGETS:
-        raise ParameterError(f"target must be one of {OPTIMIZE_TARGETS}, got {target!r}")
-    if not isinstance(which, str) or which not in TARGETS:
-        raise ParameterError(f"which must be one of {TARGETS}, got {which!r}")
-    if isinstance(margin, (bool, np.bool_)) or not isinstance(margin, Real) or not 0 <= margin < np.inf:
-        raise ParameterError(f"margin must be a finite number >= 0, got {margin!r}")
-    if not isinstance(bounds, str) or bounds not in ("chart", "chart_free"):
-        raise ParameterError(f"bounds must be 'chart' or 'chart_free', got {bounds!r}")
+    check_choice(target, "target", OPTIMIZE_TARGETS)
+    check_choice(which, "which", TARGETS)
+    check_margin(margin)
+    check_choice(bounds, "bounds", BOUNDS)
     auto = isolation_steps is None or (isinstance(isolation_steps, str) and isolation_steps == "auto")
-    if not auto and (isinstance(isolation_steps, (bool, np.bool_))
-                     or not isinstance(isolation_steps, (int, np.integer))
-                     or not 0 <= isolation_steps <= _MAX_ISOLATION_STEPS):
-        raise ParameterError(f"isolation_steps must be 'auto' or an integer in 0..{_MAX_ISOLATION_STEPS}, "
-                             f"got {isolation_steps!r}")
-    tables = load_tables() if tables is None else tables
-    conn = mesh_connectivity(V, F)
-    V0 = np.array(V, dtype=np.float64)
+    if not auto:
+        if isinstance(isolation_steps, str):
+            raise ParameterError(f"isolation_steps must be 'auto' or an integer in 0..{_MAX_ISOLATION_STEPS}, "
+                                 f"got {isolation_steps!r}")
+        check_int(isolation_steps, "isolation_steps", 0, _MAX_ISOLATION_STEPS)
+    mesh = as_mesh(V, F)
+    tables = resolve_tables(tables)
+    check_has_charts(tables)
+    conn = mesh.connectivity
     mod = modified_vertices(conn)
     E = np.asarray(conn.edges)
     adjacent_pairs = E[mod[E[:, 0]] & mod[E[:, 1]]]
@@ -468,25 +291,24 @@ def correct_optimize(V, F, target="min_norm", tables=None, margin=DEFAULT_MARGIN
                 f"isolation_steps=0 needs no two BCLSS-modified vertices adjacent, but vertices {a} and {b} "
                 f"are ({adjacent_pairs.shape[0]} such edges): their coefficients are exact only after one "
                 "step; use isolation_steps='auto' or >= 1")
+    check_output_size(mesh.n_faces, plan[-1], max_faces, "the local optimisation's isolation")
     opts = (target, margin, which, improve, bounds)
     if plan[0] == 0:
-        res = _optimize_level(V0, np.array(conn.faces, dtype=np.int64), conn, 0, tables, opts,
+        res = _optimize_level(np.array(mesh.V), np.array(mesh.F), conn, 0, tables, opts,
                               require_exact=len(plan) > 1)
         if res is not None:
             return res
     # each level is one more step from the previous one, not a fresh subdivision
-    for steps, Vw, Fw, topo in subdivision_levels_tracking_rings(conn, V0, plan[-1], "bclss"):
-        if steps in plan:
-            res = _optimize_level(Vw, Fw, topo, steps, tables, opts, require_exact=steps != plan[-1])
+    ref = Refiner(conn, "bclss")
+    Vw = mesh.V
+    while ref.level < plan[-1]:
+        Vw = ref.step(Vw, final=ref.level + 1 == plan[-1])
+        if ref.level in plan:
+            res = _optimize_level(Vw, ref.faces, ref.rings(), ref.level, tables, opts,
+                                  require_exact=ref.level != plan[-1])
             if res is not None:
                 return res
     raise AssertionError("unreachable: the last isolation level always returns")  # pragma: no cover
-
-
-def _closed_rings(topo, verts, n):
-    off = np.asarray(topo.ring_offsets)
-    ring = np.asarray(topo.ring)
-    return np.concatenate([verts[:, None], ring[off[verts][:, None] + np.arange(int(n))]], axis=1)
 
 
 def _constraint_system(before, topo, mod, tables, hyb):
@@ -500,7 +322,7 @@ def _constraint_system(before, topo, mod, tables, hyb):
         out = []
         for n in np.unique(before.valence[rows]):
             v = before.vertex[rows[before.valence[rows] == n]]
-            out.append(_closed_rings(topo, v, n).ravel())
+            out.append(closed_rings(topo, v, n).ravel())
         return np.concatenate(out) if out else np.zeros(0, np.int64)
 
     # constrained vertices: hybrid ones, then BCLSS vertices whose ring touches a moving one
@@ -510,7 +332,7 @@ def _constraint_system(before, topo, mod, tables, hyb):
     touch = np.zeros(others.size, dtype=bool)
     for n in np.unique(before.valence[others]):
         sel = np.flatnonzero(before.valence[others] == n)
-        touch[sel] = moving[_closed_rings(topo, before.vertex[others[sel]], n)].any(axis=1)
+        touch[sel] = moving[closed_rings(topo, before.vertex[others[sel]], n)].any(axis=1)
     # participants move their whole 1-rings too, except vertices pinned by the 1-ring of a
     # BCLSS vertex outside the system (which therefore stays exactly as it was)
     moving[closed_of(others[touch])] = True
@@ -528,7 +350,7 @@ def _constraint_system(before, topo, mod, tables, hyb):
         n = int(n)
         sel = np.flatnonzero(cval == n)
         W = tables.get(n, "bclss", "W")
-        cols = col_of[_closed_rings(topo, cverts[sel], n)]  # (G, n+1)
+        cols = col_of[closed_rings(topo, cverts[sel], n)]  # (G, n+1)
         g, j = np.nonzero(cols >= 0)
         trip_c.append(np.repeat(sel[g], 6))
         trip_i.append(np.tile(np.arange(6), g.size))
@@ -588,6 +410,7 @@ def _optimize_level(Vw, Fw, topo, level, tables, opts, require_exact):
                                                 which, improve, bounds == "chart")
     good = tcode >= 0
     uncorrectable = before.vertex[hyb[~good]]
+    reasons = uncorrectable_reasons(before, hyb[~good], tables, margin, bounds)
     hyb, ht, tcode = hyb[good], ht[good], tcode[good]
     hverts = before.vertex[hyb]
     if system is None or not good.all():
@@ -611,7 +434,7 @@ def _optimize_level(Vw, Fw, topo, level, tables, opts, require_exact):
         sel = np.flatnonzero(alone & (cval[:nh] == n))
         Wp = tables.get(n, "bclss", "W_pinv")
         dp = ring_displacement(Wp, rhs[sel])
-        dV[col_of[_closed_rings(topo, cverts[sel], n)]] += dp  # isolated: no column is shared
+        dV[col_of[closed_rings(topo, cverts[sel], n)]] += dp  # isolated: no column is shared
 
     # coupled clusters
     coupled = np.flatnonzero(size > 1)
@@ -622,7 +445,7 @@ def _optimize_level(Vw, Fw, topo, level, tables, opts, require_exact):
         keep = cl_new[label[tc]] >= 0
         ec, ei, ecol, ew = tc[keep], ti[keep], tcol[keep], tw[keep]
         members = np.flatnonzero(cl_new[label] >= 0)
-        dV_c, drop_c, exact_c = _solve_clusters(ec, ei, ecol, ew, rhs, cl_new[label], coupled.size,
+        dV_c, drop_c, exact_c = solve_clusters(ec, ei, ecol, ew, rhs, cl_new[label], coupled.size,
                                                 members, mv.size)
         dV += dV_c
         dropped = np.where(cluster >= 0, drop_c[np.maximum(cluster, 0)], False)
@@ -636,7 +459,7 @@ def _optimize_level(Vw, Fw, topo, level, tables, opts, require_exact):
     change = np.zeros(nh)
     for n in np.unique(cval[:nh]):
         sel = np.flatnonzero(cval[:nh] == n)
-        closed = _closed_rings(topo, cverts[sel], n)
+        closed = closed_rings(topo, cverts[sel], n)
         change[sel] = np.sqrt(((Vout[closed] - Vw[closed]) ** 2).sum(axis=(1, 2)))
     arow = after.of(hverts)
     success = np.isin(after.code[arow], (ELLIPTIC, HYPERBOLIC))
@@ -644,7 +467,7 @@ def _optimize_level(Vw, Fw, topo, level, tables, opts, require_exact):
         V=Vout, F=Fw, level=int(level), before=before, after=after, vertex=hverts,
         valence=before.valence[hyb], h=before.h[hyb], h_target=ht, target=tcode,
         ring_change=change, cluster=cluster, dropped_d0=dropped, exact=exact,
-        success=success, uncorrectable=uncorrectable,
+        success=success, uncorrectable=uncorrectable, uncorrectable_reason=reasons,
     )
 
 
@@ -662,7 +485,7 @@ def _reclassified(before, Vout, topo, tables, moved):
     affected = np.zeros(len(before), dtype=bool)
     for n in np.unique(before.valence[sup]):
         rows = sup[before.valence[sup] == n]
-        closed = _closed_rings(topo, before.vertex[rows], n)
+        closed = closed_rings(topo, before.vertex[rows], n)
         affected[rows] = hit[closed].any(axis=1)
     rows = np.flatnonzero(affected)
     part = classify_topology(Vout, topo, tables, vertices=before.vertex[rows])
@@ -674,126 +497,3 @@ def _reclassified(before, Vout, topo, tables, moved):
     return Classification(**fields)
 
 
-def _solve_clusters(ec, ei, ecol, ew, rhs, cl_of_c, n_cl, members, n_cols):
-    """Joint min-norm solves of the coupled clusters (module docstring).
-
-    ``ec, ei, ecol, ew``: triplets (constraint vertex, row 0..5, column, weight) of the
-    coupled clusters; ``rhs`` (nc,6,3); ``cl_of_c`` cluster of each constraint vertex
-    (-1: not coupled); ``members`` the coupled constraint vertices.
-    Returns (dV (n_cols,3), dropped (n_cl,), exact (n_cl,)).
-    """
-    dV = np.zeros((n_cols, 3))
-    dropped = np.zeros(n_cl, dtype=bool)
-    exact = np.ones(n_cl, dtype=bool)
-    # local numbering of constraint vertices and columns inside each cluster
-    m_cl = cl_of_c[members]
-    order = np.argsort(m_cl, kind="stable")
-    members = members[order]
-    m_cl = m_cl[order]
-    n_mem = np.bincount(m_cl, minlength=n_cl)
-    first = np.concatenate([[0], np.cumsum(n_mem)[:-1]])
-    local_c = np.full(cl_of_c.size, -1, dtype=np.int64)
-    local_c[members] = np.arange(members.size) - first[m_cl]
-    col_cl = np.full(n_cols, -1, dtype=np.int64)
-    col_cl[ecol] = cl_of_c[ec]
-    cols_used = np.flatnonzero(col_cl >= 0)
-    o = np.argsort(col_cl[cols_used], kind="stable")
-    cols_used = cols_used[o]
-    n_colc = np.bincount(col_cl[cols_used], minlength=n_cl)
-    cfirst = np.concatenate([[0], np.cumsum(n_colc)[:-1]])
-    local_col = np.full(n_cols, -1, dtype=np.int64)
-    local_col[cols_used] = np.arange(cols_used.size) - cfirst[col_cl[cols_used]]
-    R = 6 * n_mem
-    small = R <= _DENSE_MAX_ROWS
-    # dense buckets by padded (rows, cols)
-    rb = 12 * np.ceil(R / 12).astype(np.int64)
-    cb = 8 * np.ceil(n_colc / 8).astype(np.int64)
-    e_cl = cl_of_c[ec]
-    for key in np.unique(rb[small] * 100000 + cb[small]):
-        Rk, Ck = int(key // 100000), int(key % 100000)
-        cls_k = np.flatnonzero(small & (rb == Rk) & (cb == Ck))
-        slot = np.full(n_cl, -1, dtype=np.int64)
-        slot[cls_k] = np.arange(cls_k.size)
-        A = np.zeros((cls_k.size, Rk, Ck))
-        B = np.zeros((cls_k.size, Rk, 3))
-        sel = slot[e_cl] >= 0
-        A[slot[e_cl[sel]], 6 * local_c[ec[sel]] + ei[sel], local_col[ecol[sel]]] = ew[sel]
-        mk = members[slot[cl_of_c[members]] >= 0]
-        B[slot[cl_of_c[mk]][:, None], 6 * local_c[mk][:, None] + np.arange(6)[None, :]] = rhs[mk]
-        X, drop, ok = _batched_min_norm(A, B, R[cls_k])
-        dropped[cls_k], exact[cls_k] = drop, ok
-        cu = cols_used[slot[col_cl[cols_used]] >= 0]
-        dV[cu] = X[slot[col_cl[cu]], local_col[cu]]
-    big = np.flatnonzero(~small)
-    if big.size:
-        e_order = np.argsort(e_cl, kind="stable")
-        e_start = np.searchsorted(e_cl[e_order], big)
-        e_stop = np.searchsorted(e_cl[e_order], big, side="right")
-        m_start = np.searchsorted(m_cl, big)
-        m_stop = np.searchsorted(m_cl, big, side="right")
-        c_start = np.searchsorted(col_cl[cols_used], big)
-        c_stop = np.searchsorted(col_cl[cols_used], big, side="right")
-    for q, c in enumerate(big):
-        sel = e_order[e_start[q]:e_stop[q]]
-        mk = members[m_start[q]:m_stop[q]]
-        rows = 6 * local_c[ec[sel]] + ei[sel]
-        J = sp.csr_matrix((ew[sel], (rows, local_col[ecol[sel]])), shape=(R[c], n_colc[c]))
-        Bc = np.zeros((R[c], 3))
-        Bc[(6 * local_c[mk])[:, None] + np.arange(6)[None, :]] = rhs[mk]
-        X, drop, ok = _sparse_min_norm(J, Bc)
-        dropped[c], exact[c] = drop, ok
-        cu = cols_used[c_start[q]:c_stop[q]]
-        dV[cu] = X[local_col[cu]]
-    return dV, dropped, exact
-
-
-def _batched_min_norm(A, B, nrows):
-    """Min-norm solutions of a stack of systems; drop d0 rows where rank-deficient."""
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
-    tol = _RANK_RTOL * s[:, :1]
-    rank = (s > tol).sum(axis=1)
-    drop = rank < nrows
-    if drop.any():
-        A = A.copy()
-        B = B.copy()
-        A[drop, 0::6] = 0.0
-        B[drop, 0::6] = 0.0
-        U2, s2, Vt2 = np.linalg.svd(A[drop], full_matrices=False)
-        U[drop], s[drop], Vt[drop] = U2, s2, Vt2
-    tol = _RANK_RTOL * s[:, :1]
-    sinv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
-    X = np.swapaxes(Vt, 1, 2) @ (sinv[:, :, None] * (np.swapaxes(U, 1, 2) @ B))
-    res = np.linalg.norm(A @ X - B, axis=(1, 2))
-    ok = res <= 1e-9 * np.maximum(np.linalg.norm(B, axis=(1, 2)), 1e-300)
-    return X, drop, ok
-
-
-def _sparse_min_norm(J, B):
-    """Min-norm solution of a large sparse system via ``J J^T y = B``."""
-    J = J.tocsr()
-    dropped = False
-    for attempt in range(3):
-        if attempt == 1:
-            keep = np.ones(J.shape[0])
-            keep[0::6] = 0.0
-            D = sp.diags(keep)
-            J, B = (D @ J).tocsr(), B * keep[:, None]
-            dropped = True
-        N = (J @ J.T).tocsc()
-        if attempt == 2:
-            d = N.diagonal()
-            N = (N + sp.diags(np.where(d > 0, 1e-12 * d.max(), 1.0))).tocsc()
-        elif dropped:
-            d = N.diagonal()
-            N = (N + sp.diags(np.where(d > 0, 0.0, 1.0))).tocsc()  # dropped rows: identity
-        try:
-            y = spla.splu(N).solve(B)
-        except RuntimeError:
-            continue
-        X = J.T @ y
-        res = np.linalg.norm(J @ X - B)
-        if np.isfinite(res) and res <= 1e-9 * max(np.linalg.norm(B), 1e-300):
-            return X, dropped, True
-        if attempt == 2:
-            return X, dropped, False
-    return np.zeros((J.shape[1], 3)), dropped, False

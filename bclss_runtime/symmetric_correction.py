@@ -25,21 +25,30 @@ every corrected vertex's bound is below ``eps`` is used.
 """
 
 from dataclasses import dataclass
-from numbers import Real
 
 import numpy as np
 
 from .chart_bounds import chart_bounds
-from .classification import ELLIPTIC, HYBRID, HYPERBOLIC, Classification, classify
-from .errors import BclssError, MeshError, ParameterError
-from .mesh import mesh_connectivity
+from .classification import ELLIPTIC, HYBRID, HYPERBOLIC, Classification, check_has_charts, classify_topology
+from .correction_report import uncorrectable_reasons
+from .errors import BclssError, MeshError
+from .mesh import as_mesh
+from .parameters import (
+    BOUNDS,
+    DEFAULT_MARGIN,
+    TARGETS,
+    check_choice,
+    check_int,
+    check_margin,
+    check_output_size,
+    check_positive,
+    resolve_tables,
+)
+from .rings import closed_rings
 from .stencils import loop_kappa, subdominant_eigenvalue
-from .subdivision import subdivide
-from .table_file import load_tables
+from .subdivision import Refiner
 
 __all__ = [
-    "DEFAULT_MARGIN",
-    "TARGETS",
     "SymmetricCorrection",
     "total_scale_factor",
     "limit_displacement",
@@ -47,24 +56,7 @@ __all__ = [
     "correct_symmetric",
 ]
 
-DEFAULT_MARGIN = 0.02
-"""Safety margin in r (module docstring)."""
-TARGETS = ("nearest", "elliptic", "hyperbolic")
 _MAX_A = 8
-
-
-def _is_real(value):
-    return isinstance(value, Real) and not isinstance(value, (bool, np.bool_))
-
-
-def _check_choice(value, name, choices):
-    if not isinstance(value, str) or value not in choices:
-        raise ParameterError(f"{name} must be one of {choices}, got {value!r}")
-
-
-def _check_margin(margin):
-    if not _is_real(margin) or not 0 <= margin < np.inf:
-        raise ParameterError(f"margin must be a finite number >= 0, got {margin!r}")
 
 
 def total_scale_factor(h, theta, bounds, target="nearest", margin=DEFAULT_MARGIN, use_chart=True):
@@ -100,8 +92,8 @@ def total_scale_factor(h, theta, bounds, target="nearest", margin=DEFAULT_MARGIN
     SPEC section 7: ``r' = rho/(rho + alpha_T h3)``; solving for ``r' = r_target`` gives
     ``alpha_T = rho (1 - r_target)/(r_target h3)``.
     """
-    _check_choice(target, "target", TARGETS)
-    _check_margin(margin)
+    check_choice(target, "target", TARGETS)
+    check_margin(margin)
     h = np.asarray(h, dtype=np.float64)
     rho = np.hypot(h[:, 1], h[:, 2])
     h3 = h[:, 0]
@@ -188,30 +180,39 @@ def apply_correction_stencil(V, F, vertices, alpha):
     -----
     SPEC section 7, paper Fig. 1. Vectorised per valence.
     """
-    conn = mesh_connectivity(V, F)
-    V = np.array(V, dtype=np.float64)
+    mesh = as_mesh(V, F)
     vertices = np.asarray(vertices, dtype=np.int64).reshape(-1)
-    alpha = np.asarray(alpha, dtype=np.float64)
-    out = (vertices < 0) | (vertices >= V.shape[0])
+    out = (vertices < 0) | (vertices >= mesh.n_vertices)
     if out.any():
-        raise MeshError(f"vertex {int(vertices[out][0])} is out of range: the mesh has {V.shape[0]} vertices")
-    on_boundary = np.asarray(conn.is_boundary_vertex)[vertices]
+        v = int(vertices[out][0])
+        raise MeshError(f"vertex {v} is out of range: the mesh has {mesh.n_vertices} vertices", vertex=v)
+    on_boundary = np.asarray(mesh.connectivity.is_boundary_vertex)[vertices]
     if on_boundary.any():
-        raise MeshError(f"vertex {int(vertices[on_boundary][0])} is a boundary vertex: "
-                        "the correction stencil needs interior vertices")
-    off = np.asarray(conn.ring_offsets)
-    val = np.asarray(conn.valence)[vertices]
-    delta = np.empty((vertices.size, 3))
-    new = np.empty((vertices.size, 3))
+        v = int(vertices[on_boundary][0])
+        raise MeshError(f"vertex {v} is a boundary vertex: the correction stencil needs interior vertices",
+                        vertex=v)
+    V = np.array(mesh.V)
+    delta = stencil_in_place(V, mesh.connectivity, vertices, np.asarray(alpha, dtype=np.float64))
+    return V, delta
+
+
+def ring_means(V, topo, vertices):
+    """Mean of each vertex's 1-ring, (k,3), from ``topo``'s rings (interior vertices)."""
+    val = np.asarray(topo.valence)[vertices]
+    mean = np.empty((vertices.size, 3))
     for n in np.unique(val):
         sel = np.flatnonzero(val == n)
-        ring = np.asarray(conn.ring)[off[vertices[sel]][:, None] + np.arange(n)[None, :]]
-        mean = V[ring].mean(axis=1)
-        p0 = V[vertices[sel]]
-        delta[sel] = p0 - mean
-        new[sel] = alpha[sel, None] * p0 + (1.0 - alpha[sel, None]) * mean
-    V[vertices] = new
-    return V, delta
+        closed = closed_rings(topo, vertices[sel], n)
+        mean[sel] = V[closed[:, 1:]].mean(axis=1)
+    return mean
+
+
+def stencil_in_place(V, topo, vertices, alpha):
+    """Apply the correction stencil to ``V`` in place; returns delta (k,3) before it."""
+    mean = ring_means(V, topo, vertices)
+    p0 = V[vertices]
+    V[vertices] = alpha[:, None] * p0 + (1.0 - alpha[:, None]) * mean
+    return p0 - mean
 
 
 @dataclass(frozen=True, eq=False)
@@ -229,6 +230,8 @@ class SymmetricCorrection:
     a, b : int
     classification : Classification
         Of the level-1 mesh (step 2).
+    after : Classification
+        Of the result mesh (level ``level``, exact there).
     vertex : (k,) int64 array
         Corrected vertices (ids are kept by subdivision: old vertices come first).
     valence : (k,) int64 array
@@ -244,6 +247,8 @@ class SymmetricCorrection:
         Its norm.
     uncorrectable : (u,) int64 array
         Hybrid vertices where no class was reachable (left as they are).
+    uncorrectable_reason : (u,) object array of str
+        Why, per uncorrectable vertex.
     """
 
     V: np.ndarray
@@ -252,6 +257,7 @@ class SymmetricCorrection:
     a: int
     b: int
     classification: Classification
+    after: Classification
     vertex: np.ndarray
     valence: np.ndarray
     target: np.ndarray
@@ -261,16 +267,20 @@ class SymmetricCorrection:
     limit_displacement: np.ndarray
     displacement_bound: np.ndarray
     uncorrectable: np.ndarray
+    uncorrectable_reason: np.ndarray
+
+    method = "symmetric"
+
+    def summary(self):
+        """One-line report: parameters, counts, largest predicted move, level."""
+        move = self.displacement_bound.max() if self.vertex.size else 0.0
+        return (f"symmetric S_(a={self.a},b={self.b}): {self.vertex.size} corrected, "
+                f"{self.uncorrectable.size} uncorrectable, max predicted limit displacement "
+                f"{move:.3g}, level {self.level}")
 
 
-def _int_param(value, name, minimum):
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def correct_symmetric(V, F, a=None, b=1, eps=None, target="nearest", tables=None,
-                      margin=DEFAULT_MARGIN, bounds="chart"):
+def correct_symmetric(V, F=None, a=None, b=1, eps=None, target="nearest", tables=None,
+                      margin=DEFAULT_MARGIN, bounds="chart", max_faces=None):
     """Correct hybrid vertices with the symmetric algorithm ``S_{a,b}``.
 
     Parameters
@@ -288,11 +298,14 @@ def correct_symmetric(V, F, a=None, b=1, eps=None, target="nearest", tables=None
         Tolerance on the limit-point displacement (used when ``a`` is None; with an
         explicit ``a`` a bound above ``eps`` raises).
     target : {"nearest", "elliptic", "hyperbolic"}
-    tables : Tables, optional
+    tables : Tables or path, optional
     margin : float
         Safety margin in r (module docstring).
     bounds : {"chart", "chart_free"}
         ``r_lo(theta)``/``r_hi(theta)`` (smaller changes) or ``r_min``/``r_max``.
+    max_faces : int, optional
+        Refuse an output above this many faces (default
+        :data:`~bclss_runtime.parameters.MAX_FACES`), checked before refining.
 
     Returns
     -------
@@ -312,17 +325,25 @@ def correct_symmetric(V, F, a=None, b=1, eps=None, target="nearest", tables=None
     -----
     SPEC section 7; paper section 3 (algorithm, bounds 3.1, error 3.2).
     """
-    b = _int_param(b, "b", 0)
+    b = check_int(b, "b", 0)
     if a is not None:
-        a = _int_param(a, "a", 0)
-    if eps is not None and not (_is_real(eps) and 0 < eps < np.inf):
-        raise ParameterError(f"eps must be a positive finite number, got {eps!r}")
-    _check_choice(bounds, "bounds", ("chart", "chart_free"))
-    _check_choice(target, "target", TARGETS)
-    _check_margin(margin)
-    tables = load_tables() if tables is None else tables
-    V1, F1 = subdivide(V, F, 1, "bclss")
-    cls = classify(V1, F1, tables)
+        a = check_int(a, "a", 0)
+    if eps is not None:
+        eps = check_positive(eps, "eps")
+    check_choice(bounds, "bounds", BOUNDS)
+    check_choice(target, "target", TARGETS)
+    check_margin(margin)
+    mesh = as_mesh(V, F)
+    tables = resolve_tables(tables)
+    check_has_charts(tables)
+    if a is not None:  # refuse before the first step when the size is known already
+        check_output_size(mesh.n_faces, a + max(b, 1), max_faces, "the symmetric correction")
+    else:
+        check_output_size(mesh.n_faces, max(b, 1), max_faces, "the symmetric correction")
+    ref = Refiner(mesh.connectivity, "bclss")
+    V1 = ref.step(mesh.V)  # step (1)
+    topo1 = ref.rings()
+    cls = classify_topology(V1, topo1, tables)  # step (2): exact at level 1
     hyb = np.flatnonzero(cls.code == HYBRID)
     alpha_T = np.full(hyb.size, np.nan)
     tcode = np.full(hyb.size, -1, dtype=np.int8)
@@ -338,13 +359,7 @@ def correct_symmetric(V, F, a=None, b=1, eps=None, target="nearest", tables=None
     nval = cls.valence[rows]
     alpha_T, tcode = alpha_T[good], tcode[good]
     alpha = alpha_T ** (1.0 / b) if b > 0 else np.ones_like(alpha_T)
-    conn1 = mesh_connectivity(V1, F1)
-    off = np.asarray(conn1.ring_offsets)
-    delta = np.empty((verts.size, 3))
-    for n in np.unique(nval):
-        sel = np.flatnonzero(nval == n)
-        ring = np.asarray(conn1.ring)[off[verts[sel]][:, None] + np.arange(n)[None, :]]
-        delta[sel] = V1[verts[sel]] - V1[ring].mean(axis=1)
+    delta = V1[verts] - ring_means(V1, topo1, verts)
     if b == 0 or verts.size == 0:
         a = 0 if a is None else a
     elif a is None:
@@ -362,19 +377,24 @@ def correct_symmetric(V, F, a=None, b=1, eps=None, target="nearest", tables=None
     bound = np.linalg.norm(D, axis=1)
     if eps is not None and bound.size and bound.max() >= eps:
         raise BclssError(f"a = {a} gives a limit displacement {bound.max():.3g} >= eps = {eps:g}")
-    Vc, Fc = V1, F1
-    if a:
-        Vc, Fc = subdivide(Vc, Fc, a, "bclss")
-    level = 1 + a
-    for i in range(b):
+    level = 1 + a + max(b, 1) - 1
+    check_output_size(mesh.n_faces, level, max_faces, "the symmetric correction")
+    Vc = V1
+    for _ in range(a):  # step (3)
+        Vc = ref.step(Vc, final=ref.level + 1 == level)
+    for i in range(b):  # steps (4), (5)
         if i:
-            Vc, Fc = subdivide(Vc, Fc, 1, "bclss")
-            level += 1
+            Vc = ref.step(Vc, final=ref.level + 1 == level)
         if verts.size:
-            Vc, _ = apply_correction_stencil(Vc, Fc, verts, alpha)
+            if Vc is V1:
+                Vc = V1.copy()
+            stencil_in_place(Vc, ref.rings(), verts, alpha)
+    unc_rows = hyb[~good]
+    after = classify_topology(Vc, ref.rings(), tables)
     return SymmetricCorrection(
-        V=Vc, F=Fc, level=level, a=int(a), b=b, classification=cls, vertex=verts,
+        V=Vc, F=ref.faces, level=level, a=int(a), b=b, classification=cls, after=after, vertex=verts,
         valence=nval, target=tcode, alpha_T=alpha_T, alpha=alpha, delta=delta,
         limit_displacement=D, displacement_bound=bound,
-        uncorrectable=cls.vertex[hyb[~good]],
+        uncorrectable=cls.vertex[unc_rows],
+        uncorrectable_reason=uncorrectable_reasons(cls, unc_rows, tables, margin, bounds),
     )

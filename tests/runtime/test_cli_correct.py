@@ -78,19 +78,19 @@ def test_correct_optimize_rejects_eps(charted, tmp_path, capsys):
     assert "--eps applies to --method symmetric only" in capsys.readouterr().err
     assert not out.exists()
     # the library entry point refuses it as well, instead of ignoring eps
-    from bclss_runtime.correction_commands import correct_mesh
+    from bclss_runtime.correction import correct_mesh
     from bclss_runtime.errors import ParameterError
 
     V, F = read_mesh(data_path("bunny.obj"))
     with pytest.raises(ParameterError, match="eps"):
-        correct_mesh(V, F, "optimize", eps=1e-3, tables=charted)
+        correct_mesh(V, F, method="optimize", eps=1e-3, tables=charted)
 
 
 def test_correct_mesh_rejects_unknown_method():
     from bclss_runtime.bundled import bundled_mesh
-    from bclss_runtime.correction_commands import correct_mesh
+    from bclss_runtime.correction import correct_mesh
     from bclss_runtime.errors import ParameterError
 
     V, F = bundled_mesh("bunny")
     with pytest.raises(ParameterError, match="bogus"):
-        correct_mesh(V, F, "bogus")
+        correct_mesh(V, F, method="bogus")

@@ -9,8 +9,8 @@ from bclss_runtime.eigencoefficients import (
     oriented_normal_components,
     polar_coordinates,
     ring_coefficients,
-    ring_groups,
 )
+from bclss_runtime.rings import ring_groups
 from bclss_runtime.mesh import mesh_connectivity
 from bclss_runtime.subdivision import subdivide
 from bclss_runtime.table_file import load_tables

@@ -9,13 +9,8 @@ from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.chart_bounds import chart_bounds
 from bclss_runtime.classification import ELLIPTIC, HYBRID, HYPERBOLIC, classify
 from bclss_runtime.eigencoefficients import oriented_normal_components, ring_coefficients
-from bclss_runtime.local_optimisation import (
-    correct_optimize,
-    min_norm_targets,
-    normal_metric,
-    paper_targets,
-    ring_displacement,
-)
+from bclss_runtime.local_optimisation import correct_optimize, ring_displacement
+from bclss_runtime.optimisation_targets import min_norm_targets, normal_metric, paper_targets
 from bclss_runtime.subdivision import subdivide
 
 from .synthetic_tables import chart_tables
@@ -285,7 +280,7 @@ def test_isolation_steps_zero_refused_when_modified_vertices_are_adjacent(tables
     only on the level-1 rings, which a level-0 solve cannot move consistently (it used to
     report 20 corrected with 1 non-hybrid afterwards). isolation_steps=0 is refused,
     naming the first adjacent pair; the default still works."""
-    from bclss_runtime.classification import modified_vertices
+    from bclss_runtime.rings import modified_vertices
     from bclss_runtime.errors import ParameterError
     from bclss_runtime.mesh import mesh_connectivity
 

@@ -262,18 +262,20 @@ def test_two_ring_block_equals_generator_matrix(n, scheme):
 
 
 def test_tracked_rings_equal_connectivity_of_the_refined_mesh():
-    """subdivide_tracking_rings: same mesh as subdivide, and the carried 1-rings of the
-    old irregular vertices equal mesh_connectivity's on the refined mesh."""
+    """Refiner: same mesh as subdivide, and the carried 1-rings of the old irregular
+    vertices equal mesh_connectivity's on the refined mesh."""
     from bclss_runtime.bundled import bundled_mesh
     from bclss_runtime.mesh import mesh_connectivity
     from bclss_runtime.stencils import is_bclss_modified
-    from bclss_runtime.subdivision import subdivide_tracking_rings
+    from bclss_runtime.subdivision import Refiner
 
     V, F = bundled_mesh()
     conn = mesh_connectivity(V, F)
     track = np.flatnonzero(~conn.is_boundary_vertex & is_bclss_modified(conn.valence))
+    ref, V2 = Refiner(conn, "bclss"), V
     for levels in (1, 2):
-        V2, F2, topo = subdivide_tracking_rings(conn, V, levels)
+        V2 = ref.step(V2)
+        F2, topo = ref.faces, ref.rings()
         V3, F3 = subdivide(V, F, levels)
         np.testing.assert_array_equal(V2, V3)
         np.testing.assert_array_equal(F2, F3)

@@ -5,7 +5,8 @@ import pytest
 
 from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.classification import ELLIPTIC, HYBRID, HYPERBOLIC, classify
-from bclss_runtime.eigencoefficients import ring_coefficients, ring_groups
+from bclss_runtime.eigencoefficients import ring_coefficients
+from bclss_runtime.rings import ring_groups
 from bclss_runtime.errors import BclssError, MeshError, ParameterError
 from bclss_runtime.limit import limit_positions
 from bclss_runtime.mesh import mesh_connectivity
@@ -26,13 +27,9 @@ def bunny():
 
 
 def _plain(V, F, a, b):
-    """The same sequence of subdivide calls as correct_symmetric, without correction."""
-    Vp, Fp = subdivide(V, F, 1)
-    if a:
-        Vp, Fp = subdivide(Vp, Fp, a)
-    for _ in range(max(b, 1) - 1):
-        Vp, Fp = subdivide(Vp, Fp, 1)
-    return Vp, Fp
+    """The plain BCLSS to the level of S_{a,b}: correct_symmetric numbers its output as
+    subdivide does (one refinement carried down all levels)."""
+    return subdivide(V, F, 1 + a + max(b, 1) - 1)
 
 
 @pytest.mark.parametrize("a,b", [(0, 1), (1, 2), (0, 3)])
