@@ -1,14 +1,16 @@
 """The ``bclss`` command: a thin layer over :mod:`bclss_runtime`.
 
 Every subcommand is a function ``_cmd_<name>(args) -> int`` registered in
-:func:`build_parser`. :class:`~bclss_runtime.errors.BclssError` is caught in
+:func:`build_parser`. :class:`~bclss_runtime.errors.BclssError` (bad mesh, bad table
+file, bad argument, unusable output path, missing optional package) is caught in
 :func:`main`, printed, and turned into exit status 2; anything else keeps its traceback.
+A closed standard output (``bclss info | head``) ends the command quietly.
 """
 
 import argparse
+import os
 import sys
 
-from .correction_commands import non_negative_int
 from .errors import BclssError
 
 __all__ = ["main", "build_parser"]
@@ -16,24 +18,29 @@ __all__ = ["main", "build_parser"]
 
 def _cmd_info(args):
     if args.mesh is None:
-        from .table_file import load_tables
+        from .parameters import resolve_tables
 
-        tables = load_tables(args.tables)
-        print(tables.summary())
+        print(resolve_tables(args.tables).summary())
         return 0
-    from .mesh_info import mesh_summary
+    from .correction_commands import _read
+    from .mesh_info import connectivity_summary
 
-    print(mesh_summary(args.mesh))
+    mesh = _read(args)
+    print(f"mesh: {os.fspath(args.mesh)}\n" + connectivity_summary(mesh.connectivity))
     return 0
 
 
 def _cmd_subdivide(args):
-    from .mesh_io import read_mesh, write_mesh
+    from .correction_commands import _read
+    from .mesh_io import check_output_path, write_mesh
+    from .parameters import check_output_size
     from .subdivision import subdivide
 
-    V, F = read_mesh(args.mesh)
-    V, F = subdivide(V, F, levels=args.levels, scheme=args.scheme)
-    write_mesh(args.output, V, F)
+    check_output_path(args.output)
+    mesh = _read(args)
+    check_output_size(mesh.n_faces, args.levels, args.max_faces)
+    V, F = subdivide(mesh, levels=args.levels, scheme=args.scheme, max_faces=args.max_faces)
+    write_mesh(args.output, V, F, validate=False)
     print(f"{args.output}: {V.shape[0]} vertices, {F.shape[0]} faces "
           f"({args.scheme}, {args.levels} level{'s' if args.levels != 1 else ''})")
     return 0
@@ -41,28 +48,37 @@ def _cmd_subdivide(args):
 
 def build_parser():
     """Return the argparse parser of ``bclss``."""
+    from . import __version__
+    from .correction_commands import add_correction_commands, add_mesh_options
+    from .parameters import MAX_FACES, SCHEMES, argparse_type, check_int
+
     parser = argparse.ArgumentParser(
         prog="bclss",
         description="Loop / BCLSS subdivision with curvature control (Ginkel & Umlauf 2006).",
     )
+    parser.add_argument("--version", action="version", version=f"bclss {__version__}")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--tables", default=None, help="table file (default: the embedded one)")
+    common.add_argument("--max-faces", type=argparse_type(check_int, "--max-faces", 1), default=None,
+                        help=f"refuse to refine beyond this many faces (default {MAX_FACES:,})")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("info", help="summarise the loaded tables, or a mesh file")
+    p = sub.add_parser("info", parents=[common], help="summarise the loaded tables, or a mesh file")
     p.add_argument("mesh", nargs="?", default=None, help="mesh file (OBJ/PLY/OFF/STL); omit for the tables")
-    p.add_argument("--tables", default=None, help="table file (default: the embedded one)")
+    p.add_argument("--triangulate", action="store_true", help="fan-triangulate polygons")
+    p.add_argument("--drop-unreferenced", action="store_true", help="drop vertices no face uses")
     p.set_defaults(func=_cmd_info)
 
-    p = sub.add_parser("subdivide", help="subdivide a mesh file (OBJ/PLY/OFF/STL)")
-    p.add_argument("mesh", help="input mesh file")
+    p = sub.add_parser("subdivide", parents=[common], help="subdivide a mesh file (OBJ/PLY/OFF/STL)")
+    add_mesh_options(p)
     p.add_argument("-o", "--output", required=True, help="output mesh file (format from its extension)")
-    p.add_argument("--levels", type=non_negative_int, default=1, help="number of subdivision steps (default 1)")
-    p.add_argument("--scheme", choices=("bclss", "loop"), default="bclss",
+    p.add_argument("--levels", type=argparse_type(check_int, "--levels", 0), default=1,
+                   help="number of subdivision steps (default 1)")
+    p.add_argument("--scheme", choices=SCHEMES, default="bclss",
                    help="bclss (default) or loop (Loop 1987 weights)")
     p.set_defaults(func=_cmd_subdivide)
 
-    from .correction_commands import add_correction_commands  # classify, correct, figure, demo
-
-    add_correction_commands(sub)
+    add_correction_commands(sub, common)
     return parser
 
 
@@ -75,6 +91,10 @@ def main(argv=None):
     except BclssError as exc:
         print(f"bclss: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of our output went away (| head)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,29 +1,40 @@
 """Gauss-curvature figures of limit surfaces before and after a correction.
 
-Like the paper's Figs. 2-3: the Gauss curvature of the limit surface on a diverging
-colour scale, elliptic (K > 0) red, parabolic (K = 0) pale yellow, hyperbolic (K < 0)
-blue, with the corrected vertices marked. matplotlib (the ``figures`` extra) is imported
-lazily. Rendering is a painter's-algorithm orthographic projection in 2-D (fast for
-10^5 faces, unlike mplot3d).
+Like the paper's Figure 2: the whole model with its hybrid vertices marked (before), then
+for a few corrected vertices a zoom on the limit surface around the vertex before the
+correction and after each method, coloured by the Gauss curvature K of the limit surface
+on a numeric, symmetric, diverging scale (K > 0 elliptic red, K < 0 hyperbolic blue),
+clipped at the 98th percentile of |K| over the inner half of the zooms of that vertex,
+so that the sign change of a hybrid vertex is visible. K is the discrete Gauss curvature (angle defect
+over mixed area) of the limit positions of the mesh subdivided ``levels`` times
+(:func:`~bclss_runtime.limit.gauss_curvature`).
+
+Rendering is a painter's-algorithm orthographic projection in 2-D (fast for 10^5 faces,
+unlike mplot3d); a marker is drawn only where it is visible (front-facing and not hidden
+by a nearer face, by a coarse depth buffer). matplotlib (the ``figures`` extra) is
+imported lazily.
 """
 
 import numpy as np
 
+from .errors import ParameterError, require
 from .limit import gauss_curvature_on, limit_positions_on
 from .mesh import as_mesh
 from .subdivision import Refiner
 
-__all__ = ["limit_curvature", "curvature_figure"]
+__all__ = ["limit_curvature", "correction_figure", "CLIP_PERCENTILE"]
+
+CLIP_PERCENTILE = 98.0
+"""Percentile of |K| at which the colour scale of a zoom is clipped."""
 
 
 def _pyplot():
-    try:
-        import matplotlib
+    require("matplotlib", "figures", "drawing figures")
+    import matplotlib
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:  # pragma: no cover - depends on the installation
-        raise ImportError("figures need matplotlib: pip install 'bclss[figures]'") from exc
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -32,7 +43,7 @@ def limit_curvature(V, F=None, levels=2):
 
     Parameters
     ----------
-    V : (n,3) array_like
+    V : (n,3) array_like, or Mesh
     F : (m,3) array_like of int
     levels : int
         BCLSS steps before taking limit positions.
@@ -54,73 +65,166 @@ def limit_curvature(V, F=None, levels=2):
     return L, ref.faces, gauss_curvature_on(L, ref.faces, ref.is_boundary_vertex)
 
 
-def _view_basis(azim, elev):
-    a, e = np.radians(azim), np.radians(elev)
-    view = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])  # towards viewer
-    up = np.array([0.0, 0.0, 1.0]) if abs(view[2]) < 0.99 else np.array([0.0, 1.0, 0.0])
+def _basis(view):
+    view = np.asarray(view, dtype=np.float64)
+    view = view / np.linalg.norm(view)
+    up = np.array([0.0, 1.0, 0.0]) if abs(view[1]) < 0.95 else np.array([0.0, 0.0, 1.0])
     right = np.cross(up, view)
     right /= np.linalg.norm(right)
     return right, np.cross(view, right), view
 
 
-def curvature_figure(panels, path, azim=-90.0, elev=0.0, up_axis=1, title=None):
-    """Draw one or more Gauss-curvature panels into a PNG.
+def _view_direction(azim, elev):
+    """Unit vector towards the viewer; azimuth about the y (up) axis, from +z."""
+    a, e = np.radians(azim), np.radians(elev)
+    return np.array([np.cos(e) * np.sin(a), np.sin(e), np.cos(e) * np.cos(a)])
+
+
+def _draw(ax, L, F, K, basis, scale, cmap, norm, marked=(), mark_label=None):
+    """Draw faces F of positions L coloured by K; mark the visible ones of ``marked``."""
+    from matplotlib.collections import PolyCollection
+
+    right, upv, view = basis
+    x, y, z = L @ right, L @ upv, L @ view
+    Kf = np.nan_to_num(np.asarray(K)[F].mean(axis=1))
+    order = np.argsort(z[F].mean(axis=1))
+    polys = np.stack([x[F], y[F]], axis=2)[order]
+    colours = cmap(norm(np.clip(Kf[order], -scale, scale)))
+    ax.add_collection(PolyCollection(polys, facecolors=colours, edgecolors="none"))
+    marked = np.asarray(marked, dtype=np.int64)
+    if marked.size:
+        vis = marked[_visible(x, y, z, F, marked)]
+        if vis.size:
+            ax.scatter(x[vis], y[vis], s=18, facecolors="none", edgecolors="k", linewidths=1.2, zorder=3,
+                       label=mark_label)
+    pad = 0.03 * max(np.ptp(x[F]), np.ptp(y[F]))
+    ax.set_xlim(x[F].min() - pad, x[F].max() + pad)
+    ax.set_ylim(y[F].min() - pad, y[F].max() + pad)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+
+
+def _visible(x, y, z, F, verts, grid=256):
+    """Which ``verts`` no nearer face covers (coarse depth buffer over face centroids)."""
+    cx, cy, cz = x[F].mean(axis=1), y[F].mean(axis=1), z[F].mean(axis=1)
+    x0, y0 = x[F].min(), y[F].min()
+    s = max(np.ptp(x[F]), np.ptp(y[F])) / (grid - 1) or 1.0
+    zbuf = np.full((grid, grid), -np.inf)
+    np.maximum.at(zbuf, (np.clip(((cx - x0) / s).astype(int), 0, grid - 1),
+                         np.clip(((cy - y0) / s).astype(int), 0, grid - 1)), cz)
+    i = np.clip(((x[verts] - x0) / s).astype(int), 0, grid - 1)
+    j = np.clip(((y[verts] - y0) / s).astype(int), 0, grid - 1)
+    edge = np.sqrt(np.median(np.sum((np.stack([x, y, z], 1)[F[:, 0]] - np.stack([x, y, z], 1)[F[:, 1]]) ** 2, 1)))
+    return z[verts] >= zbuf[i, j] - 2 * edge
+
+
+def _patch(L, F, centre, radius):
+    """Faces whose corners all lie within ``radius`` of ``centre``."""
+    inside = np.linalg.norm(L - centre, axis=1) <= radius
+    return F[inside[F].all(axis=1)]
+
+
+def _normal_at(L, F, v):
+    """Area-weighted normal of the faces around vertex ``v`` (viewing direction of a zoom)."""
+    around = F[(F == v).any(axis=1)]
+    n = np.cross(L[around[:, 1]] - L[around[:, 0]], L[around[:, 2]] - L[around[:, 0]]).sum(axis=0)
+    return n / np.linalg.norm(n)
+
+
+def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, zooms=3, dpi=110):
+    """Paper Figure 2 for one mesh: hybrid vertices, and zooms before / after each correction.
 
     Parameters
     ----------
-    panels : list of (label, L, F, K, marked)
-        ``L (N,3)`` positions, ``F (M,3)`` faces, ``K (N,)`` curvature, ``marked``
-        ``(k,)`` vertex ids to mark (may be empty).
+    mesh : Mesh
+        The input control mesh.
+    corrected : dict of str -> correction result
+        ``{"optimize": ..., "symmetric": ...}`` from :func:`~bclss_runtime.correction.correct_mesh`.
     path : str or os.PathLike
-        Output file.
-    azim, elev : float
-        View direction in degrees (after rotating ``up_axis`` to z).
-    up_axis : {0, 1, 2}
-        Model axis that points up (the bunny: 1, y up).
-    title : str, optional
+        Output PNG (check it first: :func:`~bclss_runtime.mesh_io.check_output_path`).
+    levels : int
+        Subdivision level of the drawn surfaces (relative to the input).
+    view : (azim, elev) degrees, optional
+        View of the whole model; default: the front (azim 0, elev 0, y up).
+    vertex : int, optional
+        Zoom on this corrected vertex only; default: the first ``zooms`` corrected ones.
+    zooms : int
+        Number of zoomed vertices by default.
+    dpi : int
 
-    Notes
-    -----
-    The colour scale is symmetric about K = 0, clipped at the 95th percentile of
-    ``|K|`` over all panels, with a cube-root compression so that the parabolic band
-    stays visible (paper Figs. 2-3: elliptic / parabolic / hyperbolic).
+    Raises
+    ------
+    ParameterError
+        ``vertex`` is not a corrected vertex.
+    OptionalDependencyError
+        matplotlib is missing.
     """
     plt = _pyplot()
-    from matplotlib.collections import PolyCollection
     from matplotlib.colors import Normalize
 
-    perm = {0: [1, 2, 0], 1: [2, 0, 1], 2: [0, 1, 2]}[up_axis]
-    right, upv, view = _view_basis(azim, elev)
-    allK = np.concatenate([np.asarray(p[3])[np.isfinite(p[3])] for p in panels])
-    scale = np.percentile(np.abs(allK), 95) if allK.size else 1.0
-    scale = scale if scale > 0 else 1.0
-    norm = Normalize(-1.0, 1.0)
-    cmap = plt.get_cmap("RdYlBu_r")
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 5.5), squeeze=False)
-    for ax, (label, L, F, K, marked) in zip(axes[0], panels):
-        P = np.asarray(L)[:, perm]
-        F = np.asarray(F)
-        x, y, z = P @ right, P @ upv, P @ view
-        Kf = np.nan_to_num(np.asarray(K)[F].mean(axis=1))
-        val = np.cbrt(np.clip(Kf / scale, -1, 1))
-        order = np.argsort(z[F].mean(axis=1))
-        polys = np.stack([x[F], y[F]], axis=2)[order]
-        pc = PolyCollection(polys, facecolors=cmap(norm(val[order])), edgecolors="none")
-        ax.add_collection(pc)
-        marked = np.asarray(marked, dtype=np.int64)
-        if marked.size:
-            ax.scatter(x[marked], y[marked], s=14, c="k", marker="o", zorder=3,
-                       label=f"corrected ({marked.size})")
-            ax.legend(loc="lower right", fontsize=8)
-        ax.set_xlim(x.min(), x.max())
-        ax.set_ylim(y.min(), y.max())
-        ax.set_aspect("equal")
-        ax.set_axis_off()
-        ax.set_title(label, fontsize=10)
-    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-    cb = fig.colorbar(sm, ax=axes[0].tolist(), shrink=0.6, ticks=[-1, 0, 1])
-    cb.ax.set_yticklabels(["hyperbolic", "parabolic", "elliptic"])
-    if title:
-        fig.suptitle(title)
-    fig.savefig(path, dpi=120)
+    first = next(iter(corrected.values()))
+    before_cls = first.classification if first.method == "symmetric" else first.before
+    hybrid = before_cls.vertex[before_cls.code == 1]
+    done = np.unique(np.concatenate([r.vertex for r in corrected.values()]))
+    if vertex is not None:
+        if vertex not in done:
+            raise ParameterError(f"--vertex {vertex} was not corrected (corrected: "
+                                 f"{', '.join(map(str, done[:10]))}{', ...' if done.size > 10 else ''})")
+        show = np.array([vertex])
+    else:
+        show = done[:zooms]
+    surfaces = {"before": limit_curvature(mesh, levels=levels)}
+    for name, res in corrected.items():
+        surfaces[name] = limit_curvature(res.V, res.F, levels=max(levels - res.level, 1))
+    cmap = plt.get_cmap("RdBu_r")
+    ncols = len(surfaces)
+    nrows = 1 + show.size
+    fig = plt.figure(figsize=(3.3 * ncols, 3.2 * nrows), dpi=dpi, layout="constrained")
+    gs = fig.add_gridspec(nrows, ncols)
+    # row 0: the whole model with its hybrid vertices
+    L, Fk, K = surfaces["before"]
+    ax = fig.add_subplot(gs[0, ncols // 2])
+    finite = np.abs(K[np.isfinite(K)])
+    scale0 = float(np.percentile(finite, CLIP_PERCENTILE)) if finite.size else 1.0
+    norm0 = Normalize(-scale0, scale0)
+    azim, elev = (0.0, 0.0) if view is None else view
+    _draw(ax, L, Fk, K, _basis(_view_direction(azim, elev)), scale0, cmap, norm0, hybrid,
+          f"hybrid before ({hybrid.size})")
+    ax.set_title(f"BCLSS limit surface: {hybrid.size} hybrid vertices (visible ones circled)", fontsize=9)
+    if hybrid.size:
+        ax.legend(loc="upper left", fontsize=7, frameon=False)
+    sm = plt.cm.ScalarMappable(norm=norm0, cmap=cmap)
+    cb = fig.colorbar(sm, ax=ax, shrink=0.8, pad=0.01)
+    cb.set_label(f"Gauss curvature K (clipped at {CLIP_PERCENTILE:g}th pct of |K|)", fontsize=7)
+    cb.ax.tick_params(labelsize=7)
+    # rows 1..: zooms
+    conn = mesh.connectivity
+    for row, v in enumerate(show, start=1):
+        Lb = surfaces["before"][0]
+        basis = _basis(_normal_at(Lb, surfaces["before"][1], int(v)))
+        # the limit surface is self-similar around v: one level-0 spoke length shows the
+        # pattern of the whole neighbourhood (docs/eigenfunctions_and_charts.md)
+        radius = float(np.linalg.norm(mesh.V[conn.one_ring(v)] - mesh.V[v], axis=1).mean())
+        patches = {name: _patch(Ls, Fs, Lb[v], radius) for name, (Ls, Fs, Ks) in surfaces.items()}
+        # colour scale from the inner half, where the hybrid pattern lives
+        inner = {name: _patch(Ls, Fs, Lb[v], 0.5 * radius) for name, (Ls, Fs, Ks) in surfaces.items()}
+        ks = np.concatenate([np.abs(surfaces[n][2][np.unique(p)]) for n, p in inner.items() if p.size])
+        ks = ks[np.isfinite(ks)]
+        scale = float(np.percentile(ks, CLIP_PERCENTILE)) if ks.size else 1.0
+        norm = Normalize(-scale, scale)
+        for col, (name, (Ls, Fs, Ks)) in enumerate(surfaces.items()):
+            ax = fig.add_subplot(gs[row, col])
+            if patches[name].size:
+                _draw(ax, Ls, patches[name], Ks, basis, scale, cmap, norm, [int(v)])
+            else:
+                ax.set_axis_off()
+            title = "before" if name == "before" else f"after {name}"
+            if name != "before" and int(v) not in corrected[name].vertex:
+                title += " (not corrected)"
+            ax.set_title(f"vertex {int(v)}, n = {int(mesh.connectivity.valence[v])}: {title}", fontsize=8)
+        sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+        cb = fig.colorbar(sm, ax=fig.axes[-ncols:], shrink=0.8, pad=0.01)
+        cb.set_label("K", fontsize=7)
+        cb.ax.tick_params(labelsize=7)
+    fig.savefig(path)
     plt.close(fig)
