@@ -209,6 +209,20 @@ def _cmd_demo(args):
     return 0
 
 
+def _cmd_figure3(args):
+    from .mesh_io import check_output_path
+    from .overlap_figure import PAIR, overlap_figure
+
+    check_output_path(args.output, kinds=(".png",))
+    res = overlap_figure(args.output, levels=args.levels, tables=args.tables)
+    before = dict(zip(res.before.vertex.tolist(), res.before.names.tolist()))
+    after = dict(zip(res.after.vertex.tolist(), res.after.names.tolist()))
+    print(f"{args.output}: paper Figure 3, vertices {PAIR[0]} (n = 5) and {PAIR[1]} (n = 7) with overlapping "
+          f"1-rings: {before[PAIR[0]]} / {before[PAIR[1]]} -> {after[PAIR[0]]} / {after[PAIR[1]]} "
+          f"({res.summary()}; d0 rows dropped: {bool(res.dropped_d0.any())})")
+    return 0
+
+
 def _isolation(text):
     import argparse
 
@@ -296,3 +310,10 @@ def add_correction_commands(sub, common):
         p.add_argument("--vertex", type=argparse_type(check_int, "--vertex", 0), default=None,
                        help="zoom on this corrected vertex (default: a few of the corrected vertices)")
         p.set_defaults(func=_cmd_figure if name == "figure" else _cmd_demo)
+
+    p = sub.add_parser("figure3", parents=[common],
+                       help="the paper's Figure 3: valence 5 and 7 with overlapping 1-rings, before/after "
+                            "the local optimisation (PNG)")
+    p.add_argument("-o", "--output", required=True, help="output PNG")
+    p.add_argument("--levels", type=levels, default=4, help="subdivision levels of the drawn surface (default 4)")
+    p.set_defaults(func=_cmd_figure3)

@@ -1,0 +1,121 @@
+"""The paper's Figure 3 as a command: two extraordinary vertices with overlapping 1-rings.
+
+:func:`overlap_net` builds the setting of Figure 3 of Ginkel & Umlauf (2006): a control
+net with a valence-5 and a valence-7 vertex whose 1-rings overlap, both hybrid. It is a
+regular 12 x 12 triangle grid (a height field) in which one edge is flipped: a flip takes
+one neighbour from each end of the edge and gives one to each opposite vertex, so it makes
+the valences 5, 5, 7, 7 (a flip cannot make a single 5-7 pair: the valence sum is fixed).
+The heights are a quadratic plus noise from a fixed seed, chosen (once, by search) so that
+the valence-5 vertex 65 and the valence-7 vertex 77 are hybrid; a test checks that they
+are. After one BCLSS step the two sit two apart and their 1-rings share one vertex, the
+overlapping case of the paper's section 4.3, which the local optimisation solves jointly
+(``isolation_steps=1``; docs/corrections.md).
+
+:func:`overlap_figure` draws the control net with both 1-rings, and the Gauss curvature
+of the limit surface around the pair before and after the local optimisation.
+"""
+
+import numpy as np
+
+from .curvature_figure import CLIP_PERCENTILE, _basis, _draw, _patch, _pyplot, limit_curvature
+from .mesh import Mesh
+
+__all__ = ["overlap_net", "overlap_figure", "PAIR"]
+
+PAIR = (65, 77)
+"""The valence-5 and valence-7 vertex of :func:`overlap_net`."""
+_SEED = 88
+
+
+def overlap_net():
+    """The control net of Figure 3.
+
+    Returns
+    -------
+    mesh : Mesh
+        144 vertices, 242 faces, open (one boundary loop); interior valences 6 except
+        5 at vertices 65, 66 and 7 at 54, 77.
+    """
+    N = 12
+    j, i = np.divmod(np.arange(N * N), N)
+    V = np.stack([i + 0.5 * j, j * np.sqrt(3) / 2, np.zeros(N * N)], axis=1)
+    q = (np.arange(N - 1)[None, :] + N * np.arange(N - 1)[:, None]).ravel()
+    F = np.concatenate([np.stack([q, q + 1, q + N], 1), np.stack([q + 1, q + N + 1, q + N], 1)])
+    a, b = 65, 66  # flip the edge a-b: faces (a, b, c) and (b, a, d) become (c, a, d), (c, d, b)
+    k1 = np.flatnonzero(((F == a) & (np.roll(F, -1, 1) == b)).any(1))[0]
+    k2 = np.flatnonzero(((F == b) & (np.roll(F, -1, 1) == a)).any(1))[0]
+    c = int(np.setdiff1d(F[k1], (a, b))[0])
+    d = int(np.setdiff1d(F[k2], (a, b))[0])
+    F[k1], F[k2] = (c, a, d), (c, d, b)
+    rng = np.random.default_rng(_SEED)
+    A = rng.normal(size=6)
+    xy = V[:, :2] - V[[a, b], :2].mean(axis=0)
+    near = np.hypot(xy[:, 0], xy[:, 1]) < 3
+    V[:, 2] = (0.15 * (A[0] * xy[:, 0] ** 2 + A[1] * xy[:, 1] ** 2 + A[2] * xy[:, 0] * xy[:, 1])
+               + 0.04 * rng.normal(size=N * N) * near)
+    return Mesh(V, F)
+
+
+def overlap_figure(path, levels=4, tables=None, dpi=110):
+    """Draw Figure 3: the net, and the curvature before / after the local optimisation.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output PNG.
+    levels : int
+        Subdivision level of the drawn limit surfaces.
+    tables : Tables or path, optional
+
+    Returns
+    -------
+    result : OptimizedCorrection
+        Of ``correct_optimize(overlap_net(), isolation_steps=1)``.
+    """
+    from .local_optimisation import correct_optimize
+
+    plt = _pyplot()
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import Normalize
+
+    mesh = overlap_net()
+    res = correct_optimize(mesh, tables=tables, isolation_steps=1)
+    conn = mesh.connectivity
+    fig, axes = plt.subplots(1, 3, figsize=(10.5, 3.8), dpi=dpi, layout="constrained")
+    ax = axes[0]
+    E = conn.edges
+    ax.add_collection(LineCollection(mesh.V[E][:, :, :2], colors="0.6", linewidths=0.6))
+    for v, colour in zip(PAIR, ("tab:green", "tab:purple")):
+        ring = conn.one_ring(v)
+        closed = np.append(ring, ring[0])
+        ax.plot(mesh.V[closed, 0], mesh.V[closed, 1], color=colour, linewidth=1.6)
+        ax.scatter(*mesh.V[v, :2], color=colour, s=30, zorder=3, label=f"vertex {v}, n = {int(conn.valence[v])}")
+    centre = mesh.V[list(PAIR)].mean(axis=0)
+    ax.set_xlim(centre[0] - 3.2, centre[0] + 3.2)
+    ax.set_ylim(centre[1] - 3.2, centre[1] + 3.2)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    ax.legend(loc="lower left", fontsize=7, frameon=False)
+    ax.set_title("control net: overlapping 1-rings", fontsize=9)
+    before = limit_curvature(mesh, levels=levels)
+    after = limit_curvature(res.V, res.F, levels=max(levels - res.level, 1))
+    basis = _basis([0.0, 0.0, 1.0])
+    patches = [_patch(L, F, centre, 2.0) for L, F, _ in (before, after)]
+    ks = np.concatenate([np.abs(s[2][np.unique(p)]) for s, p in zip((before, after), patches)])
+    ks = ks[np.isfinite(ks)]
+    scale = float(np.percentile(ks, CLIP_PERCENTILE)) if ks.size else 1.0
+    norm = Normalize(-scale, scale)
+    cmap = plt.get_cmap("RdBu_r")
+    cls_b = res.before
+    names = dict(zip(cls_b.vertex.tolist(), cls_b.names.tolist()))
+    names_a = dict(zip(res.after.vertex.tolist(), res.after.names.tolist()))
+    for ax, (L, F, K), p, label, nm in zip(axes[1:], (before, after), patches,
+                                           ("before", "after local optimisation"), (names, names_a)):
+        _draw(ax, L, p, K, basis, scale, cmap, norm, list(PAIR))
+        ax.set_title(f"{label}: {nm.get(PAIR[0], '?')} / {nm.get(PAIR[1], '?')}", fontsize=9)
+    cb = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[1:].tolist(), shrink=0.8)
+    cb.set_label(f"Gauss curvature K (clipped at {CLIP_PERCENTILE:g}th pct of |K|)", fontsize=7)
+    cb.ax.tick_params(labelsize=7)
+    fig.savefig(path)
+    plt.close(fig)
+    return res
