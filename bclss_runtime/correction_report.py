@@ -60,12 +60,14 @@ def uncorrectable_reasons(cls, rows, tables, margin, bounds="chart"):
             out[i] = f"valence {n}: h3 = 0 (no quadratic part along the normal to scale)"
             continue
         if bounds == "chart":
-            r_e = float(b.r_lo_at(np.array([theta]))[0]) - margin
-            r_h = float(b.r_hi_at(np.array([theta]))[0]) + margin
+            r_lo = float(b.r_lo_at(np.array([theta]))[0])
+            r_hi = float(b.r_hi_at(np.array([theta]))[0])
+            where = f"valence {n} at theta = {np.degrees(theta):.1f} deg: the chart boundaries there are"
         else:
-            r_e, r_h = b.r_min - margin, b.r_max + margin
-        parts = [f"valence {n} at theta = {np.degrees(theta):.1f} deg: no elliptic target "
-                 f"(r_lo - margin = {r_e:.3g} <= 0) and no hyperbolic target (r_hi + margin = {r_h:.3g} >= 1)"]
+            r_lo, r_hi = b.r_min, b.r_max
+            where = f"valence {n}: the chart-free bounds are"
+        parts = [f"{where} r_lo = {r_lo:.3g}, r_hi = {r_hi:.3g}, leaving no elliptic (r < r_lo - {margin:g}) "
+                 f"and no hyperbolic (r > r_hi + {margin:g}) target"]
         note = valence_note(b)
         if note:
             parts.append(note)
