@@ -2,7 +2,10 @@
 
 The root attributes make the file self-describing (tables/SCHEMA.md): format,
 integer format_version, generator and library versions, the exact command, and the
-content digest that :func:`bclss_runtime.table_file.load_tables` re-computes.
+root digest. The root dataset ``/contents`` lists every digest group (one valence and
+scheme, or the box-spline basis) with its content digest and dataset names
+(:func:`bclss_runtime.table_file.contents_index`); the reader checks the root digest at
+open and a group's digest when it first reads the group.
 """
 
 import datetime
@@ -14,7 +17,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from bclss_runtime.table_file import FORMAT, FORMAT_VERSION, content_digest
+from bclss_runtime.table_file import CONTENTS, FORMAT, FORMAT_VERSION, contents_index
+from bclss_runtime.table_schema import check_group
 
 __all__ = ["write_tables", "library_versions"]
 
@@ -46,7 +50,9 @@ def write_tables(path, datasets, command, extra_attrs=None):
         Destination; written as a temporary file in the same folder, then renamed,
         so an existing file stays intact until the new one is complete.
     datasets : dict of str -> (numpy array, dict)
-        Full dataset path (e.g. ``bclss/valence_07/bclss/W``) -> (data, attributes).
+        Full dataset path (e.g. ``bclss/valence_07/bclss/W``) -> (data, attributes). Every
+        path lies in a digest group: ``bclss/valence_NN/<scheme>/...`` or
+        ``bclss/<group>/...`` (tables/SCHEMA.md).
     command : str
         The exact command that regenerates the file.
     extra_attrs : dict, optional
@@ -55,10 +61,21 @@ def write_tables(path, datasets, command, extra_attrs=None):
     Returns
     -------
     digest : str
+        The root digest (SHA-256 of ``/contents``).
+
+    Raises
+    ------
+    ValueError
+        A dataset path outside the digest groups (before anything is written).
+    TableError
+        A group the reader would reject (:func:`bclss_runtime.table_schema.check_group`:
+        dtype, shape, finiteness, ranges), before anything is written.
     """
     path = Path(path)
     arrays = {name: np.asarray(a) for name, (a, _) in datasets.items()}
-    digest = content_digest(arrays)
+    contents, digest = contents_index(arrays)
+    for group, entry in json.loads(contents).items():
+        check_group(path, group, {k: arrays[f"{group}/{k}"] for k in entry["datasets"]})
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     os.close(fd)
@@ -74,6 +91,7 @@ def write_tables(path, datasets, command, extra_attrs=None):
             f.attrs["schema"] = "tables/SCHEMA.md"
             for k, v in (extra_attrs or {}).items():
                 f.attrs[k] = v
+            f.create_dataset(CONTENTS, data=contents, dtype=h5py.string_dtype("utf-8"))
             for name in sorted(datasets):
                 _, attrs = datasets[name]
                 a = arrays[name]

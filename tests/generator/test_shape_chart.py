@@ -142,14 +142,14 @@ def test_shipped_bounds_match_table1(shipped_tables):
     for n, (lo, hi) in PAPER_TABLE1.items():
         assert abs(float(shipped_tables.get(n, "bclss", "r_min")) - lo) <= 0.0012
         assert abs(float(shipped_tables.get(n, "bclss", "r_max")) - hi) <= 0.0012
-        attrs = shipped_tables.dataset_attrs[f"bclss/valence_{n:02d}/bclss/r_min"]
+        attrs = shipped_tables.attributes(f"bclss/valence_{n:02d}/bclss/r_min")
         assert attrs["r_min_convergence"] < 1e-5 and attrs["r_max_convergence"] < 1e-5
 
 
 def test_shipped_box_spline_table(shipped_tables):
     from generator.box_spline import box_spline_coefficients_float
 
-    assert np.array_equal(shipped_tables.data["bclss/box_spline/coefficients"], box_spline_coefficients_float())
+    assert np.array_equal(shipped_tables.dataset("bclss/box_spline/coefficients"), box_spline_coefficients_float())
 
 
 @pytest.mark.parametrize("n", [7, 19, 30])

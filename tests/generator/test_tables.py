@@ -1,7 +1,7 @@
-"""The table file: reproducibility, the writer, the CLI's refusal of bad input."""
+"""The table file as the generator writes it: reproducibility, the writer, the CLI's refusal
+of bad input. The reader's own tests are in tests/runtime/test_table_file.py."""
 
-import os
-import shutil
+import json
 import subprocess
 import sys
 
@@ -9,8 +9,8 @@ import h5py
 import numpy as np
 import pytest
 
-from bclss_runtime.errors import TableError, TableVersionError, UnsupportedValenceError
-from bclss_runtime.table_file import default_table_path, load_tables
+from bclss_runtime.errors import TableError
+from bclss_runtime.table_file import load_tables
 from generator.cli import main as tables_main
 
 
@@ -22,25 +22,45 @@ def regenerated(tmp_path_factory):
 
 
 def test_regenerate_subset_matches_shipped(regenerated, shipped_tables):
-    names = [k for k in regenerated.data if k.startswith("bclss/valence_")]
+    data, attrs = regenerated.read_all(), regenerated.read_all_attributes()
+    shipped, shipped_attrs = shipped_tables.read_all(), shipped_tables.read_all_attributes()
+    names = [k for k in data if k.startswith("bclss/valence_")]
     assert len(names) > 100
     for name in names:
-        a, b = regenerated.data[name], shipped_tables.data[name]
+        a, b = data[name], shipped[name]
         assert a.dtype == b.dtype and a.shape == b.shape, name
         if a.dtype.kind == "f":
             np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=name)
         else:
             assert np.array_equal(a, b), name
-        assert regenerated.dataset_attrs[name] == shipped_tables.dataset_attrs[name], name
+        assert attrs[name] == shipped_attrs[name], name
+
+
+def test_regenerated_file_is_read_lazily_and_has_charts(regenerated):
+    assert regenerated.valences("bclss") == regenerated.valences("loop") == [5, 6, 7, 8]
+    assert regenerated.chart_valences("bclss") == [5, 7, 8]  # n = 6 is regular: no chart
+    assert regenerated.has_charts("bclss") and regenerated.has_charts("loop")
+    assert "bclss/box_spline" in regenerated.groups()
+
+
+def test_no_charts_file_has_no_charts(tmp_path):
+    out = tmp_path / "nc.h5"
+    assert tables_main(["generate", "--valence", "5", "--no-charts", "-o", str(out), "--quiet"]) == 0
+    t = load_tables(out)
+    assert t.valences("bclss") == [5] and t.get(5, "bclss", "W").shape == (6, 6)
+    assert not t.has_charts("bclss") and not t.has_charts("loop") and t.chart_valences() == []
+    assert t.groups() == ["bclss/valence_05/bclss", "bclss/valence_05/loop"]  # no box-spline group
+    with pytest.raises(TableError, match="has no dataset 'r_min'"):
+        t.chart_bounds(5)
 
 
 def test_root_metadata(shipped_tables):
     a = shipped_tables.attrs
-    assert a["format"] == "bclss-tables" and a["format_version"] == 1
+    assert a["format"] == "bclss-tables" and a["format_version"] == 2
     assert a["command"].startswith("bclss-tables generate")
     assert "sympy" in a["library_versions"] and len(a["content_digest"]) == 64
     assert shipped_tables.valences("bclss") == list(range(3, 65))
-    for name, attrs in shipped_tables.dataset_attrs.items():
+    for name, attrs in shipped_tables.read_all_attributes().items():
         assert attrs, f"dataset {name} has no attributes saying what it holds"
 
 
@@ -70,51 +90,13 @@ def test_generate_cli_exit_code_in_subprocess(tmp_path):
     assert r.returncode == 2 and "abc" in r.stderr and not (tmp_path / "x.h5").exists()
 
 
-def test_truncated_file_rejected(tmp_path):
-    src = default_table_path()
-    bad = tmp_path / "truncated.h5"
-    bad.write_bytes(src.read_bytes()[: os.path.getsize(src) // 2])
-    with pytest.raises(TableError, match="truncated.h5"):
-        load_tables(bad)
+def _box_spline(offsets=None):
+    from generator.chart_tables import box_spline_datasets
 
-
-def test_tampered_file_rejected(tmp_path):
-    bad = tmp_path / "tampered.h5"
-    shutil.copy(default_table_path(), bad)
-    with h5py.File(bad, "r+") as f:
-        d = f["bclss/valence_07/bclss/W"]
-        w = d[()]
-        w[3, 0] *= 1 + 1e-12
-        d[...] = w
-    with pytest.raises(TableError, match="tampered.h5.*digest"):
-        load_tables(bad)
-
-
-def test_wrong_format_and_version(tmp_path):
-    other = tmp_path / "other.h5"
-    with h5py.File(other, "w") as f:
-        f.attrs["format"] = "something-else"
-    with pytest.raises(TableError, match="other.h5"):
-        load_tables(other)
-    newer = tmp_path / "newer.h5"
-    shutil.copy(default_table_path(), newer)
-    with h5py.File(newer, "r+") as f:
-        f.attrs["format_version"] = np.int64(99)
-    with pytest.raises(TableVersionError, match="newer.h5.*99"):
-        load_tables(newer)
-    with pytest.raises(TableError, match="missing.h5"):
-        load_tables(tmp_path / "missing.h5")
-    noth5 = tmp_path / "plain.h5"
-    noth5.write_text("not hdf5")
-    with pytest.raises(TableError, match="plain.h5"):
-        load_tables(noth5)
-
-
-def test_missing_valence(shipped_tables):
-    with pytest.raises(UnsupportedValenceError, match="65.*3-64"):
-        shipped_tables.get(65, "bclss", "W")
-    with pytest.raises(KeyError):  # also a KeyError
-        shipped_tables.get(2, "bclss", "W")
+    d = box_spline_datasets()
+    if offsets is not None:
+        d["bclss/box_spline/offsets"] = (offsets, d["bclss/box_spline/offsets"][1])
+    return d
 
 
 def test_writer_is_atomic(tmp_path, monkeypatch):
@@ -131,21 +113,43 @@ def test_writer_is_atomic(tmp_path, monkeypatch):
 
     monkeypatch.setattr(table_writer.h5py.File, "create_dataset", explode)
     with pytest.raises(Boom):
-        table_writer.write_tables(out, {"bclss/x": (np.zeros(3), {"meaning": "x"})}, "cmd")
+        table_writer.write_tables(out, _box_spline(), "cmd")
     assert out.read_bytes() == b"old"
     assert list(tmp_path.iterdir()) == [out]  # no temporary left behind
 
 
-def test_missing_dataset_of_a_present_valence(shipped_tables):
-    # n = 3 has no chart (index-2 pair missing): a TableError naming the file and dataset
-    with pytest.raises(TableError, match=r"valence 3 \(bclss\) has no dataset 'r_min'"):
-        shipped_tables.get(3, "bclss", "r_min")
+def test_writer_writes_the_group_index(tmp_path):
+    from generator.table_writer import write_tables
+
+    out = tmp_path / "t.h5"
+    root = write_tables(out, _box_spline(), "cmd")
+    with h5py.File(out, "r") as f:
+        text = f["contents"][()].decode()
+        assert f.attrs["content_digest"] == root and f.attrs["format_version"] == 2
+    index = json.loads(text)
+    assert list(index) == ["bclss/box_spline"]
+    assert index["bclss/box_spline"]["datasets"] == ["coefficients", "monomials", "offsets"]
+    t = load_tables(out)
+    assert t.dataset("bclss/box_spline/offsets").shape == (12, 2)
 
 
-def test_bclss_info_rejects_a_bad_table_file(tmp_path, capsys):
-    from bclss_runtime.cli import main as bclss_main
+@pytest.mark.parametrize("datasets, match", [
+    ({"bclss/x": (np.zeros(3), {})}, "bclss/x.*no table group"),
+    ({"bclss/valence_07/W": (np.zeros(3), {})}, "no table group"),
+])
+def test_writer_refuses_datasets_outside_the_groups(tmp_path, datasets, match):
+    from generator.table_writer import write_tables
 
-    bad = tmp_path / "bad.h5"
-    bad.write_text("not hdf5")
-    assert bclss_main(["info", "--tables", str(bad)]) == 2
-    assert "bad.h5" in capsys.readouterr().err
+    with pytest.raises(ValueError, match=match):
+        write_tables(tmp_path / "t.h5", datasets, "cmd")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_writer_refuses_what_the_reader_would_reject(tmp_path):
+    from generator.table_writer import write_tables
+
+    out = tmp_path / "t.h5"
+    out.write_bytes(b"old")
+    with pytest.raises(TableError, match="bclss/box_spline/offsets has shape"):
+        write_tables(out, _box_spline(offsets=np.zeros((11, 2), np.int64)), "cmd")
+    assert out.read_bytes() == b"old" and list(tmp_path.iterdir()) == [out]

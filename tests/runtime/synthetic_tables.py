@@ -8,12 +8,11 @@ chart is elliptic up to ``r_lo(theta) >= r_min``), so tests that need the *true*
 (e.g. hybrid vertices against brute force) check :func:`has_shipped_chart`.
 """
 
-from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 
-from bclss_runtime.table_file import load_tables, valence_group
+from bclss_runtime.table_file import Tables, load_tables, valence_group
 
 TABLE1 = {
     5: (0.403, 0.485), 7: (0.404, 0.455), 8: (0.385, 0.474), 9: (0.368, 0.492),
@@ -33,7 +32,7 @@ def chart_tables():
     base = load_tables()
     if has_shipped_chart(base):
         return base
-    data = dict(base.data)
+    data = dict(base.read_all())
     T, R = 1440, 200
     theta = np.arange(T) * (2 * np.pi / T)
     chart_r = (np.arange(R) + 0.5) / R
@@ -48,4 +47,4 @@ def chart_tables():
             f"{g}/elliptic_everywhere": np.uint8(1), f"{g}/hyperbolic_everywhere": np.uint8(1),
             f"{g}/rows_monotone": np.uint8(1),
         })
-    return replace(base, data=data)
+    return Tables.from_datasets(data, dict(base.attrs), base.read_all_attributes(), base.path)

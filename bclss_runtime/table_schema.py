@@ -1,0 +1,273 @@
+"""The layout of a bclss table file and the checks of what is read from it.
+
+``tables/SCHEMA.md`` is the contract; this module states it as data. A table file holds
+*digest groups*: ``bclss/valence_NN/<scheme>`` (one valence and scheme) and the other
+groups directly under ``bclss`` (``bclss/box_spline``). The reader reads a file group by
+group and checks every dataset of a group against :func:`check_group` when it first reads
+the group: dtype, shape (in terms of the valence n and the mode count m), finiteness and
+value range, and the consistency of datasets that belong together (the four parts of a
+CSR matrix, ``theta`` / ``r_lo`` / ``r_hi``, ``chart`` / ``chart_r`` / ``chart_theta``).
+Nothing here opens a file or imports h5py.
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .errors import TableError
+
+__all__ = ["CONTENTS", "FORMAT", "FORMAT_VERSION", "ROOT", "check_group", "group_of", "parse_group",
+           "valence_group"]
+
+FORMAT = "bclss-tables"
+FORMAT_VERSION = 2
+CONTENTS = "contents"  # root dataset: the group index
+ROOT = "bclss"
+_VALENCE = "valence_"
+_TWO_PI = 2.0 * math.pi
+
+
+def valence_group(n, scheme):
+    """HDF5 group path of one valence and scheme, e.g. ``bclss/valence_07/bclss``."""
+    return f"{ROOT}/{_VALENCE}{int(n):02d}/{scheme}"
+
+
+def parse_group(group):
+    """Split a digest-group path.
+
+    Parameters
+    ----------
+    group : str
+        E.g. ``"bclss/valence_07/loop"`` or ``"bclss/box_spline"``.
+
+    Returns
+    -------
+    valence : int or None
+        The valence of a valence group, None for another group.
+    name : str
+        The scheme of a valence group, else the group's own name (``"box_spline"``).
+
+    Raises
+    ------
+    ValueError
+        ``group`` is not the path of a digest group.
+    """
+    parts = str(group).split("/")
+    if parts[0] != ROOT or any(not p for p in parts):
+        raise ValueError(f"{group!r} is not a group under {ROOT}/")
+    if parts[1].startswith(_VALENCE):
+        digits = parts[1][len(_VALENCE):]
+        if len(parts) != 3 or not digits.isdigit() or len(digits) < 2:
+            raise ValueError(f"{group!r} is not a group {ROOT}/{_VALENCE}NN/<scheme>")
+        return int(digits), parts[2]
+    if len(parts) != 2:
+        raise ValueError(f"{group!r} is not a group {ROOT}/<name>")
+    return None, parts[1]
+
+
+def group_of(name):
+    """The digest group holding dataset ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Full dataset path, e.g. ``"bclss/valence_07/bclss/A/indptr"``.
+
+    Returns
+    -------
+    group : str
+        ``"bclss/valence_07/bclss"`` for a valence's dataset, ``"bclss/<name>"`` for one of
+        another group.
+
+    Raises
+    ------
+    ValueError
+        The path lies in no digest group (for example ``"bclss/x"``).
+    """
+    parts = str(name).split("/")
+    depth = 3 if len(parts) > 1 and parts[1].startswith(_VALENCE) else 2
+    if len(parts) <= depth:
+        raise ValueError(f"dataset {name!r} lies in no table group (see tables/SCHEMA.md)")
+    group = "/".join(parts[:depth])
+    parse_group(group)
+    return group
+
+
+class _Spec(NamedTuple):
+    """One dataset: dtype code, shape (ints, or names of sizes shared between datasets),
+    closed lower / upper bound (``hi_open``: upper bound excluded) or the exact contents."""
+
+    dtype: str
+    shape: tuple
+    lo: float = None
+    hi: float = None
+    hi_open: bool = False
+    equals: tuple = None
+
+
+_DTYPES = {"f8": ("f", 8), "i8": ("i", 8), "u1": ("u", 1)}
+_FLAG = _Spec("u1", (), hi=1)  # 0 / 1
+_ANGLE = dict(lo=0.0, hi=_TWO_PI, hi_open=True)
+_UNIT = dict(lo=0.0, hi=1.0)
+_CHART_CORE = ("r_min", "r_max", "theta", "r_lo", "r_hi")
+_CHART_SAMPLED = ("chart", "chart_r", "chart_theta")
+_CSR_PARTS = ("indptr", "indices", "data", "shape")
+_INCREASING = ("theta", "chart_r", "chart_theta")
+
+
+def _valence_specs(n):
+    m = 6 if n >= 5 else 3
+    N, N3 = 3 * n + 1, 6 * n + 1
+    spec = {
+        "beta": _Spec("f8", ()),
+        "kappa": _Spec("f8", ()),
+        "spoke_weights": _Spec("f8", (n,)),
+        "spoke_eigenvalues": _Spec("f8", (n,)),
+        "eigenvalues": _Spec("f8", (N,)),
+        "eigenvalue_fourier_index": _Spec("i8", (N,), lo=0, hi=n // 2),
+        "leading_eigenvalues": _Spec("f8", (m,)),
+        "right_eigenvectors": _Spec("f8", (N, m)),
+        "right_eigenvectors_ring": _Spec("f8", (N3, m)),
+        "left_eigenvectors": _Spec("f8", (m, N)),
+        "W": _Spec("f8", (m, n + 1)),
+        "W_pinv": _Spec("f8", (n + 1, m)),
+        "r_min": _Spec("f8", (), **_UNIT),
+        "r_max": _Spec("f8", (), **_UNIT),
+        "r_min_at": _Spec("f8", (6,)),
+        "r_max_at": _Spec("f8", (6,)),
+        "theta": _Spec("f8", ("T",), **_ANGLE),
+        "r_lo": _Spec("f8", ("T",), **_UNIT),
+        "r_hi": _Spec("f8", ("T",), **_UNIT),
+        "chart": _Spec("u1", ("R", "T2"), hi=2),  # 0 / 1 / 2
+        "chart_r": _Spec("f8", ("R",), **_UNIT),
+        "chart_theta": _Spec("f8", ("T2",), **_ANGLE),
+    }
+    for flag in ("characteristic_map_regular", "psi3_elliptic", "psi45_hyperbolic", "rows_monotone",
+                 "elliptic_everywhere", "hyperbolic_everywhere"):
+        spec[flag] = _FLAG
+    for mat, (rows, cols) in (("A", (N, N)), ("Abar", (N3, N))):
+        spec[f"{mat}/indptr"] = _Spec("i8", (rows + 1,), lo=0)
+        spec[f"{mat}/indices"] = _Spec("i8", (f"{mat}.nnz",), lo=0, hi=cols - 1)
+        spec[f"{mat}/data"] = _Spec("f8", (f"{mat}.nnz",))
+        spec[f"{mat}/shape"] = _Spec("i8", (2,), equals=(rows, cols))
+    return spec
+
+
+_OTHER_SPECS = {
+    "box_spline": {
+        "coefficients": _Spec("f8", (12, 15)),
+        "offsets": _Spec("i8", (12, 2)),
+        "monomials": _Spec("i8", (15, 2), lo=0, hi=4),
+    },
+}
+
+
+def check_group(source, group, datasets):
+    """Check the datasets of one group against the schema.
+
+    Parameters
+    ----------
+    source : str or os.PathLike
+        The file, for messages.
+    group : str
+        Digest-group path (:func:`group_of`).
+    datasets : dict of str -> numpy array or numpy scalar
+        Dataset path relative to ``group`` -> its data.
+
+    Raises
+    ------
+    TableError
+        A dataset the schema does not list, a wrong dtype or shape, a NaN / infinity, a
+        value out of range, or datasets that belong together and disagree (unequal ``theta``,
+        ``r_lo``, ``r_hi`` lengths; inconsistent CSR parts; half a chart). The message names
+        the file and the dataset path.
+
+    Notes
+    -----
+    Float datasets must be finite everywhere. Sizes named by letters (``T`` for the theta
+    grid, ``R`` x ``T2`` for the sampled chart, the CSR entry counts) must agree between
+    the datasets that share them.
+    """
+    n, kind = parse_group(group)
+    where = ""
+    if n is not None:
+        specs = _valence_specs(n)
+        where = f" for n = {n}"
+    elif kind in _OTHER_SPECS:
+        specs = _OTHER_SPECS[kind]
+    else:
+        raise TableError(f"{source}: group {group} is not one tables/SCHEMA.md describes")
+
+    def fail(name, what):
+        raise TableError(f"{source}: dataset {group}/{name} {what}")
+
+    sizes = {}  # shared size name -> (value, dataset that set it)
+    for name in sorted(datasets):
+        spec = specs.get(name)
+        if spec is None:
+            fail(name, "is not in tables/SCHEMA.md")
+        a = np.asarray(datasets[name])
+        kind_code, itemsize = _DTYPES[spec.dtype]
+        if a.dtype.kind != kind_code or a.dtype.itemsize != itemsize:
+            fail(name, f"has dtype {a.dtype}; the schema says {spec.dtype}")
+        if a.ndim != len(spec.shape):
+            fail(name, f"has shape {a.shape}; the schema says {_shape_text(spec.shape)}{where}")
+        for got, want in zip(a.shape, spec.shape):
+            if isinstance(want, str):
+                if want not in sizes:
+                    sizes[want] = (got, name)
+                elif sizes[want][0] != got:
+                    fail(name, f"has shape {a.shape} but {group}/{sizes[want][1]} gives {want} = "
+                               f"{sizes[want][0]}; the schema says {_shape_text(spec.shape)}")
+            elif got != want:
+                fail(name, f"has shape {a.shape}; the schema says {_shape_text(spec.shape)}{where}")
+        _check_values(a, spec, lambda what, name=name: fail(name, what))
+    _check_sets(datasets, fail)
+    for prefix in ("A", "Abar"):
+        if f"{prefix}/indptr" in datasets:
+            _check_csr(prefix, datasets, fail)
+
+
+def _shape_text(shape):
+    return "(" + ", ".join(str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+def _check_values(a, spec, fail):
+    if a.dtype.kind == "f" and a.size and not np.isfinite(a).all():
+        if a.ndim == 0:
+            fail(f"is {a}; the schema says finite")
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        fail(f"holds {a[bad]} at index {bad}; the schema says finite")
+    if not a.size:
+        return
+    if spec.equals is not None and tuple(int(v) for v in a) != spec.equals:
+        fail(f"is {tuple(int(v) for v in a)}; the schema says {spec.equals}")
+    if spec.lo is not None and a.min() < spec.lo:
+        fail(f"holds {a.min()} < {spec.lo}; the schema says >= {spec.lo}")
+    if spec.hi is not None:
+        top = a.max()
+        if top > spec.hi or (spec.hi_open and top >= spec.hi):
+            fail(f"holds {top}; the schema says {'<' if spec.hi_open else '<='} {spec.hi}")
+
+
+def _check_sets(datasets, fail):
+    for members in (_CHART_CORE, _CHART_SAMPLED) + tuple(
+            tuple(f"{m}/{p}" for p in _CSR_PARTS) for m in ("A", "Abar")):
+        present = [m for m in members if m in datasets]
+        if present and len(present) != len(members):
+            missing = [m for m in members if m not in datasets]
+            fail(present[0], f"is present but {', '.join(missing)} of the same set is missing")
+    for name in _INCREASING:
+        if name in datasets:
+            a = np.asarray(datasets[name])
+            if a.size < 2 or not (np.diff(a) > 0).all():
+                fail(name, "is not a strictly increasing grid of at least 2 values")
+
+
+def _check_csr(prefix, datasets, fail):
+    indptr = np.asarray(datasets[f"{prefix}/indptr"])
+    nnz = np.asarray(datasets[f"{prefix}/indices"]).size
+    if indptr[0] != 0 or indptr[-1] != nnz or (np.diff(indptr) < 0).any():
+        fail(f"{prefix}/indptr", f"is not a CSR row pointer for {nnz} entries "
+                                 f"(must start at 0, not decrease, end at {nnz})")
