@@ -16,11 +16,9 @@ a group checks that group. The digests detect damage and accidental edits, not a
 who recomputes them.
 """
 
-import hashlib
 import json
 import os
 import threading
-from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 
@@ -45,6 +43,12 @@ __all__ = [
 ]
 
 
+def _sha256(data=b""):
+    import hashlib  # on first use: `import bclss_runtime` stays light (OpenSSL bindings)
+
+    return hashlib.sha256(data)
+
+
 def content_digest(datasets):
     """SHA-256 over sorted dataset paths; for each: path, dtype, shape and C-order bytes.
 
@@ -58,7 +62,7 @@ def content_digest(datasets):
     digest : str
         64 hex digits. HDF5 files are not byte-reproducible; this compares contents.
     """
-    h = hashlib.sha256()
+    h = _sha256()
     for name in sorted(datasets):
         a = np.asarray(datasets[name])
         h.update(name.encode())
@@ -99,7 +103,7 @@ def contents_index(datasets):
         for g, names in groups.items()
     }
     text = json.dumps(index, sort_keys=True, separators=(",", ":"))
-    return text, hashlib.sha256(text.encode()).hexdigest()
+    return text, _sha256(text.encode()).hexdigest()
 
 
 def default_table_path():
@@ -109,6 +113,8 @@ def default_table_path():
     source checkout (editable install) it is ``tables/bclss_tables.h5`` of the
     repository, which the wheel build copies.
     """
+    from importlib import resources  # here: it pulls in tempfile, shutil, bz2, ...
+
     packaged = resources.files("bclss_runtime") / "data" / "bclss_tables.h5"
     if packaged.is_file():
         return Path(str(packaged))
@@ -430,7 +436,7 @@ def _table_path(path):
 def _open(p):
     attrs, text = table_hdf5.read_header(p)
     root = attrs.get("content_digest")
-    computed = hashlib.sha256(text.encode()).hexdigest()
+    computed = _sha256(text.encode()).hexdigest()
     if computed != root:
         raise TableError(f"{p}: root digest mismatch (stored {root!r}, /{CONTENTS} gives {computed!r}): "
                          "the group index is damaged or was modified")
