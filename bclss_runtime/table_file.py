@@ -229,7 +229,18 @@ class Tables:
     # ---- data (reads the group on first use) ----
 
     def get(self, n, scheme, name):
-        """Dataset ``name`` of valence ``n`` and ``scheme`` (read-only).
+        """Dataset ``name`` of valence ``n`` and ``scheme``; reads its group on first use.
+
+        Parameters
+        ----------
+        n : int
+        scheme : {"bclss", "loop"}
+        name : str
+            Path inside the group, e.g. ``"W"`` or ``"A/indptr"`` (tables/SCHEMA.md).
+
+        Returns
+        -------
+        data : read-only numpy array, or numpy scalar for a 0-d dataset
 
         Raises
         ------
@@ -250,7 +261,11 @@ class Tables:
         return self._data[f"{group}/{name}"]
 
     def dataset(self, path):
-        """Any dataset by its full path, e.g. ``"bclss/box_spline/coefficients"`` (read-only).
+        """Any dataset by its full path, e.g. ``"bclss/box_spline/coefficients"``.
+
+        Returns
+        -------
+        data : read-only numpy array, or numpy scalar for a 0-d dataset
 
         Raises
         ------
