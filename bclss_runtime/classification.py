@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .chart_bounds import chart_bounds, has_chart
+from .chart_bounds import has_chart
 from .eigencoefficients import (
     first_step_rings,
     oriented_normal_components,
@@ -250,7 +250,7 @@ def classify(V, F=None, tables=None, scheme="bclss", require_charts=True):
 
 def check_has_charts(tables, scheme="bclss"):
     """Raise TableError if ``tables`` carries no shape chart at all for ``scheme``."""
-    if not any(has_chart(tables, n, scheme) for n in tables.valences(scheme) if n >= 5 and n != 6):
+    if not tables.has_charts(scheme):
         raise TableError(
             f"{tables.path} has no shape charts ({scheme}), so no vertex can be classified; it was "
             "made with 'bclss-tables generate --no-charts'. Use the embedded tables (omit --tables) or "
@@ -316,7 +316,7 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
             note[rows] = f"valence {n}: tables have no shape chart"
             continue
         W = tables.get(n, scheme, "W")
-        bounds = chart_bounds(tables, n, scheme)
+        bounds = tables.chart_bounds(n, scheme)
         P = np.take(V, grp.closed_rings(), axis=0)
         exact = grp.exact_at_level0
         ne = np.flatnonzero(~exact)

@@ -13,7 +13,6 @@ be corrected by changing d3..d5 (docs/classification.md). A UV sphere's poles (v
 
 import numpy as np
 
-from .chart_bounds import chart_bounds
 
 __all__ = ["uncorrectable_reasons", "valence_note"]
 
@@ -55,7 +54,7 @@ def uncorrectable_reasons(cls, rows, tables, margin, bounds="chart"):
     for i, row in enumerate(rows):
         n = int(cls.valence[row])
         h3, theta = float(cls.h[row, 0]), float(cls.theta[row])
-        b = chart_bounds(tables, n)
+        b = tables.chart_bounds(n)
         if not h3 > 0:
             out[i] = f"valence {n}: h3 = 0 (no quadratic part along the normal to scale)"
             continue

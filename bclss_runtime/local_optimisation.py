@@ -88,7 +88,6 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .chart_bounds import chart_bounds
 from .classification import (
     DEGENERATE,
     ELLIPTIC,
@@ -401,7 +400,7 @@ def _optimize_level(Vw, Fw, topo, level, tables, opts, require_exact):
         n = int(n)
         sel = np.flatnonzero(before.valence[hyb] == n)
         rows = hyb[sel]
-        b = chart_bounds(tables, n)
+        b = tables.chart_bounds(n)
         g3, g4 = normal_metric(tables.get(n, "bclss", "W_pinv"))
         if target == "min_norm":
             ht[sel], tcode[sel] = min_norm_targets(before.h[rows], before.theta[rows], b, g3, g4, margin, which)

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .chart_bounds import chart_bounds
 from .classification import ELLIPTIC, HYBRID, HYPERBOLIC, Classification, check_has_charts, classify_topology
 from .correction_report import uncorrectable_reasons
 from .errors import BclssError, MeshError
@@ -351,7 +350,7 @@ def correct_symmetric(V, F=None, a=None, b=1, eps=None, target="nearest", tables
         sel = np.flatnonzero(cls.valence[hyb] == n)
         rows = hyb[sel]
         alpha_T[sel], tcode[sel] = total_scale_factor(
-            cls.h[rows], cls.theta[rows], chart_bounds(tables, int(n)), target, margin,
+            cls.h[rows], cls.theta[rows], tables.chart_bounds(int(n)), target, margin,
             use_chart=(bounds == "chart"))
     good = tcode >= 0
     rows = hyb[good]

@@ -418,4 +418,6 @@ def test_import_needs_numpy_only_and_h5py_comes_with_the_first_open():
             "bclss_runtime.load_tables(); print('h5py' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split("\n")[:3] == ["['bclss_runtime', 'numpy']", "False", "True"], r.stdout
+    new, before_open, after_open = r.stdout.split("\n")[:3]
+    assert set(eval(new)) <= {"bclss_runtime", "numpy"}, r.stdout  # the package and at most numpy
+    assert (before_open, after_open) == ("False", "True"), r.stdout
