@@ -64,7 +64,7 @@ def down_triangle_offsets():
     Point reflection ``(a, b) -> (1 - a, 1 - b)`` maps the down triangle onto T; the
     box spline is invariant under it. With ``u = 1 - x1``, ``v = 1 - x2``:
     ``d/dx1 = -d/du``, ``d/dx2 = -d/dv``; second derivatives keep their sign.
-    SPEC section 4.
+    docs/eigenfunctions_and_charts.md.
 
     Examples
     --------
@@ -119,7 +119,7 @@ def evaluate_basis(coeffs, u, v):
 
     Notes
     -----
-    SPEC section 4; Stam (1998) tabulates the same 12 polynomials.
+    docs/eigenfunctions_and_charts.md; Stam (1998) tabulates the same 12 polynomials.
 
     Examples
     --------

@@ -6,7 +6,7 @@ scheme, and evaluates them at arbitrary ``theta``. :func:`chart_bounds` reads it
 :class:`~bclss_runtime.table_file.Tables`.
 
 Symmetry reduction. The ring chart is even in theta and has period ``2 pi/n`` (n odd) or
-``4 pi/n`` (n even) (SPEC section 5), so the class of a vertex must not depend on which
+``4 pi/n`` (n even) (docs/eigenfunctions_and_charts.md), so the class of a vertex must not depend on which
 neighbour is ``p_1`` or on the ring's orientation. A relabelling shifts theta by a
 multiple of ``4 pi/n`` and a reflection negates it; interpolating a sampled boundary at
 the shifted angle gives a slightly different value (the grid is not aligned with the
@@ -28,7 +28,7 @@ _CHART_NAMES = ("r_min", "r_max", "theta", "r_lo", "r_hi")
 
 @dataclass(frozen=True, eq=False)
 class ChartBounds:
-    """Shape-chart data of one valence (SPEC section 5).
+    """Shape-chart data of one valence (docs/eigenfunctions_and_charts.md).
 
     Attributes
     ----------
@@ -152,7 +152,7 @@ def chart_bounds(tables, n, scheme="bclss"):
 
     Notes
     -----
-    SPEC section 5; dataset names in ``tables/SCHEMA.md``. The optional ``chart``,
+    docs/eigenfunctions_and_charts.md; dataset names in ``tables/SCHEMA.md``. The optional ``chart``,
     ``chart_r``, ``chart_theta`` and the flags ``rows_monotone``,
     ``elliptic_everywhere``, ``hyperbolic_everywhere`` are used when present (flags
     default to the values of the paper's valences: monotone rows, both classes

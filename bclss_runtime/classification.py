@@ -1,4 +1,4 @@
-"""Shape classification of the extraordinary vertices of a mesh (SPEC section 6).
+"""Shape classification of the extraordinary vertices of a mesh (docs/classification.md).
 
 :func:`classify` reports every vertex that is not regular (interior valence != 6, or
 boundary valence != 4), never silently skipping one: interior BCLSS-modified vertices
@@ -56,7 +56,7 @@ __all__ = [
 
 HYPERBOLIC, HYBRID, ELLIPTIC, FLAT, DEGENERATE, UNSUPPORTED = range(6)
 CLASS_NAMES = ("hyperbolic", "hybrid", "elliptic", "flat", "degenerate", "unsupported")
-"""Class names by code; codes 0..2 are the chart values of SPEC section 5."""
+"""Class names by code; codes 0..2 are the chart values of docs/eigenfunctions_and_charts.md."""
 DECIDED_BY = ("none", "chart-free bounds", "chart boundaries", "sampled chart")
 NEAR_BOUNDARY = 3e-4
 """Margins below this are within the accuracy of the stored chart boundaries: linear
@@ -76,7 +76,7 @@ class Classification:
     boundary : (k,) bool
     level : (k,) int8
         0: d from the level-0 1-ring; 1: from the level-1 1-ring (a spoke joins two
-        BCLSS-modified vertices, SPEC section 6).
+        BCLSS-modified vertices, docs/classification.md).
     exact_at_level0 : (k,) bool
         No 1-ring neighbour is BCLSS-modified (False for unsupported vertices).
     d : (k,6,3) float64
@@ -166,7 +166,7 @@ def classify_polar(r, theta, bounds, use_bounds=True):
 
     Notes
     -----
-    SPEC sections 5-6; decision order in the module docstring.
+    docs/classification.md and docs/eigenfunctions_and_charts.md; decision order in the module docstring.
     """
     r = np.asarray(r, dtype=np.float64)
     theta = np.asarray(theta, dtype=np.float64)
@@ -226,7 +226,7 @@ def classify(V, F=None, tables=None, scheme="bclss", require_charts=True):
 
     Notes
     -----
-    SPEC section 6 (d = W p, normal, h, r, theta, exactness) and section 5 (chart).
+    docs/classification.md (d = W p, normal, h, r, theta, exactness) and section 5 (chart).
     One batched matmul per valence group.
 
     Examples

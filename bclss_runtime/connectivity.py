@@ -67,7 +67,7 @@ class MeshConnectivity:
         CSR offsets into ``ring`` and ``ring_edges``.
     ring : (2E,) int64 array
         One-ring of vertex v: ``ring[ring_offsets[v]:ring_offsets[v+1]]``, counter-
-        clockwise seen from outside (the p_1..p_n of SPEC section 1, starting at an
+        clockwise seen from outside (the p_1..p_n of docs/local_net.md, starting at an
         arbitrary neighbour). For a boundary vertex it runs from the boundary neighbour
         ``b`` with boundary half-edge ``v -> b`` to the other boundary neighbour.
     ring_edges : (2E,) int64 array

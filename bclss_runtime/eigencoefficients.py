@@ -2,12 +2,12 @@
 
 For an interior vertex of valence n with counter-clockwise 1-ring ``p = [p0, p_1..p_n]``
 ((n+1) x 3) the coefficients of the leading eigenvectors are ``d = W_n p`` (6 x 3,
-SPEC section 6): d0 the limit point, d1, d2 the tangents, d3..d5 the quadratic part.
+docs/classification.md): d0 the limit point, d1, d2 the tangents, d3..d5 the quadratic part.
 The oriented normal ``nrm = +-(d1 x d2)/|d1 x d2|`` is chosen so that
 ``h3 = <d3, nrm> >= 0``; ``h = (h3, h4, h5)``, ``rho = |(h4, h5)|``,
 ``r = rho/(rho + h3)``, ``theta = atan2(h5, h4) mod 2 pi``.
 
-Exactness (SPEC section 6). The new centre and spoke points of a vertex depend only on
+Exactness (docs/classification.md). The new centre and spoke points of a vertex depend only on
 its old centre and 1-ring, so ``W p`` evolves as ``lambda_i^m d_i`` whatever lies further
 out, *provided the vertex's own spoke rule is used on all its spokes*. With the BCLSS
 that fails exactly on spokes to another BCLSS-modified vertex (interior, valence >= 5,
@@ -90,7 +90,7 @@ def first_step_rings(P, loop_spokes, scheme="bclss"):
 
     Notes
     -----
-    SPEC sections 2 and 6. Loop's vertex rule for the centre; for spoke j the BCLSS rule
+    docs/classification.md and docs/stencils.md. Loop's vertex rule for the centre; for spoke j the BCLSS rule
     ``3/8 p0 + sum_i c_{i-j} p_i`` or, where ``loop_spokes``, Loop's
     ``3/8 (p0 + p_j) + 1/8 (p_{j-1} + p_{j+1})`` (the two opposite vertices of a spoke
     lie in the ring).
@@ -131,7 +131,7 @@ def ring_coefficients(P, W):
 
     Notes
     -----
-    SPEC section 6: ``d = W_n p``. One einsum for the whole group.
+    docs/classification.md: ``d = W_n p``. One einsum for the whole group.
     """
     return np.matmul(np.asarray(W, dtype=np.float64), np.asarray(P, dtype=np.float64))
 
@@ -162,7 +162,7 @@ def oriented_normal_components(d, P, W):
 
     Notes
     -----
-    SPEC section 6. Replacing nrm by -nrm negates h; the Gauss curvature sign is
+    docs/classification.md. Replacing nrm by -nrm negates h; the Gauss curvature sign is
     invariant, and sections 7-8 use this oriented normal.
     """
     # rescale each vertex's data by a power of two (exact) to ring radius in [0.5, 1)
@@ -208,7 +208,7 @@ def polar_coordinates(h):
 
     Notes
     -----
-    SPEC section 5-6: ``c = (1 - r, r cos theta, r sin theta)`` is h scaled by
+    docs/classification.md and docs/eigenfunctions_and_charts.md: ``c = (1 - r, r cos theta, r sin theta)`` is h scaled by
     ``1/(rho + h3)``.
     """
     h = np.asarray(h, dtype=np.float64)

@@ -83,7 +83,7 @@ def limit_positions(V, F=None, scheme="bclss"):
 
     Notes
     -----
-    SPEC sections 2-3 (w0). For the BCLSS the stencil is applied after one BCLSS step
+    docs/eigenstructure.md and docs/stencils.md (w0). For the BCLSS the stencil is applied after one BCLSS step
     (module docstring), so the result is exact for both schemes. Subdividing k times,
     an interior vertex approaches its limit point by the factor mu_n = lambda_n**2 per
     step exactly (from level 1 on for the BCLSS).
@@ -144,7 +144,7 @@ def limit_normals(V, F=None, scheme="bclss"):
 
     Notes
     -----
-    SPEC section 3 (w1, w2; section 6 uses d1 x d2). Interior vertex of valence k with
+    docs/eigenstructure.md (w1, w2; section 6 uses d1 x d2). Interior vertex of valence k with
     counter-clockwise ring p_1..p_k: ``t1 = sum_j cos(2 pi j/k) p_j``,
     ``t2 = sum_j sin(2 pi j/k) p_j``, ``N = t1 x t2 / |t1 x t2|`` (exact, see the module
     docstring). Boundary vertex with ring p_0..p_{k-1} from boundary neighbour to
@@ -231,7 +231,7 @@ def gauss_curvature(V, F=None):
     else half (obtuse corner) or a quarter (other corners) of the triangle's area.
     ``sum(K * A_mixed) = 2 pi chi`` on a closed mesh (Gauss-Bonnet). Accuracy O(h^2) on
     the smooth, regular parts of a subdivided limit surface; good for colour maps, not
-    the exact curvature of the limit surface (SPEC section 5 classifies shape exactly).
+    the exact curvature of the limit surface (docs/eigenfunctions_and_charts.md classifies shape exactly).
     """
     mesh = as_mesh(V, F)
     return gauss_curvature_on(mesh.V, mesh.F, mesh.connectivity.is_boundary_vertex)

@@ -1,4 +1,4 @@
-"""Local optimisation of hybrid vertices (SPEC section 8, paper section 4).
+"""Local optimisation of hybrid vertices (docs/corrections.md, paper section 4).
 
 For a hybrid vertex with oriented normal ``nrm`` and normal components ``h`` a target
 ``h'`` in the non-hybrid region is chosen and the 1-ring moves by the minimum-norm
@@ -20,14 +20,14 @@ Targets (``target=``):
   makes the result never worse than the paper's variant with the same margin.
 * ``"paper"``: ``h' = (alpha_T h3, h4, h5)`` with ``alpha_T`` from section 7
   (:func:`~bclss_runtime.symmetric_correction.total_scale_factor`), then, with
-  ``improve=True``, the paper's improvement 4.2 as corrected in SPEC section 8:
+  ``improve=True``, the paper's improvement 4.2 as corrected in docs/corrections.md:
   ``h' <- t* h'``, ``t* = (h^T G h')/(h'^T G h')`` (a scaling of the NEW components,
   which keeps the class; t* lies strictly between 1 and ``1/alpha_T``).
 
 Exactness and isolation (default ``isolation_steps="auto"``). The issue asks that d0,
 d1, d2 of every extraordinary vertex stay (to 1e-12 relative). On the input net that
 fails in two ways: d = W p is exact only when no spoke joins two BCLSS-modified vertices
-(SPEC section 6), and overlapping systems may have more rows than unknowns. Two adjacent
+(docs/classification.md), and overlapping systems may have more rows than unknowns. Two adjacent
 valence-5 vertices, for instance, share four unknowns (both centres, two common
 neighbours); after one BCLSS step they share one (the old edge's midpoint), but where
 most vertices are extraordinary and adjacent (random hulls, the bundled bunny) the
@@ -139,7 +139,7 @@ def ring_displacement(W_pinv, delta_d):
 
     Notes
     -----
-    SPEC section 8 (exact for n = 5, minimum norm for n > 5).
+    docs/corrections.md (exact for n = 5, minimum norm for n > 5).
     """
     return np.einsum("ij,gjc->gic", np.asarray(W_pinv, dtype=np.float64), np.asarray(delta_d, dtype=np.float64))
 
@@ -260,7 +260,7 @@ def correct_optimize(V, F=None, target="min_norm", tables=None, margin=DEFAULT_M
 
     Notes
     -----
-    SPEC section 8; paper section 4. Adjacency handling and the joint solve: module
+    docs/corrections.md; paper section 4. Adjacency handling and the joint solve: module
     docstring.
     """
     check_choice(target, "target", OPTIMIZE_TARGETS)

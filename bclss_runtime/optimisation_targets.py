@@ -147,7 +147,7 @@ def min_norm_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nea
 
     Notes
     -----
-    SPEC section 8 (default target).
+    docs/corrections.md (default target).
     """
     h = np.asarray(h, dtype=np.float64)
     theta = np.asarray(theta, dtype=np.float64)
@@ -178,7 +178,7 @@ def min_norm_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nea
 
 def paper_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nearest",
                   improve=True, use_chart=True):
-    """The paper's targets ``h' = t* (alpha_T h3, h4, h5)`` (SPEC section 8).
+    """The paper's targets ``h' = t* (alpha_T h3, h4, h5)`` (docs/corrections.md).
 
     Parameters
     ----------
@@ -189,7 +189,7 @@ def paper_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="neares
     margin : float
     which : {"nearest", "elliptic", "hyperbolic"}
     improve : bool
-        Apply the scaling improvement (paper 4.2, SPEC's corrected formula); False gives
+        Apply the scaling improvement (paper 4.2, the corrected formula of docs/corrections.md); False gives
         the un-improved ``(alpha_T h3, h4, h5)``.
     use_chart : bool
         ``alpha_T`` from ``r_lo``/``r_hi`` (True) or from ``r_min``/``r_max``.

@@ -1,6 +1,6 @@
 """Closed-form stencil weights of Loop's scheme and of the BCLSS, in float64.
 
-These are the rules of SPEC section 2 as functions of the valence, valid for any
+These are the rules of docs/stencils.md as functions of the valence, valid for any
 valence (300 included), not only tabled ones. The generator builds the same weights
 symbolically (``generator.stencils``); tests compare the two.
 """
@@ -31,7 +31,7 @@ def loop_beta(n):
 
     Notes
     -----
-    SPEC section 2. The new vertex point is ``(1 - n beta) p + beta * sum(neighbours)``.
+    docs/stencils.md. The new vertex point is ``(1 - n beta) p + beta * sum(neighbours)``.
     """
     n = np.asarray(n, dtype=np.float64)
     lam = subdominant_eigenvalue(n)
@@ -54,7 +54,7 @@ def loop_kappa(n):
 
     Notes
     -----
-    SPEC section 3 (left eigenvector w0). The BCLSS keeps Loop's index-0 block, so it
+    docs/eigenstructure.md (left eigenvector w0). The BCLSS keeps Loop's index-0 block, so it
     shares this stencil.
     """
     n_arr = np.asarray(n, dtype=np.float64)
@@ -90,7 +90,7 @@ def bclss_spoke_weights(n):
 
     Notes
     -----
-    SPEC section 2: the Fourier symbol of ``c`` is sigma_0 = 5/8, sigma_{+-1} = lambda,
+    docs/stencils.md: the Fourier symbol of ``c`` is sigma_0 = 5/8, sigma_{+-1} = lambda,
     sigma_{+-2} = lambda**2, sigma_k = 0 otherwise.
     """
     n = int(n)

@@ -1,6 +1,6 @@
 """Loop and BCLSS subdivision of triangle meshes, as sparse operators and as a mesh map.
 
-Rules (SPEC section 2):
+Rules (docs/stencils.md):
 
 * ``scheme="loop"``: Loop (1987) with his original weight
   ``beta_n = (5/8 - (3/8 + cos(2 pi/n)/4)**2) / n`` (not Warren's ``3/(8n)``, which

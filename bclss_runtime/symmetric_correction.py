@@ -1,9 +1,9 @@
-"""The symmetric correction ``S_{a,b}`` of hybrid vertices (SPEC section 7, paper section 3).
+"""The symmetric correction ``S_{a,b}`` of hybrid vertices (docs/corrections.md, paper section 3).
 
 The correction stencil ``p0 <- alpha p0 + (1 - alpha)/n sum p_i`` scales d3 by alpha and
 leaves d1, d2, d4, d5 unchanged (it moves p0 only, and ``p0 - mean(p_i)`` is the only
 1-ring quantity it changes). ``S_{a,b}``: (1) one BCLSS step; (2) classify (exact now,
-SPEC section 6); (3) a more steps; (4) apply the stencil with ``alpha = alpha_T^(1/b)``
+docs/classification.md); (3) a more steps; (4) apply the stencil with ``alpha = alpha_T^(1/b)``
 to the vertices found hybrid; (5) b - 1 more times: one step, then the stencil;
 (6) continue with the plain BCLSS (``subdivide(result.V, result.F, k)``).
 
@@ -12,8 +12,9 @@ at ``r' = r_lo(theta) - margin`` (elliptic) or ``r' = r_hi(theta) + margin``
 (hyperbolic), with ``r_min``/``r_max`` in place of ``r_lo``/``r_hi`` for
 ``bounds="chart_free"``; ``r' = rho/(rho + alpha_T h3)`` and theta is unchanged.
 The default ``margin = 0.02`` (absolute, in r) is about 40 % of the narrowest hybrid
-band of the paper's Table 1 (n = 7: 0.404..0.455) and far above the 1e-5 accuracy of
-the stored boundaries: the paper (Fig. 2) notes that artifacts can remain at the exact
+band of the paper's Table 1 (n = 7: 0.404..0.455) and far above the accuracy of the
+stored boundaries (sampling < 4e-6, linear interpolation up to 2.5e-4 at their kinks):
+the paper (Fig. 2) notes that artifacts can remain at the exact
 bound. ``target="nearest"`` picks the reachable class needing the smaller
 ``|log alpha_T|``; a vertex where neither is reachable (e.g. ``h3 = 0``, or the margin
 leaves no room) is reported in ``uncorrectable``.
@@ -88,7 +89,7 @@ def total_scale_factor(h, theta, bounds, target="nearest", margin=DEFAULT_MARGIN
 
     Notes
     -----
-    SPEC section 7: ``r' = rho/(rho + alpha_T h3)``; solving for ``r' = r_target`` gives
+    docs/corrections.md: ``r' = rho/(rho + alpha_T h3)``; solving for ``r' = r_target`` gives
     ``alpha_T = rho (1 - r_target)/(r_target h3)``.
     """
     check_choice(target, "target", TARGETS)
@@ -139,7 +140,7 @@ def limit_displacement(delta, n, alpha, a, b):
 
     Notes
     -----
-    SPEC section 7 (telescoping sum; paper section 3.2).
+    docs/corrections.md (telescoping sum; paper section 3.2).
     """
     n = np.asarray(n)
     mu = subdominant_eigenvalue(n) ** 2
@@ -177,7 +178,7 @@ def apply_correction_stencil(V, F, vertices, alpha):
 
     Notes
     -----
-    SPEC section 7, paper Fig. 1. Vectorised per valence.
+    docs/corrections.md, paper Fig. 1. Vectorised per valence.
     """
     mesh = as_mesh(V, F)
     vertices = np.asarray(vertices, dtype=np.int64).reshape(-1)
@@ -241,7 +242,7 @@ class SymmetricCorrection:
     delta : (k,3) float64 array
         ``p0 - mean(p_i)`` after step (1).
     limit_displacement : (k,3) float64 array
-        Predicted move of the vertex's limit point (SPEC section 7).
+        Predicted move of the vertex's limit point (docs/corrections.md).
     displacement_bound : (k,) float64 array
         Its norm.
     uncorrectable : (u,) int64 array
@@ -322,7 +323,7 @@ def correct_symmetric(V, F=None, a=None, b=1, eps=None, target="nearest", tables
 
     Notes
     -----
-    SPEC section 7; paper section 3 (algorithm, bounds 3.1, error 3.2).
+    docs/corrections.md; paper section 3 (algorithm, bounds 3.1, error 3.2).
     """
     b = check_int(b, "b", 0)
     if a is not None:
