@@ -343,8 +343,8 @@ def validated_rings(V, F=None):
     MeshError
         As :func:`mesh_connectivity`.
     """
-    if isinstance(V, Mesh):
-        as_mesh(V, F)
-        return V.V, V.connectivity
+    if isinstance(V, Mesh) or F is None:
+        mesh = as_mesh(V, F)
+        return mesh.V, mesh.connectivity
     V, F = coerce_mesh(V, F)
     return V, _connectivity.build(F, V.shape[0], rings_only=True)
