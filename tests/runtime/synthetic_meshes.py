@@ -1,10 +1,12 @@
 """Small synthetic meshes for the runtime tests (built here, no files)."""
 
 import numpy as np
+import pytest
 
 
 def icosphere(subdivisions=0, radius=1.0):
     """Icosahedral sphere (trimesh's construction), vertices on the sphere."""
+    pytest.importorskip("trimesh")
     import trimesh
 
     t = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)

@@ -5,7 +5,8 @@ import sys
 
 import numpy as np
 import pytest
-import sympy as sp
+
+sp = pytest.importorskip("sympy")  # the reference is exact sympy evaluation (and the generator)
 
 from bclss_runtime import TableError
 from bclss_runtime import box_spline as rt

@@ -49,6 +49,7 @@ def test_correct_bad_input(tmp_path, capsys):
 
 
 def test_demo_and_figure(charted, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
     assert main(["demo", "-o", str(tmp_path), "--levels", "1"]) == 0
     text = capsys.readouterr().out
     assert "hybrid vertices before:" in text and "after optimize: 0" in text

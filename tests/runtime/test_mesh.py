@@ -146,6 +146,7 @@ def test_open_mesh_boundary_and_rings():
 
 
 def test_genus_of_torus():
+    pytest.importorskip("trimesh")
     import trimesh
 
     t = trimesh.creation.torus(major_radius=1.0, minor_radius=0.3, major_sections=12, minor_sections=8)

@@ -40,6 +40,7 @@ def _match(A, FA, B, FB):
 def test_trimesh_uses_loop_1987_beta():
     import inspect
 
+    pytest.importorskip("trimesh")
     import trimesh.remesh
 
     src = inspect.getsource(trimesh.remesh.subdivide_loop)
@@ -50,6 +51,7 @@ def test_trimesh_uses_loop_1987_beta():
 
 @pytest.mark.parametrize("levels", [1, 2, 3])
 def test_loop_equals_trimesh_on_closed_meshes(levels, bunny):
+    pytest.importorskip("trimesh")
     import trimesh.remesh
 
     for V, F in (_wobbly_sphere(1), bunny):
@@ -62,7 +64,7 @@ def test_loop_equals_trimesh_on_closed_meshes(levels, bunny):
 @pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("mesh", ["bunny", "grid", "sphere", "cone7"])
 def test_matrix_equals_subdivide_exactly(scheme, mesh, bunny):
-    V, F = {"bunny": bunny, "grid": grid(5, 4), "sphere": _wobbly_sphere(1), "cone7": cone(7)}[mesh]
+    V, F = {"bunny": lambda: bunny, "grid": lambda: grid(5, 4), "sphere": lambda: _wobbly_sphere(1), "cone7": lambda: cone(7)}[mesh]()
     S, F1 = subdivision_matrix(V, F, scheme)
     V1, F1b = subdivide(V, F, 1, scheme)
     assert np.array_equal(S @ V, V1)
@@ -236,9 +238,6 @@ def test_bad_arguments():
     assert np.array_equal(V0, V) and np.array_equal(F0, F)
 
 
-from generator.local_net import two_ring_matrix  # noqa: E402  (the generator's A is the reference)
-
-
 @pytest.mark.parametrize("n", [5, 7, 8])
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_two_ring_block_equals_generator_matrix(n, scheme):
@@ -257,6 +256,9 @@ def test_two_ring_block_equals_generator_matrix(n, scheme):
     rows = [0] + [edge(0, pj) for pj in p] + p + [edge(p[j], p[(j + 1) % n]) for j in range(n)]
     block = S[rows].toarray()
     assert np.abs(np.delete(block, cols, axis=1)).max() == 0.0  # nothing outside the 2-ring
+    pytest.importorskip("sympy")
+    from generator.local_net import two_ring_matrix  # the generator's A is the reference
+
     A = two_ring_matrix(n, scheme)
     assert np.allclose(block[:, cols], A, rtol=0, atol=1e-15)
 
