@@ -159,6 +159,9 @@ def _cmd_correct(args):
 
 
 def _cmd_figure(args):
+    from .errors import require
+
+    require("matplotlib", "figures", "drawing figures")  # before any work
     from .curvature_figure import correction_figure
     from .mesh_io import check_output_path
 
@@ -188,6 +191,9 @@ def _hybrid_counts(result):
 
 
 def _cmd_demo(args):
+    from .errors import require
+
+    require("matplotlib", "figures", "drawing figures")  # before any work
     from .bundled import bundled_mesh
     from .curvature_figure import correction_figure
     from .mesh import Mesh
@@ -210,6 +216,9 @@ def _cmd_demo(args):
 
 
 def _cmd_figure3(args):
+    from .errors import require
+
+    require("matplotlib", "figures", "drawing figures")  # before any work
     from .mesh_io import check_output_path
     from .overlap_figure import PAIR, overlap_figure
 
