@@ -6,8 +6,13 @@ Valences are processed in a pool of worker processes (one per core).
 """
 
 import contextlib
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -23,18 +28,57 @@ __all__ = ["build_datasets", "valence_datasets", "worker_pool"]
 _SINGLE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_WATCH_INTERVAL = 0.25  # seconds between two looks at the parent
+
+
+def _die_with_parent(parent_pid, deathsig):
+    """Pool initializer: end this worker as soon as the process that started it is gone.
+
+    A daemon thread polls :func:`os.getppid` and calls :func:`os._exit` when the worker
+    has been re-parented (its parent died, even by SIGKILL). On Linux the kernel is also
+    asked to send SIGKILL on the parent's death (``prctl(PR_SET_PDEATHSIG)``), which acts
+    even while a long computation holds the GIL. Without workers the resource tracker
+    sees its pipe close and exits by itself.
+    """
+    if deathsig and sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # no usable libc: the watchdog alone
+            pass
+    if os.getppid() != parent_pid:  # the parent died before we got here
+        os._exit(1)
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(_WATCH_INTERVAL)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="bclss-parent-watchdog", daemon=True).start()
+
+
 @contextlib.contextmanager
 def worker_pool(workers=None):
     """A process pool of single-threaded workers (one per core by default).
 
     Each valence is independent; one BLAS thread per process avoids oversubscribing the
-    cores (the thread-count variables are set only for the spawned workers).
+    cores (the thread-count variables are set only for the spawned workers). Every
+    worker ends when this process ends, however it ends (:func:`_die_with_parent`).
+
+    Notes
+    -----
+    Submit work from the thread that opened the pool: the kernel's parent-death signal
+    (Linux) belongs to the thread that started a worker, so it is only asked for when
+    that is the main thread; the watchdog covers every case.
     """
     workers = workers or min(2, os.cpu_count() or 1)
     saved = {k: os.environ.get(k) for k in _SINGLE_THREAD}
     os.environ.update({k: "1" for k in _SINGLE_THREAD})
+    deathsig = threading.current_thread() is threading.main_thread()
     try:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_die_with_parent, initargs=(os.getpid(), deathsig))
     finally:
         for k, v in saved.items():
             if v is None:

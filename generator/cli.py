@@ -51,28 +51,49 @@ def default_output():
     raise UsageError("not running from a source checkout: give the output file with -o")
 
 
-_IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
-
-
-def check_output(path, suffixes=None):
+def check_output(path, suffixes=None, create_parents=True):
     """Refuse an output path that cannot be written, before any work is done.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    suffixes : sequence of str, optional
+        Accepted suffixes (lower case, with the dot).
+    create_parents : bool
+        The writer creates missing folders (True), or the folder must exist (False).
+
+    Returns
+    -------
+    path : pathlib.Path
 
     Raises
     ------
     UsageError
-        Unsupported suffix, or no writable folder to create the file in.
+        ``path`` is a folder, has an unsupported suffix, its folder is missing (when
+        ``create_parents`` is False) or not a folder, or cannot be written into.
     """
     path = Path(path)
-    if suffixes and path.suffix.lower() not in suffixes:
-        raise UsageError(f"{path}: unsupported file type {path.suffix!r}; use one of {', '.join(suffixes)}")
     if path.is_dir():
         raise UsageError(f"{path} is a folder, not a file")
-    parent = path.resolve().parent
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise UsageError(f"{path}: unsupported file type {path.suffix!r}; use one of {', '.join(suffixes)}")
+    parent = path.absolute().parent
+    if not create_parents and not parent.exists():
+        raise UsageError(f"{path}: folder {parent} does not exist")
     while not parent.exists():  # the writer creates missing folders
         parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise UsageError(f"{path}: cannot write into {parent}")
+    if not parent.is_dir():
+        raise UsageError(f"{path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK) or os.statvfs(parent).f_flag & os.ST_RDONLY:
+        raise UsageError(f"{path}: cannot write into {parent} (read-only)")
     return path
+
+
+def _write_failed(target, exc):
+    """Report a failed write naming the target (never the writer's temporary file)."""
+    reason = os.strerror(exc.errno) if exc.errno else type(exc).__name__
+    print(f"bclss-tables: error: cannot write {target}: {reason}", file=sys.stderr)
+    return 1
 
 
 def _cmd_generate(args):
@@ -84,7 +105,10 @@ def _cmd_generate(args):
     command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
     t0 = time.perf_counter()
     datasets, extra = build_datasets(valences, charts=not args.no_charts, progress=not args.quiet)
-    digest = write_tables(out, datasets, command, extra_attrs=extra)
+    try:
+        digest = write_tables(out, datasets, command, extra_attrs=extra)
+    except OSError as exc:
+        return _write_failed(out, exc)
     print(f"wrote {out} ({len(datasets)} datasets, valences {valences[0]}..{valences[-1]}, "
           f"{time.perf_counter() - t0:.1f} s, digest {digest[:16]})")
     return 0
@@ -109,38 +133,87 @@ def _cmd_table1(args):
     return 0
 
 
-def _cmd_chart(args):
-    from bclss_runtime.table_file import load_tables
+class _FreshCharts:
+    """Charts computed now by the generator, read like a table file: ``get(n, scheme, name)``."""
 
-    from .chart_plot import plot_charts
-    from .chart_tables import CHART_VALENCES
+    def __init__(self):
+        self._charts = {}
+
+    def get(self, n, scheme, name):
+        if (n, scheme) not in self._charts:
+            from .chart_tables import K_MAIN
+            from .shape_chart import valence_chart
+
+            self._charts[n, scheme] = valence_chart(n, scheme, k=K_MAIN)
+        return getattr(self._charts[n, scheme], name)
+
+
+def _cmd_chart(args):
+    # bclss_runtime.chart_figure imports matplotlib only when drawing; no sympy unless --from-scratch
+    from bclss_runtime.chart_figure import IMAGE_SUFFIXES, write_chart_figure
 
     valences = parse_valences(args.valence, minimum=5)
-    check_output(args.output, _IMAGE_SUFFIXES)
-    if valences == [6]:
+    out = check_output(args.output, IMAGE_SUFFIXES, create_parents=False)
+    valences = [n for n in valences if n != 6]  # a range such as 5-14 skips the regular valence
+    if not valences:
         raise UsageError("--valence: n = 6 is regular and has no shape chart")
-    valences = CHART_VALENCES(valences)  # a range such as 5-14 skips the regular valence
-    charts = []
     if args.from_scratch:
-        from .shape_chart import valence_chart
-
-        for n in valences:
-            c = valence_chart(n, args.scheme)
-            charts.append(dict(n=n, chart=c.chart, chart_r=c.chart_r, chart_theta=c.chart_theta,
-                               r_min=c.r_min, r_max=c.r_max))
+        source = _FreshCharts()
     else:
-        tables = load_tables(args.tables)
-        for n in valences:
-            g = lambda name: tables.get(n, args.scheme, name)
-            charts.append(dict(n=n, chart=g("chart"), chart_r=g("chart_r"), chart_theta=g("chart_theta"),
-                               r_min=float(g("r_min")), r_max=float(g("r_max"))))
-    plot_charts(charts, args.output, scheme=args.scheme)
-    print(f"wrote {args.output}")
+        from bclss_runtime.table_file import load_tables
+
+        source = load_tables(args.tables)
+    try:
+        width, height = write_chart_figure(source, valences, out, scheme=args.scheme, dpi=args.dpi)
+    except OSError as exc:
+        return _write_failed(out, exc)
+    if out.suffix.lower() in _VECTOR_SUFFIXES:
+        size = f"{width / args.dpi:g} x {height / args.dpi:g} in"
+    else:
+        size = f"{width} x {height} px"
+    print(f"wrote {out} ({size}; {args.scheme} charts of valence {_ranges(valences)})")
     return 0
+
+
+_VECTOR_SUFFIXES = (".pdf", ".svg", ".eps", ".ps")
+
+
+def _ranges(values):
+    """Sorted valences as text: ``[5, 7, 8, 9]`` -> ``"5, 7-9"``."""
+    runs = [[values[0], values[0]]]
+    for v in values[1:]:
+        if v == runs[-1][1] + 1:
+            runs[-1][1] = v
+        else:
+            runs.append([v, v])
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs)
+
+
+def _dpi(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 10 <= value <= 1200:
+        raise argparse.ArgumentTypeError(f"{text} outside 10..1200")
+    return value
+
+
+def _version():
+    from importlib.metadata import PackageNotFoundError, version
+
+    from bclss_runtime.table_file import FORMAT_VERSION
+
+    try:
+        v = version("bclss")
+    except PackageNotFoundError:  # running from a checkout that is not installed
+        v = "(not installed)"
+    return f"bclss-tables {v} (writes table format_version {FORMAT_VERSION})"
 
 
 def build_parser():
     parser = argparse.ArgumentParser(prog="bclss-tables", description="Generate the bclss tables.")
+    parser.add_argument("--version", action="version", version=_version())
     sub = parser.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="write the HDF5 table file")
     g.add_argument("--valence", default="3-64", help="valences, e.g. 3-64 or 5,7-14 (default 3-64)")
@@ -154,8 +227,10 @@ def build_parser():
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_table1)
     c = sub.add_parser("chart", help="draw shape charts (polar: radius r, angle theta)")
-    c.add_argument("--valence", required=True, help="valence or range, e.g. 7 or 5-14")
-    c.add_argument("-o", "--output", required=True, help="image file (png, pdf, svg)")
+    c.add_argument("--valence", required=True,
+                   help="valence, range or list, e.g. 7, 5-14 or 5,7-14 (one valence: large chart with r_lo, r_hi)")
+    c.add_argument("-o", "--output", required=True, help="image file (.png, .pdf, .svg, ...)")
+    c.add_argument("--dpi", type=_dpi, default=120, help="resolution in dots per inch (default 120)")
     c.add_argument("--scheme", choices=("bclss", "loop"), default="bclss")
     c.add_argument("--from-scratch", action="store_true", help="recompute instead of reading the tables")
     c.add_argument("--tables", default=None, help="table file (default: embedded)")
@@ -165,16 +240,35 @@ def build_parser():
 
 
 def main(argv=None):
-    """Entry point of ``bclss-tables``; returns the exit status."""
+    """Entry point of ``bclss-tables``; returns the exit status.
+
+    Notes
+    -----
+    Exit status 2: bad arguments or input (:class:`BclssError`); 1: a failed write, or
+    standard output closed early (``bclss-tables table1 | head -1``: no traceback).
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    args.argv = argv
     try:
-        return int(args.func(args) or 0)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        args.argv = argv
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at exit
+        return status
     except BclssError as exc:
         print(f"bclss-tables: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away; point stdout at devnull so the flush at exit stays quiet
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):  # stdout is not a real file (e.g. captured)
+            pass
+        return 1
+    except KeyboardInterrupt:
+        print("bclss-tables: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover
