@@ -54,6 +54,48 @@ def _edges(centres):
     return np.append(centres - h / 2, centres[-1] + h / 2)
 
 
+def _column_runs(chart):
+    """Runs of equal codes down each column of ``chart`` (R, T).
+
+    Returns
+    -------
+    start, stop, column, code : (k,) int arrays
+        Run ``m`` covers rows ``start[m]:stop[m]`` of column ``column[m]``.
+    """
+    R = chart.shape[0]
+    begins = np.ones(chart.shape, dtype=bool)
+    begins[1:] = chart[1:] != chart[:-1]
+    column, start = np.nonzero(begins.T)  # column-major: runs of one column in row order
+    last = np.append(column[1:] != column[:-1], True)
+    stop = np.where(last, R, np.append(start[1:], R))
+    return start, stop, column, chart[start, column]
+
+
+def _cells(ax, x_edges, r_edges, chart):
+    """Fill the chart cells: per code one path of rectangles, one per run down a column.
+
+    A chart has a few runs per column (elliptic, hybrid, hyperbolic), so three paths of
+    about T rectangles replace pcolormesh's R T cells, and each path is transformed in
+    one call: same picture, much faster in polar axes. A column is 1/T of the circle
+    wide, so a rectangle's straight outer edge is as good as the arc.
+    """
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MplPath
+
+    start, stop, col, code = _column_runs(np.asarray(chart))
+    x0, x1, r0, r1 = x_edges[col], x_edges[col + 1], r_edges[start], r_edges[stop]
+    corners = np.stack([np.stack(p, 1) for p in ((x0, r0), (x1, r0), (x1, r1), (x0, r1), (x0, r0))], 1)
+    kinds = np.array([MplPath.MOVETO] + [MplPath.LINETO] * 3 + [MplPath.CLOSEPOLY], dtype=MplPath.code_type)
+    for k, colour in enumerate(CHART_COLOURS):
+        mine = code == k
+        if mine.any():
+            path = MplPath(corners[mine].reshape(-1, 2), np.tile(kinds, int(mine.sum())))
+            # add_artist, not add_patch: the limits are set by the caller, and add_patch's
+            # data-limit update walks every segment
+            ax.add_artist(PathPatch(path, facecolor=colour, edgecolor="none", antialiased=False,
+                                    rasterized=True, zorder=0))
+
+
 def _bound_label(name, value):
     if name == "r_min":
         return f"r_min = {value:.5f}" if value > 0 else "r_min = 0 (no elliptic guarantee)"
@@ -62,11 +104,7 @@ def _bound_label(name, value):
 
 def _draw(ax, c, boundaries, small):
     """One chart into polar axes ``ax``; returns the legend handles of the lines drawn."""
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-
-    cmap = ListedColormap(CHART_COLOURS)
-    ax.pcolormesh(_edges(c["chart_theta"]), _edges(c["chart_r"]), c["chart"], cmap=cmap,
-                  norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5], 3), shading="flat", rasterized=True)
+    _cells(ax, _edges(c["chart_theta"]), _edges(c["chart_r"]), c["chart"])
     handles = []
     if boundaries:
         th = np.append(c["theta"], c["theta"][0] + 2 * np.pi)  # close the periodic curves
@@ -74,15 +112,10 @@ def _draw(ax, c, boundaries, small):
             (line,) = ax.plot(th, np.append(c[name], c[name][0]), **_LINE[name], label=f"{name}(θ)")
             handles.append(line)
     circle = np.linspace(0, 2 * np.pi, 721)
-    for name in ("r_min", "r_max"):
-        value = c[name]
-        if 0 < value < 1:
-            (line,) = ax.plot(circle, np.full_like(circle, value), **_LINE[name], label=_bound_label(name, value))
-        else:  # no circle to draw: the legend still says so
-            from matplotlib.lines import Line2D
-
-            line = Line2D([], [], ls="none", label=_bound_label(name, value))
-        handles.append(line)
+    for name in ("r_min", "r_max"):  # 0 and 1 mean "no guarantee": no circle (the title says so)
+        if 0 < c[name] < 1:
+            (line,) = ax.plot(circle, np.full_like(circle, c[name]), **_LINE[name], label=_bound_label(name, c[name]))
+            handles.append(line)
     ax.set_ylim(0, 1)
     ax.grid(color="white", alpha=0.45, lw=0.6)
     ax.set_rlabel_position(22.5)  # between the 0 and 45 degree rays
@@ -161,22 +194,20 @@ def _single(Figure, Canvas, n, c, name, dpi):
     ax.text(np.radians(22.5), 1.17, "radius r", ha="left", va="center", fontsize=10)
     ax.set_title("(c3, c4, c5) = (1 − r, r cos θ, r sin θ)", fontsize=10, pad=14)
     _unrolled(fig.add_subplot(gs[1]), c)
-    fig.suptitle(f"Shape chart of {name}, valence n = {n}", fontsize=13)
-    fig.legend(handles=_class_patches() + handles, loc="outside lower center", ncol=len(handles) + 3,
-               fontsize=9, frameon=False)
+    missing = [_bound_label(k, c[k]) for k in ("r_min", "r_max") if not 0 < c[k] < 1]
+    fig.suptitle("\n".join([f"Shape chart of {name}, valence n = {n}"] + ([", ".join(missing)] if missing else [])),
+                 fontsize=13 if not missing else 11)
+    entries = _class_patches() + handles
+    fig.legend(handles=entries, loc="outside lower center", ncol=len(entries), fontsize=9, frameon=False)
     return fig
 
 
 def _unrolled(ax, c):
     """The chart over theta in degrees (x) and r (y), zoomed to where r_lo and r_hi run."""
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-
     deg = np.degrees
     edges = _edges(c["chart_theta"])
     edges = np.append(edges, edges[1] + 2 * np.pi)  # repeat the first column past 360 degrees
-    chart = np.concatenate([c["chart"], c["chart"][:, :1]], axis=1)
-    ax.pcolormesh(deg(edges), _edges(c["chart_r"]), chart, cmap=ListedColormap(CHART_COLOURS),
-                  norm=BoundaryNorm([-0.5, 0.5, 1.5, 2.5], 3), shading="flat", rasterized=True)
+    _cells(ax, deg(edges), _edges(c["chart_r"]), np.concatenate([c["chart"], c["chart"][:, :1]], axis=1))
     th = deg(np.append(c["theta"], c["theta"][0] + 2 * np.pi))
     for key in ("r_lo", "r_hi"):
         ax.plot(th, np.append(c[key], c[key][0]), **_LINE[key])

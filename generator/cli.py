@@ -194,8 +194,8 @@ def _dpi(text):
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 10 <= value <= 1200:
-        raise argparse.ArgumentTypeError(f"{text} outside 10..1200")
+    if not 20 <= value <= 600:  # 600 dpi: 12k x 14k pixels for all 59 charts
+        raise argparse.ArgumentTypeError(f"{text} outside 20..600")
     return value
 
 
@@ -230,7 +230,7 @@ def build_parser():
     c.add_argument("--valence", required=True,
                    help="valence, range or list, e.g. 7, 5-14 or 5,7-14 (one valence: large chart with r_lo, r_hi)")
     c.add_argument("-o", "--output", required=True, help="image file (.png, .pdf, .svg, ...)")
-    c.add_argument("--dpi", type=_dpi, default=120, help="resolution in dots per inch (default 120)")
+    c.add_argument("--dpi", type=_dpi, default=120, help="resolution in dots per inch, 20..600 (default 120)")
     c.add_argument("--scheme", choices=("bclss", "loop"), default="bclss")
     c.add_argument("--from-scratch", action="store_true", help="recompute instead of reading the tables")
     c.add_argument("--tables", default=None, help="table file (default: embedded)")

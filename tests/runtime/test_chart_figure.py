@@ -153,7 +153,7 @@ def test_shipped_chart_of_valence_7_matches_its_cells(tmp_path, render, shipped_
     assert {int(chart[np.argmin(abs(cr - r)), 0]) for r in (0.1, 0.43, 0.7)} == {ELLIPTIC, HYBRID, HYPERBOLIC}
 
 
-def _texts_outside(fig):
+def texts_outside(fig):
     renderer = fig.canvas.get_renderer()
     box = fig.bbox
     bad = []
@@ -173,7 +173,7 @@ def _texts_outside(fig):
 def test_no_text_outside_the_canvas(shipped_tables, valences, scheme, dpi):
     fig = chart_figure(shipped_tables, valences, scheme=scheme, dpi=dpi)
     fig.canvas.draw()
-    assert _texts_outside(fig) == []
+    assert texts_outside(fig) == []
 
 
 def test_write_is_atomic_and_refuses_unknown_type(tmp_path, shipped_tables):
