@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TableError, require
+from .errors import ParameterError, TableError, require
 
 __all__ = ["IMAGE_SUFFIXES", "CHART_COLOURS", "chart_figure", "write_chart_figure"]
 
@@ -166,8 +166,8 @@ def chart_figure(tables, valences, scheme="bclss", dpi=120):
         A valence or dataset is missing, or the datasets are inconsistent.
     OptionalDependencyError
         matplotlib is not installed.
-    ValueError
-        ``valences`` is empty.
+    ParameterError
+        ``valences`` is empty, ``scheme`` unknown or ``dpi`` not a positive number.
     """
     require("matplotlib", "figures", "drawing charts")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -175,9 +175,13 @@ def chart_figure(tables, valences, scheme="bclss", dpi=120):
 
     valences = [int(n) for n in valences]
     if not valences:
-        raise ValueError("chart_figure: no valences given")
+        raise ParameterError("chart_figure: no valences given")
+    if scheme not in ("bclss", "loop"):
+        raise ParameterError(f"chart_figure: scheme must be 'bclss' or 'loop', not {scheme!r}")
+    if not (isinstance(dpi, (int, float)) and 0 < dpi < math.inf):
+        raise ParameterError(f"chart_figure: dpi must be a positive number, not {dpi!r}")
     charts = [_read(tables, n, scheme) for n in valences]  # every dataset before any drawing
-    name = {"bclss": "BCLSS", "loop": "Loop"}.get(scheme, scheme)
+    name = {"bclss": "BCLSS", "loop": "Loop"}[scheme]
     if len(charts) == 1:
         return _single(Figure, FigureCanvasAgg, valences[0], charts[0], name, dpi)
     return _grid(Figure, FigureCanvasAgg, valences, charts, name, dpi)
@@ -195,7 +199,7 @@ def _single(Figure, Canvas, n, c, name, dpi):
     ax.set_title("(c3, c4, c5) = (1 − r, r cos θ, r sin θ)", fontsize=10, pad=14)
     _unrolled(fig.add_subplot(gs[1]), c)
     missing = [_bound_label(k, c[k]) for k in ("r_min", "r_max") if not 0 < c[k] < 1]
-    fig.suptitle("\n".join([f"Shape chart of {name}, valence n = {n}"] + ([", ".join(missing)] if missing else [])),
+    fig.suptitle("\n".join([f"{name} shape chart, valence n = {n}"] + ([", ".join(missing)] if missing else [])),
                  fontsize=13 if not missing else 11)
     entries = _class_patches() + handles
     fig.legend(handles=entries, loc="outside lower center", ncol=len(entries), fontsize=9, frameon=False)
@@ -244,7 +248,7 @@ def _grid(Figure, Canvas, valences, charts, name, dpi):
     legend = _class_patches() + [mlines.Line2D([], [], **_LINE["r_min"], label="r_min circle"),
                                  mlines.Line2D([], [], **_LINE["r_max"], label="r_max circle")]
     fig.legend(handles=legend, loc="outside lower center", ncol=5, fontsize=8, frameon=False)
-    fig.suptitle(f"Shape charts of {name}: radius r (0 centre, 1 rim), angle θ", fontsize=11)
+    fig.suptitle(f"{name} shape charts: radius r (0 centre, 1 rim), angle θ", fontsize=11)
     return fig
 
 
@@ -270,14 +274,15 @@ def write_chart_figure(tables, valences, path, scheme="bclss", dpi=120):
     Raises
     ------
     OSError
-        Writing failed; the message and ``filename`` name ``path``, not the temporary file.
-    ValueError
-        Unsupported suffix.
+        Writing failed; the message names ``path`` (never the temporary file), ``errno``
+        is the cause's.
+    ParameterError
+        Unsupported suffix, or as in :func:`chart_figure`.
     """
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
     if "." + fmt not in IMAGE_SUFFIXES:
-        raise ValueError(f"{path}: unsupported image type {path.suffix!r}; use one of {', '.join(IMAGE_SUFFIXES)}")
+        raise ParameterError(f"{path}: unsupported image type {path.suffix!r}; use one of {', '.join(IMAGE_SUFFIXES)}")
     fig = chart_figure(tables, valences, scheme=scheme, dpi=dpi)
     tmp = None
     try:

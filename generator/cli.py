@@ -1,7 +1,10 @@
 """The ``bclss-tables`` command: generate the table file, reproduce Table 1, draw charts.
 
 Thin layer over the generator modules. Argument errors and :class:`BclssError` exit
-with status 2 before any file is touched.
+with status 2 before any file is touched; a write that fails (disk full, ...) exits with
+status 1 naming the target file; so does a closed standard output (``| head``), quietly.
+``bclss-tables chart`` reads the tables and draws with :mod:`bclss_runtime.chart_figure`
+(matplotlib only; sympy is imported only with ``--from-scratch``).
 """
 
 import argparse
@@ -84,14 +87,17 @@ def check_output(path, suffixes=None, create_parents=True):
         parent = parent.parent
     if not parent.is_dir():
         raise UsageError(f"{path}: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK) or os.statvfs(parent).f_flag & os.ST_RDONLY:
-        raise UsageError(f"{path}: cannot write into {parent} (read-only)")
+    if os.statvfs(parent).f_flag & os.ST_RDONLY:
+        raise UsageError(f"{path}: cannot write into {parent} (read-only file system)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{path}: cannot write into {parent} (no write permission)")
     return path
 
 
 def _write_failed(target, exc):
     """Report a failed write naming the target (never the writer's temporary file)."""
-    reason = os.strerror(exc.errno) if exc.errno else type(exc).__name__
+    errno = getattr(exc, "errno", None)
+    reason = os.strerror(errno) if errno else "the write failed"
     print(f"bclss-tables: error: cannot write {target}: {reason}", file=sys.stderr)
     return 1
 
@@ -107,7 +113,7 @@ def _cmd_generate(args):
     datasets, extra = build_datasets(valences, charts=not args.no_charts, progress=not args.quiet)
     try:
         digest = write_tables(out, datasets, command, extra_attrs=extra)
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:  # h5py reports a failed write on close as RuntimeError
         return _write_failed(out, exc)
     print(f"wrote {out} ({len(datasets)} datasets, valences {valences[0]}..{valences[-1]}, "
           f"{time.perf_counter() - t0:.1f} s, digest {digest[:16]})")

@@ -214,7 +214,7 @@ def test_chart_rejects_a_read_only_folder(tmp_path):
     finally:
         ro.chmod(0o755)
     assert r.returncode == 2
-    assert r.stderr == f"bclss-tables: error: {out}: cannot write into {ro} (read-only)\n"
+    assert r.stderr == f"bclss-tables: error: {out}: cannot write into {ro} (no write permission)\n"
     assert list(ro.iterdir()) == []
 
 

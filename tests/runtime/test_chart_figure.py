@@ -7,7 +7,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from bclss_runtime.errors import TableError, UnsupportedValenceError
+from bclss_runtime.errors import ParameterError, TableError, UnsupportedValenceError
 
 mpl = pytest.importorskip("matplotlib")
 from matplotlib.colors import to_rgb  # noqa: E402
@@ -181,7 +181,7 @@ def test_write_is_atomic_and_refuses_unknown_type(tmp_path, shipped_tables):
     write_chart_figure(shipped_tables, [7], out)
     assert out.read_bytes()[:5] in (b"<?xml", b"<svg ")
     assert list(tmp_path.iterdir()) == [out]  # no temporary left behind
-    with pytest.raises(ValueError, match=r"c\.xyz: unsupported image type '\.xyz'"):
+    with pytest.raises(ParameterError, match=r"c\.xyz: unsupported image type '\.xyz'"):
         write_chart_figure(shipped_tables, [7], tmp_path / "c.xyz")
 
 
@@ -198,8 +198,13 @@ def test_missing_or_inconsistent_data_is_a_table_error(tmp_path, shipped_tables)
     t.data[7]["chart"] = t.data[7]["chart"] + 3
     with pytest.raises(TableError, match="code 5"):
         chart_figure(t, [7])
-    with pytest.raises(ValueError, match="no valences"):
+    with pytest.raises(ParameterError, match="no valences"):
         chart_figure(t, [])
+    with pytest.raises(ParameterError, match="scheme must be 'bclss' or 'loop', not 'Loop'"):
+        chart_figure(t, [7], scheme="Loop")
+    for dpi in (0, -1, float("nan"), "120"):
+        with pytest.raises(ParameterError, match="dpi must be a positive number"):
+            chart_figure(t, [7], dpi=dpi)
     assert list(tmp_path.iterdir()) == []
 
 
