@@ -206,14 +206,17 @@ def _dpi(text):
 
 
 def _version():
-    from importlib.metadata import PackageNotFoundError, version
-
+    import bclss_runtime
     from bclss_runtime.table_file import FORMAT_VERSION
 
-    try:
-        v = version("bclss")
-    except PackageNotFoundError:  # running from a checkout that is not installed
-        v = "(not installed)"
+    v = getattr(bclss_runtime, "__version__", None)  # the package's own constant, as `bclss --version`
+    if v is None:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            v = version("bclss")
+        except PackageNotFoundError:  # running from a checkout that is not installed
+            v = "(not installed)"
     return f"bclss-tables {v} (writes table format_version {FORMAT_VERSION})"
 
 

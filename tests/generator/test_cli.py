@@ -13,6 +13,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -39,9 +40,11 @@ CHART_NAMES = {"chart", "chart_r", "chart_theta", "theta", "r_lo", "r_hi", "r_mi
 def test_version():
     with open(ROOT / "pyproject.toml", "rb") as f:
         version = tomllib.load(f)["project"]["version"]
+    with h5py.File(ROOT / "tables" / "bclss_tables.h5", "r") as f:  # the format this generator wrote
+        fmt = int(f.attrs["format_version"])
     r = subprocess.run([*CLI, "--version"], capture_output=True, text=True, timeout=60)
     assert (r.returncode, r.stderr) == (0, "")
-    assert r.stdout == f"bclss-tables {version} (writes table format_version 1)\n"
+    assert r.stdout == f"bclss-tables {version} (writes table format_version {fmt})\n"
 
 
 # --- table1 -------------------------------------------------------------------------------
@@ -115,17 +118,21 @@ def test_generate_no_charts(tmp_path, capsys):
     assert re.fullmatch(rf"wrote {re.escape(str(out))} \(\d+ datasets, valences 5\.\.8, [\d.]+ s, digest [0-9a-f]{{16}}\)\n",
                         capsys.readouterr().out)
     assert list(tmp_path.iterdir()) == [out]
+    with h5py.File(out, "r") as f:  # what the file holds, read without the reader under test
+        datasets = []
+        f.visititems(lambda name, obj: datasets.append(name) if isinstance(obj, h5py.Dataset) else None)
+    assert not [d for d in datasets if d.startswith("bclss/box_spline")]
     t = load_tables(out)
     assert t.attrs["command"] == "bclss-tables " + " ".join(argv)
     assert list(t.attrs["valences"]) == [5, 7, 8] and "chart_valences" not in t.attrs
-    assert not any(name.startswith("bclss/box_spline") for name in t.data)
     for scheme in ("bclss", "loop"):
         assert t.valences(scheme) == [5, 7, 8]
         for n in (5, 7, 8):
             prefix = f"bclss/valence_{n:02d}/{scheme}/"
-            names = {k[len(prefix):] for k in t.data if k.startswith(prefix)}
+            names = {d[len(prefix):] for d in datasets if d.startswith(prefix)}
             assert names == EIGEN_NAMES, (n, scheme, names ^ EIGEN_NAMES)
-            assert not names & CHART_NAMES
+            assert all(t.has(n, scheme, k) for k in EIGEN_NAMES)
+            assert not any(t.has(n, scheme, k) for k in CHART_NAMES)
             _check_eigen(t, n, scheme)
 
 

@@ -108,7 +108,7 @@ def test_tables_option_draws_that_file(tmp_path, capsys, drawn, shipped_tables):
     from generator.table_writer import write_tables
 
     g = "bclss/valence_07/bclss"
-    data = {f"{g}/{k}": (shipped_tables.data[f"{g}/{k}"], {"meaning": k}) for k in CHART_NAMES}
+    data = {f"{g}/{k}": (np.asarray(shipped_tables.get(7, "bclss", k)), {"meaning": k}) for k in CHART_NAMES}
     data[f"{g}/chart"] = (np.full_like(shipped_tables.get(7, "bclss", "chart"), HYBRID), {"meaning": "chart"})
     data[f"{g}/r_min"], data[f"{g}/r_max"] = (np.float64(0.25), {"meaning": "x"}), (np.float64(0.75), {"meaning": "x"})
     mine = tmp_path / "mine.h5"
