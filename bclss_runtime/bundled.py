@@ -56,8 +56,10 @@ def bundled_mesh(name="bunny"):
     ------
     MeshError
         Unknown name.
-    ImportError
-        meshio (the ``io`` extra) is not installed.
+
+    Notes
+    -----
+    Read by :func:`~bclss_runtime.mesh_io.read_mesh`, which needs no optional package.
     """
     if name not in BUNDLED_MESHES:
         raise MeshError(f"no bundled mesh {name!r} (have: {', '.join(BUNDLED_MESHES)})")

@@ -1,58 +1,186 @@
-"""Reading and writing triangle meshes (OBJ, PLY, OFF, STL) through meshio.
+"""Reading and writing triangle mesh files: OBJ, PLY, STL, OFF.
 
-meshio (the ``io`` extra) is imported lazily, on first use. Files are read into validated
-``V (n,3) float64, F (m,3) int64`` arrays (:func:`~bclss_runtime.mesh.mesh_connectivity`
-checks everything); a missing, unreadable, non-triangle or invalid file raises
-:class:`~bclss_runtime.errors.MeshError` naming the file. STL stores each triangle's
-corners separately: meshio merges bit-identical points, so an STL file yields an indexed
-mesh (vertex order: meshio's, sorted by coordinates). Writing goes to a temporary file in
-the target directory that is then renamed over the target, so a failed write never
-leaves a truncated file.
+The readers are this package's own, vectorised with numpy (no optional dependency;
+see ``obj_format``, ``ply_format``, ``stl_format``, ``off_format``):
+
+* **OBJ**: the topology of the *position* indices (``f 1/4/7 ...`` reads ``1``), so a
+  textured closed model stays closed; 1-based, negative indices relative.
+* **PLY**: ASCII, binary little- and big-endian; ``x, y, z`` and ``vertex_indices``.
+* **STL**: binary and ASCII; equal corners are welded, vertices numbered in order of
+  first appearance (see ``stl_format``).
+* **OFF**: ASCII, including ``COFF`` / ``NOFF`` / ``STOFF`` variants.
+
+Polygons are an error unless ``triangulate=True`` fan-triangulates them; unreferenced
+vertices are an error unless ``drop_unreferenced=True`` drops them. After reading, the
+mesh is validated with :func:`~bclss_runtime.mesh.validate_mesh` and any error is re-worded
+in the file's numbering (OBJ 1-based, with line numbers), prefixed with the path.
+
+Writers: OBJ and OFF (ASCII, shortest round-trip float representation), PLY (binary
+little-endian, float64), STL (binary, float32). Files are written atomically
+(:mod:`~bclss_runtime.atomic_write`).
 """
 
 import os
-import tempfile
-import warnings
-from pathlib import Path
+import stat
+from typing import NamedTuple
 
 import numpy as np
 
+from .atomic_write import atomic_output, check_output_path
 from .errors import MeshError
 from .mesh import validate_mesh
 
-__all__ = ["MESH_FORMATS", "read_mesh", "write_mesh"]
+__all__ = ["MESH_FORMATS", "MeshFile", "read_mesh", "read_mesh_file", "write_mesh",
+           "check_mesh_output"]
 
 MESH_FORMATS = {".obj": "obj", ".ply": "ply", ".off": "off", ".stl": "stl"}
-_IGNORED_CELLS = {"vertex", "line"}  # OBJ point / polyline elements carry no faces
 
 
-def _meshio():
-    try:
-        import meshio
-    except ImportError as exc:  # pragma: no cover - depends on the installation
-        raise ImportError(
-            "reading and writing mesh files needs meshio: pip install 'bclss[io]'"
-        ) from exc
-    return meshio
+class MeshFile(NamedTuple):
+    """A mesh read from a file, with what reading it did.
+
+    Attributes
+    ----------
+    V : (n,3) float64 array
+    F : (m,3) int64 array
+        Validated, 0-based into ``V``.
+    path : str
+    format : str
+        ``"obj"``, ``"ply"``, ``"stl"`` or ``"off"``.
+    kept : (n,) int64 array
+        The file's 0-based id of each vertex of ``V`` (``arange(n)`` when nothing was
+        dropped; STL: the corner ``3 * facet + corner`` where it first occurs).
+    n_dropped : int
+        Unreferenced vertices dropped (``drop_unreferenced=True``).
+    n_triangulated : int
+        Polygons fan-triangulated (``triangulate=True``).
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    path: str
+    format: str
+    kept: np.ndarray
+    n_dropped: int
+    n_triangulated: int
 
 
-def _format_of(path):
-    fmt = MESH_FORMATS.get(Path(path).suffix.lower())
+def _format_of(path, action):
+    fmt = MESH_FORMATS.get(os.path.splitext(path)[1].lower())
     if fmt is None:
-        raise MeshError(
-            f"{path}: unknown mesh file extension {Path(path).suffix!r} "
-            f"(supported: {', '.join(sorted(MESH_FORMATS))})"
-        )
+        raise MeshError(f"{path}: cannot {action}: unknown mesh file extension "
+                        f"{os.path.splitext(path)[1] or '(none)'!r} (supported: {', '.join(sorted(MESH_FORMATS))})")
     return fmt
 
 
-def read_mesh(path):
-    """Read a triangle mesh file.
+def _reader(fmt):
+    if fmt == "obj":
+        from .obj_format import read_obj as read
+    elif fmt == "ply":
+        from .ply_format import read_ply as read
+    elif fmt == "stl":
+        from .stl_format import read_stl as read
+    else:
+        from .off_format import read_off as read
+    return read
+
+
+def _file_bytes(path):
+    """The bytes of ``path``, or a MeshError saying why not."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise MeshError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise MeshError(f"{path}: cannot read: {exc.strerror}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise MeshError(f"{path}: is a directory, not a mesh file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else
+                "a socket" if stat.S_ISSOCK(st.st_mode) else
+                "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "a special file")
+        raise MeshError(f"{path}: is {kind}, not a regular mesh file")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise MeshError(f"{path}: cannot read: {exc.strerror}") from None
+    if not data:
+        raise MeshError(f"{path}: empty file (0 bytes)")
+    return data
+
+
+def read_mesh_file(path, *, triangulate=False, drop_unreferenced=False):
+    """Read and validate a triangle mesh file, with details of what was done.
 
     Parameters
     ----------
     path : str or os.PathLike
-        An ``.obj``, ``.ply``, ``.off`` or ``.stl`` file.
+        An ``.obj``, ``.ply``, ``.stl`` or ``.off`` file (format from the extension).
+    triangulate : bool, optional
+        Fan-triangulate polygons (``(v0, vi, vi+1)``); otherwise a face with more than 3
+        vertices is an error naming it.
+    drop_unreferenced : bool, optional
+        Drop vertices no face uses and renumber; otherwise they are an error.
+
+    Returns
+    -------
+    mesh : MeshFile
+
+    Raises
+    ------
+    MeshError
+        Missing file, directory, FIFO or other special file, empty file, unknown
+        extension, unreadable or truncated data, NaN coordinates, out-of-range indices,
+        polygons (without ``triangulate``), unreferenced vertices (without
+        ``drop_unreferenced``), or a mesh :func:`~bclss_runtime.mesh.validate_mesh`
+        rejects (non-manifold, degenerate face, inconsistent orientation, ...). The
+        message starts with the path and names vertices and faces as the file does (OBJ:
+        1-based, with line numbers). The ``vertex`` / ``face`` attributes hold 0-based
+        positions in the file's vertex / face order (``edge``: a pair of file vertices).
+    """
+    path = os.fspath(path)
+    fmt = _format_of(path, "read")
+    data = _file_bytes(path)
+    try:
+        raw = _reader(fmt)(path, data, triangulate=triangulate)
+    except MeshError:
+        raise
+    except Exception as exc:  # pragma: no cover - a reader bug; never let it escape untyped
+        raise MeshError(f"{path}: cannot read as {fmt.upper()}: {type(exc).__name__}: {exc}") from exc
+    del data
+    n = raw.V.shape[0]
+    file_ids = raw.file_ids if raw.file_ids is not None else np.arange(n, dtype=np.int64)
+    used = np.bincount(raw.F.ravel(), minlength=n) > 0
+    V, F, keep = raw.V, raw.F, np.arange(n, dtype=np.int64)
+    n_dropped = int(n - used.sum())
+    if n_dropped:
+        unused = np.flatnonzero(~used)
+        if not drop_unreferenced:
+            names = ", ".join(str(int(i) + raw.numbering.base) for i in unused[:5])
+            more = f", ... ({unused.size} in all)" if unused.size > 5 else ""
+            raise MeshError(
+                f"{path}: {raw.numbering.vertex(unused[0])} is not used by any face "
+                f"(unreferenced vertices {names}{more}); read with drop_unreferenced=True "
+                f"(CLI: --drop-unreferenced) to drop them", vertex=unused[0])
+        new_id = np.cumsum(used) - 1
+        keep = np.flatnonzero(used)
+        V, F = V[keep], new_id[F]
+    try:
+        V, F = validate_mesh(V, F)
+    except MeshError as exc:
+        raise _in_file_terms(path, exc, raw, keep, n_dropped) from None
+    return MeshFile(V, F, path, fmt, file_ids[keep], n_dropped, raw.n_triangulated)
+
+
+def read_mesh(path, *, triangulate=False, drop_unreferenced=False):
+    """Read and validate a triangle mesh file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    triangulate, drop_unreferenced : bool, optional
+        As in :func:`read_mesh_file`.
 
     Returns
     -------
@@ -63,80 +191,123 @@ def read_mesh(path):
     Raises
     ------
     MeshError
-        The file is missing, unreadable, has an unknown extension, contains no
-        triangles or non-triangle faces, or holds an invalid mesh; names the file.
-    ImportError
-        meshio is not installed.
+        As :func:`read_mesh_file`.
     """
-    path = os.fspath(path)
-    fmt = _format_of(path)
-    if not os.path.isfile(path):
-        raise MeshError(f"{path}: no such file")
-    if fmt == "ply":
-        with open(path, "rb") as fh:  # meshio's PLY reader loops forever without it
-            if b"end_header" not in fh.read(1 << 16):
-                raise MeshError(f"{path}: cannot read as PLY: no complete PLY header")
-    meshio = _meshio()
-    try:
-        # the per-format reader, not meshio.read: that one calls sys.exit on bad files
-        with warnings.catch_warnings():  # meshio's STL size check overflows harmlessly
-            warnings.simplefilter("ignore", RuntimeWarning)
-            mesh = getattr(meshio, fmt).read(path)
-    except Exception as exc:  # meshio raises many types on malformed input
-        raise MeshError(f"{path}: cannot read as {fmt.upper()}: {type(exc).__name__}: {exc}") from exc
-    blocks = [c for c in mesh.cells if c.type not in _IGNORED_CELLS]
-    others = sorted({c.type for c in blocks if c.type != "triangle"})
-    if others:
-        raise MeshError(f"{path}: contains non-triangle faces ({', '.join(others)}); triangulate it first")
-    tris = [np.asarray(c.data) for c in blocks]
-    if not tris or sum(t.shape[0] for t in tris) == 0:
-        raise MeshError(f"{path}: contains no triangles")
-    try:
-        V, F = validate_mesh(mesh.points, np.concatenate(tris))
-    except MeshError as exc:
-        raise MeshError(f"{path}: {exc}") from None
-    return V, F
+    m = read_mesh_file(path, triangulate=triangulate, drop_unreferenced=drop_unreferenced)
+    return m.V, m.F
 
 
-def write_mesh(path, V, F):
-    """Write a triangle mesh file, atomically (temporary name, then rename).
+def _in_file_terms(path, exc, raw, keep, n_dropped):
+    """Re-word a validation error from ``(V, F)`` positions into the file's numbering.
+
+    ``keep[i]`` is the position in ``raw.V`` of validated vertex ``i``.
+    """
+    num = raw.numbering
+    ids = raw.file_ids if raw.file_ids is not None else np.arange(raw.V.shape[0], dtype=np.int64)
+    parts, vertex, face, edge = [], None, None, None
+    if exc.face is not None:
+        face = int(raw.tri_face[exc.face]) if raw.tri_face is not None else exc.face
+        where = num.face(face)
+        if raw.tri_face is not None:
+            k = exc.face - int(np.searchsorted(raw.tri_face, face))
+            n_tri = int(np.count_nonzero(raw.tri_face == face))
+            if n_tri > 1:
+                where += f", triangle {k + 1} of the {n_tri} of its fan"
+        parts.append(where)
+    if exc.edge is not None:
+        a, b = int(keep[exc.edge[0]]), int(keep[exc.edge[1]])
+        edge = (int(ids[a]), int(ids[b]))
+        parts.append(num.edge(a, b))
+    if exc.vertex is not None:
+        v = int(keep[exc.vertex])
+        vertex = int(ids[v])
+        parts.append(num.vertex(v))
+    renumbered = not num.is_zero_based or n_dropped or raw.tri_face is not None
+    message = f"{path}: "
+    if parts:
+        message += "; ".join(parts) + ": "
+    message += str(exc)
+    if parts and renumbered:
+        message += (" [the numbers in this last part are 0-based positions in the mesh as read"
+                    + (", after dropping unreferenced vertices" if n_dropped else "")
+                    + (", after triangulation" if raw.tri_face is not None else "") + "]")
+    return MeshError(message, vertex=vertex, face=face, edge=edge)
+
+
+def check_mesh_output(path):
+    """Check before any work that a mesh can be written to ``path``.
 
     Parameters
     ----------
     path : str or os.PathLike
-        Target ``.obj``, ``.ply`` (binary), ``.off`` or ``.stl`` (ASCII) file; the
-        extension selects the format.
-    V : (n,3) array_like
-    F : (m,3) array_like of int
-        Validated before writing; never modified.
+
+    Returns
+    -------
+    path : str
 
     Raises
     ------
     MeshError
-        Invalid mesh, unknown extension, or the file cannot be written; names the file.
-    ImportError
-        meshio is not installed.
+        Unknown extension, the target is a directory or special file, its directory is
+        missing or not writable (see :func:`~bclss_runtime.atomic_write.check_output_path`).
+    """
+    return check_output_path(path, MESH_FORMATS, error=MeshError)
+
+
+def _writer(fmt):
+    if fmt == "obj":
+        from .obj_format import write_obj as write
+    elif fmt == "ply":
+        from .ply_format import write_ply as write
+    elif fmt == "stl":
+        from .stl_format import write_stl as write
+    else:
+        from .off_format import write_off as write
+    return write
+
+
+def write_mesh(path, V, F, *, validate=True):
+    """Write a triangle mesh file atomically (temporary file in the same directory, then rename).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target ``.obj`` (ASCII, 1-based), ``.ply`` (binary little-endian, float64
+        vertices), ``.stl`` (binary, float32: vertices are rounded) or ``.off`` (ASCII);
+        the extension selects the format. OBJ and OFF write every coordinate with the
+        shortest representation that reads back to the same float64.
+    V : (n,3) array_like of float
+    F : (m,3) array_like of int
+        Never modified.
+    validate : bool, optional
+        Validate the mesh first (default). ``False`` only checks shapes and dtypes, for
+        meshes the library has just produced.
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh ("not written: ..."), unknown extension, target is a directory,
+        missing or read-only directory, write failure; names ``path``. On any failure,
+        Ctrl-C or SIGTERM the target keeps its old contents and no temporary file is left.
     """
     path = os.fspath(path)
-    fmt = _format_of(path)
-    try:
-        V, F = validate_mesh(V, F)
-    except MeshError as exc:
-        raise MeshError(f"{path}: not written: {exc}") from None
-    meshio = _meshio()
-    directory = os.path.dirname(os.path.abspath(path))
-    cells = F.astype(np.int32) if F.max() < 2**31 - 1 else F
-    try:
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{os.path.basename(path)}.", suffix=Path(path).suffix, dir=directory
-        )
-    except OSError as exc:
-        raise MeshError(f"{path}: cannot write: {exc}") from exc
-    os.close(fd)
-    try:
-        getattr(meshio, fmt).write(tmp, meshio.Mesh(V, [("triangle", cells)]))
-        os.replace(tmp, path)
-    except Exception as exc:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise MeshError(f"{path}: cannot write: {type(exc).__name__}: {exc}") from exc
+    fmt = _format_of(path, "write")
+    check_mesh_output(path)
+    if validate:
+        try:
+            V, F = validate_mesh(V, F)
+        except MeshError as exc:
+            raise MeshError(f"{path}: not written: {exc}", vertex=exc.vertex, face=exc.face,
+                            edge=exc.edge) from None
+    else:
+        V = np.ascontiguousarray(V, dtype=np.float64)
+        F = np.ascontiguousarray(F, dtype=np.int64)
+        if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3:
+            raise MeshError(f"{path}: not written: V must be (n, 3) and F (m, 3), got {V.shape} and {F.shape}")
+    write = _writer(fmt)
+    with atomic_output(path, error=MeshError) as tmp:
+        with open(tmp, "wb") as fh:
+            try:
+                write(fh, V, F)
+            except MeshError as exc:  # a limit of the format
+                raise MeshError(f"{path}: not written: {exc}") from None
