@@ -122,7 +122,7 @@ def read_obj(path, data, triangulate=False):
         j = _face_of(counts, k)
         raise MeshError(
             f"{path}: {numbering.face(j)} refers to vertex {int(R[k]) + 1} (1-based, as in the "
-            f"file), but the file has only {n} vertices ({int(over.sum())} such references)", face=j)
+            f"file), but the file has only {n} vertices ({int(over.sum())} out-of-range references in all)", face=j)
     F, tri_face, n_tri = faces_from_polygons(path, R, counts, numbering, triangulate)
     return RawMesh(V, F, tri_face, n_tri, numbering)
 

@@ -138,7 +138,7 @@ def read_ply(path, data, triangulate=False):
         k = first_index(bad)
         j = int(np.searchsorted(np.cumsum(counts), k, side="right"))
         raise MeshError(f"{path}: {numbering.face(j)} refers to vertex {int(refs[k])}, outside "
-                        f"[0, {n}) ({int(bad.sum())} such references)", face=j)
+                        f"[0, {n}) ({int(bad.sum())} out-of-range references in all)", face=j)
     F, tri_face, n_tri = faces_from_polygons(path, refs, counts, numbering, triangulate)
     return RawMesh(V, F, tri_face, n_tri, numbering)
 

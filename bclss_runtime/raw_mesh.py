@@ -97,6 +97,12 @@ class StlNumbering(FileNumbering):
         return False
 
 
+def _count(k, noun):
+    """``"1 face"``, ``"2 faces"``."""
+    k = int(k)
+    return f"{k} {noun}{'' if k == 1 else 's'}"
+
+
 def _ordinal(k):
     suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
     return f"{k}{suffix}"
@@ -169,7 +175,7 @@ def faces_from_polygons(path, refs, counts, numbering, triangulate):
         j = first_index(short)
         raise MeshError(
             f"{path}: {numbering.face(j)} has only {int(counts[j])} vertices; a face needs at "
-            f"least 3 ({int(short.sum())} such faces)", face=j)
+            f"least 3 ({_count(short.sum(), 'such face')})", face=j)
     poly = counts > 3
     if not poly.any():
         return refs.reshape(-1, 3), None, 0

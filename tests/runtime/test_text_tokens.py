@@ -1,0 +1,93 @@
+"""The vectorised tokeniser and number parsers (bclss_runtime.text_tokens) against Python's
+own ``str.split``, ``float`` and ``int``."""
+
+import numpy as np
+import pytest
+
+from bclss_runtime.text_tokens import (BadToken, keyword_is, line_of_token, parse_floats, parse_ints, token_lengths,
+                                       token_text, tokenize)
+
+
+def random_text(seed, n_lines=400):
+    rng = np.random.default_rng(seed)
+    words = ["v", "f", "12", "-3", "+4.5e-3", "1/2/3", "#", "#c", "x", "\u00e9t\u00e9", "0.1", "1e308", "-0"]
+    seps = [" ", "  ", "\t", " \t ", "\r", "\x0b"]
+    lines = []
+    for _ in range(n_lines):
+        k = rng.integers(0, 7)
+        lines.append("".join(str(rng.choice(seps)) + str(rng.choice(words)) for _ in range(k)) + str(rng.choice(seps)))
+    return "\n".join(lines).encode()
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_tokens_and_lines_match_python(seed):
+    data = random_text(seed)
+    tok = tokenize(data, comments=b"#")
+    expected = []  # (line number, tokens before a '#'-token)
+    for no, line in enumerate(data.split(b"\n"), start=1):
+        words = []
+        for w in line.replace(b"\x0b", b" ").replace(b"\r", b" ").split():
+            if w.startswith(b"#"):
+                break
+            words.append(w)
+        if words:
+            expected.append((no, words))
+    got = []
+    for first, stop, no in zip(tok.line_first, tok.line_stop, tok.line_no):
+        got.append((int(no), [token_text(tok, i, 100).encode() for i in range(first, stop)]))
+    assert got == expected
+
+
+def test_continuation_keeps_line_numbers():
+    data = b"v 1 \\\n 2 3\nf 1 \\\r\n2 3\n\nv 4 5 6\n"
+    tok = tokenize(data, continuation=True)
+    assert tok.line_no.tolist() == [1, 3, 6]
+    assert (tok.line_stop - tok.line_first).tolist() == [4, 4, 4]
+    assert line_of_token(tok, 5) == 3
+
+
+def test_parse_floats_equals_python_float():
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal(5000) * 10.0 ** rng.integers(-320, 309, 5000)
+    x = x.tolist()
+    texts = [repr(v) for v in x] + ["%.17g" % v for v in x[:1000]] + ["%.3e" % v for v in x[:1000]]
+    texts += ["1", "-0", "+.5", "5.", "1E+3", "inf", "-nan", "0.000000000000000000000000000001234"]
+    tok = tokenize(" ".join(texts).encode())
+    got = parse_floats(tok, np.arange(len(texts)))
+    want = np.array([float(t) for t in texts])
+    assert np.array_equal(got.view(np.uint64)[~np.isnan(want)], want.view(np.uint64)[~np.isnan(want)])
+    assert np.isnan(got[np.isnan(want)]).all()
+
+
+def test_parse_floats_long_token_and_errors():
+    long = "0." + "0" * 50 + "1"
+    tok = tokenize(f"1.5 {long} 2 abc".encode())
+    assert parse_floats(tok, [0, 1, 2]).tolist() == [1.5, float(long), 2.0]
+    assert token_lengths(tok, [1], 40)[0] == 41  # longer than the limit
+    with pytest.raises(BadToken) as info:
+        parse_floats(tok, [0, 3, 1])
+    assert info.value.index == 3 and token_text(tok, 3) == "abc"
+
+
+def test_parse_ints_equals_python_int():
+    rng = np.random.default_rng(8)
+    vals = np.concatenate([rng.integers(-10**18 + 1, 10**18, 2000), rng.integers(-5, 5, 200)])
+    texts = [str(v) for v in vals] + ["+7", "007", "-0"]
+    tok = tokenize(" ".join(texts).encode())
+    assert parse_ints(tok, np.arange(len(texts))).tolist() == [int(t) for t in texts]
+    refs = ["12/3/4", "5//6", "-7/1", "8", "123456789/1/1"]
+    tok = tokenize(" ".join(refs).encode())
+    assert parse_ints(tok, np.arange(5), stop_at_slash=True).tolist() == [12, 5, -7, 8, 123456789]
+
+
+@pytest.mark.parametrize("bad", ["1.0", "1e3", "x", "+", "-", "/3", "12a", "1" * 19, "0x10"])
+def test_parse_ints_rejects(bad):
+    tok = tokenize(f"1 {bad} 2".encode())
+    with pytest.raises(BadToken) as info:
+        parse_ints(tok, [0, 1, 2], stop_at_slash=True)
+    assert info.value.index == 1
+
+
+def test_keyword_is():
+    tok = tokenize(b"facet FACET facets endfacet vertex fac")
+    assert keyword_is(tok, np.arange(6), b"facet").tolist() == [True, True, False, False, False, False]
