@@ -76,7 +76,7 @@ def read_obj(path, data, triangulate=False):
     few = n_args[vlines] < 3
     if few.any():
         i = first_index(few)
-        raise MeshError(f"{path}: line {int(tok.line_no[vlines[i]])}: vertex {i + 1} has "
+        raise MeshError(f"{path}: line {tok.line_no[int(vlines[i])]}: vertex {i + 1} has "
                         f"{int(n_args[vlines[i]])} coordinates, needs 3", vertex=i)
     vfirst = first[vlines]
     try:
@@ -90,7 +90,7 @@ def read_obj(path, data, triangulate=False):
     ffirst = first[flines]
     refs_tok = line_ranges(ffirst + 1, counts)
     try:
-        R = parse_ints(tok, refs_tok, "a vertex index", stop_at_slash=True)
+        R = parse_ints(tok, refs_tok, "a vertex index", stop_at_slash=b"/" in data)
     except BadToken as exc:
         raise _bad_token(path, tok, exc, "a vertex index (the number before any '/')") from None
     face_of_ref = None

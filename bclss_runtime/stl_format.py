@@ -160,7 +160,7 @@ def _read_ascii(path, data):
 
 def _lines_of(tok, index):
     """1-based line number of each token of ``index``."""
-    return tok.line_no[np.searchsorted(tok.line_first, index, side="right") - 1]
+    return tok.line_no[np.searchsorted(tok.line_first, index, side="right") - 1]  # lazy LineNumbers
 
 
 def write_stl(fh, V, F, chunk=1 << 20):

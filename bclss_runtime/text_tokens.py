@@ -18,7 +18,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 __all__ = ["Tokens", "BadToken", "tokenize", "token_text", "parse_floats", "parse_ints",
-           "line_ranges", "keyword_is", "token_lengths", "line_of_token", "write_rows"]
+           "line_ranges", "keyword_is", "token_lengths", "quick_lengths", "line_of_token", "write_rows"]
 
 _PAD = 64  # bytes of zeros after the data: room for fixed-width token windows
 _MAX_FLOAT_CHARS = 40  # longer float tokens go the slow (Python float) way
@@ -34,6 +34,44 @@ class BadToken(Exception):
         self.what = what
 
 
+class LineNumbers:
+    """1-based line numbers of some lines, computed only when looked at (for messages).
+
+    Parameters
+    ----------
+    line_breaks : (b,) int64 array
+        Byte offsets of the file's newlines.
+    starts : (k,) int64 array
+        Byte offset (in the file) of each line's first token.
+    offset : int
+        Added to every number (lines before the tokenised part of the file).
+    """
+
+    def __init__(self, line_breaks, starts, offset=0):
+        self.line_breaks, self.starts, self.offset = line_breaks, starts, int(offset)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice) or np.ndim(i):
+            return LineNumbers(self.line_breaks, self.starts[i], self.offset)
+        return int(np.searchsorted(self.line_breaks, self.starts[i])) + 1 + self.offset
+
+    def __add__(self, k):
+        return LineNumbers(self.line_breaks, self.starts, self.offset + k)
+
+    def __len__(self):
+        return self.starts.size
+
+    def __array__(self, dtype=None, copy=None):
+        out = np.searchsorted(self.line_breaks, self.starts) + 1 + self.offset
+        return out if dtype is None else out.astype(dtype)
+
+    def tolist(self):
+        return np.asarray(self).tolist()
+
+    def __iter__(self):
+        return iter(self.tolist())
+
+
 class Tokens(NamedTuple):
     """Tokens of a text file.
 
@@ -47,15 +85,15 @@ class Tokens(NamedTuple):
     line_first, line_stop : (L,) int64 arrays
         For each line that has tokens (after comments are cut): index of its first token
         and one past its last one.
-    line_no : (L,) int64 array
-        1-based line number of each of those lines in the file.
+    line_no : LineNumbers
+        1-based line number of each of those lines in the file (computed when indexed).
     """
 
     buf: np.ndarray
     start: np.ndarray
     line_first: np.ndarray
     line_stop: np.ndarray
-    line_no: np.ndarray
+    line_no: LineNumbers
 
 
 def tokenize(data, *, comments=b"#", continuation=False):
@@ -100,7 +138,7 @@ def tokenize(data, *, comments=b"#", continuation=False):
             line_stop[line[is_first_hash]] = hashes[is_first_hash]
             keep = line_stop > line_first
             line_first, line_stop = line_first[keep], line_stop[keep]
-    line_no = np.searchsorted(line_breaks, start[line_first]) + 1
+    line_no = LineNumbers(line_breaks, start[line_first])
     pad = np.zeros(_PAD, dtype=np.uint8)
     return Tokens(np.concatenate([pad, buf, pad]), start + _PAD, line_first, line_stop, line_no)
 
@@ -155,7 +193,7 @@ def token_text(tokens, index, limit=40):
 def line_of_token(tokens, index):
     """1-based line number of token ``index``."""
     line = np.searchsorted(tokens.line_first, index, side="right") - 1
-    return int(tokens.line_no[line])
+    return tokens.line_no[int(line)]
 
 
 def line_ranges(first, count):
@@ -217,20 +255,88 @@ def parse_floats(tokens, index, what="number"):
     out = np.empty(index.size, dtype=np.float64)
     if not index.size:
         return out
-    length = token_lengths(tokens, index, _MAX_FLOAT_CHARS)
+    length = quick_lengths(tokens, index, _MAX_FLOAT_CHARS)
     long = length > _MAX_FLOAT_CHARS
-    short = np.flatnonzero(~long)
-    if short.size:
-        width = int(length[short].max())
-        win = _windows(tokens, index[short], width).copy()
-        win[np.arange(width) >= length[short, None]] = 0
-        try:
-            out[short] = win.view(f"S{width}").ravel().astype(np.float64)
-        except ValueError:
-            _first_bad(tokens, index[short], float, what)
+    short = np.flatnonzero(~long) if long.any() else slice(None)
+    if index[short].size:
+        L = length[short]
+        width = int(L.max())
+        win = _windows(tokens, index[short], width)
+        win[np.arange(width) >= L[:, None]] = 0
+        part = np.empty(L.size, dtype=np.float64)
+        fast = (L - ((win[:, 0] == 45) | (win[:, 0] == 43))) <= 16  # can be 15 digits and a dot
+        if fast.any():
+            cand = np.flatnonzero(fast)
+            ok, values = _plain_decimals(win[cand], L[cand])
+            part[cand[ok]] = values[ok]
+            fast[cand[~ok]] = False
+        rest = np.flatnonzero(~fast)
+        if rest.size:
+            try:
+                part[rest] = win[rest].view(f"S{width}").ravel().astype(np.float64)
+            except ValueError:
+                _first_bad(tokens, index[short][rest], float, what)
+        out[short] = part
     for i in np.flatnonzero(long):  # rare: absurdly long numerals
         out[i] = _parse_one(tokens, index[i], float, what)
     return out
+
+
+_POW10 = 10.0 ** np.arange(23)
+
+
+def _plain_decimals(win, length):
+    """Values of the tokens of the form ``[+-]digits[.digits]`` with at most 15 digits.
+
+    Such a value is ``m / 10**f`` with ``m < 2**53`` and ``10**f`` both exact in float64,
+    so one IEEE division rounds it correctly (Clinger's fast path): the same float64 as
+    ``float(text)``. Other tokens (more digits, exponents, nan, ...) are left to numpy's
+    string-to-float cast.
+
+    Returns
+    -------
+    fast : (k,) bool array
+    values : (k,) float64 array (meaningful where ``fast``)
+    """
+    c0 = win[:, 0]
+    sign = ((c0 == 45) | (c0 == 43)).astype(np.int64)
+    digit = win - np.uint8(48)
+    is_digit = digit <= 9  # uint8: other bytes wrap above 9
+    is_dot = win == 46
+    n_digit = is_digit.sum(axis=1)
+    n_dot = is_dot.sum(axis=1)
+    fast = (length - sign == n_digit + n_dot) & (n_dot <= 1) & (n_digit >= 1) & (n_digit <= 15)
+    frac = np.where(n_dot > 0, length - 1 - np.argmax(is_dot, axis=1), 0)
+    m = np.zeros(win.shape[0], dtype=np.int64)
+    for c in range(win.shape[1]):
+        np.copyto(m, m * 10 + digit[:, c], where=is_digit[:, c])
+    values = m.astype(np.float64) / _POW10[np.clip(frac, 0, 22)]
+    np.negative(values, out=values, where=c0 == 45)
+    return fast, values
+
+
+def quick_lengths(tokens, index, limit=_PAD - 1):
+    """Token lengths as :func:`token_lengths`, first guessed from the next token's start.
+
+    A token followed by one separator byte (or ``\\r\\n``) has length ``start[i+1] -
+    start[i] - 1`` (or ``- 2``); the guess is checked (a byte > 32 before the end, one
+    <= 32 at it) and the tokens where it fails are measured by :func:`token_lengths`.
+    """
+    index = np.asarray(index, dtype=np.int64)
+    nxt = np.append(tokens.start, tokens.buf.size - _PAD + 1)[index + 1]
+    start = tokens.start[index]
+    buf = tokens.buf
+    length = nxt - start - 1
+    ok = (length > 0) & (buf[np.maximum(start + length - 1, 0)] > 32) & (buf[start + length] <= 32)
+    if not ok.all():
+        two = ~ok & (length > 1)
+        two[two] = (buf[start[two] + length[two] - 2] > 32) & (buf[start[two] + length[two] - 1] <= 32)
+        length[two] -= 1
+        ok |= two
+    bad = np.flatnonzero(~ok)
+    if bad.size:
+        length[bad] = token_lengths(tokens, index[bad], limit)
+    return np.minimum(length, limit + 1)
 
 
 def _token_bytes(tokens, i):
@@ -288,7 +394,11 @@ def parse_ints(tokens, index, what="integer", stop_at_slash=False):
     index = np.asarray(index, dtype=np.int64)
     if not index.size:
         return np.zeros(0, dtype=np.int64)
-    length = token_lengths(tokens, index, _MAX_INT_DIGITS + 1, 47 if stop_at_slash else None)
+    length = quick_lengths(tokens, index, _MAX_INT_DIGITS + 1)
+    if stop_at_slash:
+        width = int(min(length.max(), _MAX_INT_DIGITS + 1))
+        slash = (_windows(tokens, index, width) == 47) & (np.arange(width) < length[:, None])
+        length = np.where(slash.any(axis=1), np.argmax(slash, axis=1), length)
     c0 = tokens.buf[tokens.start[index]]
     signed = (c0 == 45) | (c0 == 43)
     n_digits = length - signed

@@ -228,7 +228,7 @@ BAD = {
                  r"reaches before the first vertex \(only 2 vertices precede the line\)"),
     "float.obj": (TETRA + "f 1 2 3.5\n", r"line 5: cannot read '3\.5' as a vertex index"),
     "slash.obj": (TETRA + "f 1 2 /3\n", r"line 5: cannot read '/3' as a vertex index"),
-    "coord.obj": ("v 0 0 0\nv 1 x 0\n", r"line 2: cannot read 'x' as a vertex coordinate"),
+    "coord.obj": ("v 0 0 0\nv 1 x 0\nf 1 2 1\n", r"line 2: cannot read 'x' as a vertex coordinate"),
     "short.obj": ("v 0 0 0\nv 1 0\nf 1 2 1\n", r"line 2: vertex 2 has 2 coordinates, needs 3"),
     "two.obj": (TETRA + "f 1 2\n", r"face 1 \(1-based, as in the file; line 5\) has only 2 vertices"),
     "nofaces.obj": (TETRA + "l 1 2\n", r"no faces \(no 'f' statements; 4 vertices\)"),

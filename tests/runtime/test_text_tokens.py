@@ -51,7 +51,11 @@ def test_parse_floats_equals_python_float():
     x = rng.standard_normal(5000) * 10.0 ** rng.integers(-320, 309, 5000)
     x = x.tolist()
     texts = [repr(v) for v in x] + ["%.17g" % v for v in x[:1000]] + ["%.3e" % v for v in x[:1000]]
-    texts += ["1", "-0", "+.5", "5.", "1E+3", "inf", "-nan", "0.000000000000000000000000000001234"]
+    u = rng.standard_normal(3000) * 10.0 ** rng.integers(-8, 9, 3000)
+    texts += ["%.6f" % v for v in u] + ["%.15g" % v for v in u] + ["%.16g" % v for v in u]  # plain decimals
+    texts += ["%.*f" % (k, v) for k, v in zip(rng.integers(0, 16, 3000).tolist(), (u / 10.0 ** rng.integers(0, 8, 3000)).tolist())]
+    texts += ["1", "-0", "+.5", "5.", "-.0", "999999999999999", "9999999999999999", "0.999999999999999",
+              "1E+3", "inf", "-nan", "0.000000000000000000000000000001234", "123456789012345.", ".000000000000001"]
     tok = tokenize(" ".join(texts).encode())
     got = parse_floats(tok, np.arange(len(texts)))
     want = np.array([float(t) for t in texts])
