@@ -26,6 +26,7 @@ import warnings
 
 import numpy as np
 
+from bclss_runtime.mesh import validate_mesh
 from bclss_runtime.mesh_io import read_mesh, write_mesh
 from bclss_runtime.text_tokens import write_rows
 
@@ -169,7 +170,9 @@ def main():
                  ("read OFF round-trip digits", files["off"], None),
                  ("read PLY ascii 8 decimals", ply_ascii, None)]
         readers = peers_read()
-        print("\nreading (ours: read_mesh, validated)")
+        Vv, Fv = read_mesh(files["ply"])
+        check = cpu_median(lambda: validate_mesh(Vv, Fv), args.repeat)
+        print(f"\nreading (ours: read_mesh, validated; validate_mesh alone takes {check:.2f} s of it)")
         for case, path, goal in cases:
             ours = cpu_median(lambda: read_mesh(path), args.repeat)
             peer_t = {}

@@ -105,22 +105,49 @@ def test_round_trip_with_boundary(tmp_path, ext):
     assert np.allclose(V2[F2], V[F], atol=1e-6)  # float32 STL: error 6e-8 here
 
 
-def test_written_files_read_by_peers(tmp_path):
+@pytest.fixture
+def cone_files(tmp_path):
     V, F = cone(7)
     for ext in FORMATS:
         write_mesh(tmp_path / f"c.{ext}", V, F)
+    return tmp_path, V, F
+
+
+def test_written_obj_and_stl_read_by_trimesh(cone_files):
     trimesh = pytest.importorskip("trimesh")
-    t = trimesh.load(tmp_path / "c.obj", process=False, maintain_order=True)
+    d, V, F = cone_files
+    t = trimesh.load(d / "c.obj", process=False, maintain_order=True)
     assert np.array_equal(t.vertices, V) and np.array_equal(t.faces, F)
-    t = trimesh.load(tmp_path / "c.stl", process=False)  # unmerged: 3 corners per facet
+    t = trimesh.load(d / "c.stl", process=False)  # unmerged: 3 corners per facet
     assert np.array_equal(np.asarray(t.triangles), V.astype(np.float32)[F].astype(np.float64))
+
+
+def test_written_ply_read_by_plyfile(cone_files):
     plyfile = pytest.importorskip("plyfile")
-    p = plyfile.PlyData.read(str(tmp_path / "c.ply"))
+    d, V, F = cone_files
+    p = plyfile.PlyData.read(str(d / "c.ply"))
     assert np.array_equal(np.stack([p["vertex"][c] for c in "xyz"], 1), V)
     assert np.array_equal(np.stack(p["face"]["vertex_indices"]), F)
+
+
+def test_written_off_read_by_meshio(cone_files):
     meshio = pytest.importorskip("meshio")
-    m = meshio.off.read(str(tmp_path / "c.off"))
+    d, V, F = cone_files
+    m = meshio.off.read(str(d / "c.off"))
     assert np.array_equal(m.points, V) and np.array_equal(m.cells_dict["triangle"], F)
+
+
+def test_written_mode_honours_umask(tmp_path):
+    V, F = cone(5)
+    old = os.umask(0o022)
+    try:
+        write_mesh(tmp_path / "a.ply", V, F)
+        os.umask(0o027)
+        write_mesh(tmp_path / "b.obj", V, F)
+    finally:
+        os.umask(old)
+    assert oct(os.stat(tmp_path / "a.ply").st_mode & 0o777) == "0o644"
+    assert oct(os.stat(tmp_path / "b.obj").st_mode & 0o777) == "0o640"
 
 
 def test_write_is_fast_enough_to_skip_validation(tmp_path):

@@ -38,12 +38,18 @@ def test_variants_colours_comments(tmp_path):
     m = read_mesh_file(tmp_path / "t.off")
     assert np.array_equal(m.V, [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
     assert np.array_equal(m.F, [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+
+
+def test_meshio_reads_a_plain_off_alike(tmp_path):
     meshio = pytest.importorskip("meshio")
-    plain = "OFF\n4 4 6\n" + "".join(f"{' '.join(map(str, v))}\n" for v in m.V) + \
-            "".join(f"3 {' '.join(map(str, f))}\n" for f in m.F)
-    (tmp_path / "p.off").write_text(plain)
+    rng = np.random.default_rng(2)
+    V = rng.standard_normal((4, 3)).round(6)
+    F = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]]
+    (tmp_path / "p.off").write_text("OFF\n4 4 6\n" + "".join(f"{a} {b} {c}\n" for a, b, c in V.tolist())
+                                    + "".join(f"3 {a} {b} {c}\n" for a, b, c in F))
+    ours = read_mesh_file(tmp_path / "p.off")
     peer = meshio.off.read(str(tmp_path / "p.off"))
-    assert np.array_equal(peer.points, m.V) and np.array_equal(peer.cells_dict["triangle"], m.F)
+    assert np.array_equal(peer.points, ours.V) and np.array_equal(peer.cells_dict["triangle"], ours.F)
 
 
 TETRA = "0 0 0\n1 0 0\n0 1 0\n0 0 1\n"

@@ -52,9 +52,16 @@ def test_binary_both_byte_orders_with_extra_properties(tmp_path, order):
     m = read_mesh_file(path, triangulate=True)
     assert np.array_equal(m.V, PYRAMID_V) and np.array_equal(m.F, PYRAMID_TRIS)
     assert m.n_triangulated == 1 and m.format == "ply"
+
+
+@pytest.mark.parametrize("order", ["<", ">"])
+def test_binary_pyramid_as_plyfile_reads_it(tmp_path, order):
     plyfile = pytest.importorskip("plyfile")
+    path = tmp_path / "p.ply"
+    path.write_bytes(binary_pyramid(order))
     p = plyfile.PlyData.read(str(path))
     assert [list(f) for f in p["face"]["vertex_indices"]] == PYRAMID_POLYS
+    assert np.array_equal(np.stack([p["vertex"][c] for c in "xyz"], 1), PYRAMID_V)
 
 
 def test_binary_uniform_and_mixed_runs(tmp_path):
