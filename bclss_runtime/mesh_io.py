@@ -18,6 +18,15 @@ in the file's numbering (OBJ 1-based, with line numbers), prefixed with the path
 Writers: OBJ and OFF (ASCII, shortest round-trip float representation), PLY (binary
 little-endian, float64), STL (binary, float32). Files are written atomically
 (:mod:`~bclss_runtime.atomic_write`).
+
+Why our own readers (measured on this project's 2-core machine, December 2026, 1.31 M
+faces; ``benchmarks/bench_io.py``): meshio refuses every textured OBJ (it ties ``vt`` to
+``v``); trimesh splits OBJ vertices at UV seams unless ``maintain_order=True`` and takes
+about as long as our whole validated read for the OBJ, 3.4 s for ASCII PLY; plyfile, made
+for PLY, needs 2.7 s for a binary face list unless told its length in advance
+(``known_list_len``) and 9 s for ASCII; numpy-stl reads binary STL well, but that is one
+``np.frombuffer`` call and it does not weld. So the ``io`` extra is empty: reading and
+writing mesh files needs nothing beyond numpy.
 """
 
 import os

@@ -216,7 +216,7 @@ def line_ranges(first, count):
 
 
 def _windows(tokens, index, width):
-    """``(k, width)`` uint8 array: the first ``width`` bytes from each token's start."""
+    """``(k, width)`` uint8 array (a writable copy): ``width`` bytes from each token's start."""
     return sliding_window_view(tokens.buf, width)[tokens.start[index]]
 
 
