@@ -218,7 +218,10 @@ def atomic_output(path, *, error=MeshError):
                     raise error(f"{path}: cannot write: directory {directory} does not exist") from None
                 raise error(f"{path}: cannot write: {exc.strerror}") from None
             try:
-                os.fchmod(fd, mode)
+                if hasattr(os, "fchmod"):
+                    os.fchmod(fd, mode)
+                else:  # pragma: no cover - Windows before Python 3.13
+                    os.chmod(tmp, mode)
             finally:
                 os.close(fd)
             yield tmp
