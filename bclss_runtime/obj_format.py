@@ -146,4 +146,4 @@ def write_obj(fh, V, F):
     """
     fh.write(f"# {V.shape[0]} vertices, {F.shape[0]} faces\n".encode("ascii"))
     write_rows(fh, "v %r %r %r\n", V)
-    write_rows(fh, "f %d %d %d\n", F + 1)
+    write_rows(fh, "f %d %d %d\n", F, offset=1)

@@ -323,11 +323,11 @@ def write_ply(fh, V, F, chunk=1 << 20):
     fh.write((f"ply\nformat binary_little_endian 1.0\ncomment written by bclss\n"
               f"element vertex {n}\nproperty double x\nproperty double y\nproperty double z\n"
               f"element face {m}\nproperty list uchar int vertex_indices\nend_header\n").encode("ascii"))
-    fh.write(np.ascontiguousarray(V, dtype="<f8").tobytes())
+    fh.write(np.ascontiguousarray(V, dtype="<f8").data)  # no copy for float64 input
     rec = np.dtype([("n", "u1"), ("v", "<i4", (3,))])
     for lo in range(0, m, chunk):
         part = F[lo:lo + chunk]
         block = np.empty(part.shape[0], dtype=rec)
         block["n"] = 3
         block["v"] = part
-        fh.write(block.tobytes())
+        fh.write(block.data)

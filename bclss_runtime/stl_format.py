@@ -186,4 +186,4 @@ def write_stl(fh, V, F, chunk=1 << 20):
         block = np.zeros(T.shape[0], dtype=_RECORD)
         block["normal"] = N
         block["corners"] = T
-        fh.write(block.tobytes())
+        fh.write(block.data)

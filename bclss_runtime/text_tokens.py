@@ -421,7 +421,7 @@ def parse_ints(tokens, index, what="integer", stop_at_slash=False):
     return value
 
 
-def write_rows(fh, fmt, rows, chunk=1 << 17):
+def write_rows(fh, fmt, rows, chunk=1 << 17, offset=0):
     """Write ``fmt % tuple(row)`` for every row, one formatting call per chunk of rows.
 
     Parameters
@@ -433,7 +433,9 @@ def write_rows(fh, fmt, rows, chunk=1 << 17):
     rows : (k, c) array
     chunk : int
         Rows per formatting call (bounds the memory of the Python objects involved).
+    offset : int
+        Added to every value (``1`` writes 0-based indices 1-based), chunk by chunk.
     """
     for lo in range(0, rows.shape[0], chunk):
-        part = rows[lo:lo + chunk]
+        part = rows[lo:lo + chunk] + offset if offset else rows[lo:lo + chunk]
         fh.write(((fmt * part.shape[0]) % tuple(part.ravel().tolist())).encode("ascii"))
