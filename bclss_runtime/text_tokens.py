@@ -323,7 +323,9 @@ def quick_lengths(tokens, index, limit=_PAD - 1):
     <= 32 at it) and the tokens where it fails are measured by :func:`token_lengths`.
     """
     index = np.asarray(index, dtype=np.int64)
-    nxt = np.append(tokens.start, tokens.buf.size - _PAD + 1)[index + 1]
+    last = tokens.start.size - 1
+    nxt = tokens.start[np.minimum(index + 1, last)]
+    nxt[index == last] = tokens.buf.size - _PAD + 1  # the last token: up to the end padding
     start = tokens.start[index]
     buf = tokens.buf
     length = nxt - start - 1
