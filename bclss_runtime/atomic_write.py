@@ -24,7 +24,7 @@ import threading
 
 from .errors import MeshError
 
-__all__ = ["atomic_output", "check_output_path", "new_file_mode"]
+__all__ = ["atomic_output", "check_output_path", "check_output_dir", "new_file_mode"]
 
 
 def new_file_mode():
@@ -115,6 +115,28 @@ def check_output_path(path, kinds=None, *, error=MeshError):
         raise error(f"{path}: cannot write: {parent} is not a directory")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise error(f"{path}: cannot write: directory {parent} is not writable")
+    return path
+
+
+def check_output_dir(path, *, error=MeshError):
+    """Check that ``path`` is a writable directory or can be made as one.
+
+    Raises ``error`` naming ``path`` if it exists as something other than a directory,
+    is not writable, or its parent is missing or not writable.
+    """
+    path = os.fspath(path)
+    target = os.path.abspath(path)
+    if os.path.exists(target):
+        if not os.path.isdir(target):
+            raise error(f"{path}: cannot write into it: it exists and is not a directory")
+        if not os.access(target, os.W_OK | os.X_OK):
+            raise error(f"{path}: cannot write into it: the directory is not writable")
+        return path
+    parent = os.path.dirname(target)
+    if not os.path.isdir(parent):
+        raise error(f"{path}: cannot create it: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise error(f"{path}: cannot create it: directory {parent} is not writable")
     return path
 
 

@@ -32,11 +32,11 @@ def _cmd_info(args):
 
 def _cmd_subdivide(args):
     from .correction_commands import _read
-    from .mesh_io import check_output_path, write_mesh
+    from .mesh_io import check_mesh_output, write_mesh
     from .parameters import check_output_size
     from .subdivision import subdivide
 
-    check_output_path(args.output)
+    check_mesh_output(args.output)
     mesh = _read(args)
     check_output_size(mesh.n_faces, args.levels, args.max_faces)
     V, F = subdivide(mesh, levels=args.levels, scheme=args.scheme, max_faces=args.max_faces)

@@ -57,6 +57,14 @@ def classification_rows(cls):
     return out
 
 
+def check_png_output(path):
+    """UsageError naming ``path`` unless a PNG can be written there (checked before any work)."""
+    from .atomic_write import check_output_path
+    from .errors import UsageError
+
+    return check_output_path(path, {".png"}, error=UsageError)
+
+
 def _read(args):
     from .mesh_io import read_mesh_file
 
@@ -128,10 +136,10 @@ def _check_method_options(args):
 
 def _cmd_correct(args):
     from .correction import LARGE_MOVE, correct_mesh, report
-    from .mesh_io import check_output_path, write_mesh
+    from .mesh_io import check_mesh_output, write_mesh
 
     _check_method_options(args)
-    check_output_path(args.output)
+    check_mesh_output(args.output)
     mesh = _read(args)
     res = correct_mesh(mesh, method=args.method, tables=args.tables, **_correction_options(args))
     write_mesh(args.output, res.V, res.F, validate=False)
@@ -163,9 +171,8 @@ def _cmd_figure(args):
 
     require("matplotlib", "figures", "drawing figures")  # before any work
     from .curvature_figure import correction_figure
-    from .mesh_io import check_output_path
 
-    check_output_path(args.output, kinds=(".png",))
+    check_png_output(args.output)
     mesh = _read(args)
     corrected = _corrections(mesh, args)
     correction_figure(mesh, corrected, args.output, levels=args.levels, view=args.view, vertex=args.vertex)
@@ -197,9 +204,11 @@ def _cmd_demo(args):
     from .bundled import bundled_mesh
     from .curvature_figure import correction_figure
     from .mesh import Mesh
-    from .mesh_io import check_output_dir, write_mesh
+    from .atomic_write import check_output_dir
+    from .errors import UsageError
+    from .mesh_io import write_mesh
 
-    check_output_dir(args.output)
+    check_output_dir(args.output, error=UsageError)
     mesh = Mesh(*bundled_mesh("bunny"))
     print(f"bundled bunny: {mesh.n_vertices} vertices, {mesh.n_faces} faces")
     corrected = _corrections(mesh, args)
@@ -219,10 +228,9 @@ def _cmd_figure3(args):
     from .errors import require
 
     require("matplotlib", "figures", "drawing figures")  # before any work
-    from .mesh_io import check_output_path
     from .overlap_figure import PAIR, overlap_figure
 
-    check_output_path(args.output, kinds=(".png",))
+    check_png_output(args.output)
     res = overlap_figure(args.output, levels=args.levels, tables=args.tables)
     before = dict(zip(res.before.vertex.tolist(), res.before.names.tolist()))
     after = dict(zip(res.after.vertex.tolist(), res.after.names.tolist()))

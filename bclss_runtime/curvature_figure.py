@@ -38,6 +38,15 @@ def _pyplot():
     return plt
 
 
+def save_png(fig, path):
+    """Write a figure as PNG atomically (temporary name, then rename); errors name ``path``."""
+    from .atomic_write import atomic_output
+    from .errors import UsageError
+
+    with atomic_output(path, error=UsageError) as tmp:
+        fig.savefig(tmp, format="png")
+
+
 def limit_curvature(V, F=None, levels=2):
     """Discrete Gauss curvature of the limit surface, sampled after ``levels`` steps.
 
@@ -226,5 +235,5 @@ def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, z
         cb = fig.colorbar(sm, ax=fig.axes[-ncols:], shrink=0.8, pad=0.01)
         cb.set_label("K", fontsize=7)
         cb.ax.tick_params(labelsize=7)
-    fig.savefig(path)
+    save_png(fig, path)
     plt.close(fig)

@@ -37,7 +37,7 @@ import numpy as np
 
 from .atomic_write import atomic_output, check_output_path
 from .errors import MeshError
-from .mesh import validate_mesh
+from .mesh import Mesh, validate_mesh
 
 __all__ = ["MESH_FORMATS", "MeshFile", "read_mesh", "read_mesh_file", "write_mesh",
            "check_mesh_output"]
@@ -50,9 +50,9 @@ class MeshFile(NamedTuple):
 
     Attributes
     ----------
-    V : (n,3) float64 array
-    F : (m,3) int64 array
-        Validated, 0-based into ``V``.
+    V : (n,3) float64 array, read-only
+    F : (m,3) int64 array, read-only
+        Validated, 0-based into ``V`` (the arrays of ``mesh``).
     path : str
     format : str
         ``"obj"``, ``"ply"``, ``"stl"`` or ``"off"``.
@@ -63,6 +63,9 @@ class MeshFile(NamedTuple):
         Unreferenced vertices dropped (``drop_unreferenced=True``).
     n_triangulated : int
         Polygons fan-triangulated (``triangulate=True``).
+    mesh : Mesh
+        The validated mesh with its connectivity: pass it to the library's functions to
+        skip their validation (:class:`~bclss_runtime.mesh.Mesh`).
     """
 
     V: np.ndarray
@@ -72,6 +75,7 @@ class MeshFile(NamedTuple):
     kept: np.ndarray
     n_dropped: int
     n_triangulated: int
+    mesh: Mesh
 
 
 def _format_of(path, action):
@@ -176,10 +180,10 @@ def read_mesh_file(path, *, triangulate=False, drop_unreferenced=False):
         keep = np.flatnonzero(used)
         V, F = V[keep], new_id[F]
     try:
-        V, F = validate_mesh(V, F)
+        mesh = Mesh(V, F)
     except MeshError as exc:
         raise _in_file_terms(path, exc, raw, keep, n_dropped) from None
-    return MeshFile(V, F, path, fmt, file_ids[keep], n_dropped, raw.n_triangulated)
+    return MeshFile(mesh.V, mesh.F, path, fmt, file_ids[keep], n_dropped, raw.n_triangulated, mesh)
 
 
 def read_mesh(path, *, triangulate=False, drop_unreferenced=False):
@@ -195,7 +199,8 @@ def read_mesh(path, *, triangulate=False, drop_unreferenced=False):
     -------
     V : (n,3) float64 array
     F : (m,3) int64 array
-        Validated (oriented manifold, no unreferenced vertices).
+        Validated (oriented manifold, no unreferenced vertices); writable arrays of
+        their own (``read_mesh_file(path).mesh`` gives the validated Mesh instead).
 
     Raises
     ------
@@ -203,7 +208,7 @@ def read_mesh(path, *, triangulate=False, drop_unreferenced=False):
         As :func:`read_mesh_file`.
     """
     m = read_mesh_file(path, triangulate=triangulate, drop_unreferenced=drop_unreferenced)
-    return m.V, m.F
+    return np.array(m.V), np.array(m.F)
 
 
 def _in_file_terms(path, exc, raw, keep, n_dropped):

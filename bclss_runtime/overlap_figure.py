@@ -17,7 +17,7 @@ of the limit surface around the pair before and after the local optimisation.
 
 import numpy as np
 
-from .curvature_figure import CLIP_PERCENTILE, _basis, _draw, _patch, _pyplot, limit_curvature
+from .curvature_figure import CLIP_PERCENTILE, _basis, _draw, _patch, _pyplot, limit_curvature, save_png
 from .mesh import Mesh
 
 __all__ = ["overlap_net", "overlap_figure", "PAIR"]
@@ -116,6 +116,6 @@ def overlap_figure(path, levels=4, tables=None, dpi=110):
     cb = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[1:].tolist(), shrink=0.8)
     cb.set_label(f"Gauss curvature K (clipped at {CLIP_PERCENTILE:g}th pct of |K|)", fontsize=7)
     cb.ax.tick_params(labelsize=7)
-    fig.savefig(path)
+    save_png(fig, path)
     plt.close(fig)
     return res
