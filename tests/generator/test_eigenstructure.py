@@ -78,7 +78,9 @@ def test_loop_spectrum_closed_forms(n):
     beta = (5 / 8 - lamn**2) / n
     want = [1, 5 / 8 - n * beta] + [1 / 8] * n + [1 / 16] * n
     want += [3 / 8 + np.cos(2 * np.pi * k / n) / 4 for k in range(1, n)]
-    assert np.allclose(ev, np.sort(want), atol=1e-7)  # eigvals of repeated roots: ~sqrt(eps)
+    # measured 4.3e-15 (n = 64): A is diagonalisable, so the repeated eigenvalues 1/8 and
+    # 1/16 come out to rounding (a defective one would err by ~sqrt(eps) = 1e-8)
+    assert np.allclose(ev, np.sort(want), rtol=0, atol=2e-14)
 
 
 @pytest.mark.parametrize("n", [5] + list(range(7, 65)))
@@ -91,7 +93,7 @@ def test_bclss_spectrum(shipped_tables, n):
     assert np.all(ev[6:] < lam**2 - 1e-3)
     # a plain numeric eigvals of A agrees with the symbolic eigenvalues
     num = np.sort(np.linalg.eigvals(two_ring_matrix(n, "bclss")).real)[::-1]
-    assert np.allclose(num, ev, atol=1e-6)
+    assert np.allclose(num, ev, rtol=0, atol=1e-14)  # measured 2.0e-15 over n = 5, 7..64
 
 
 def _spec_vectors_exact(n, scheme):

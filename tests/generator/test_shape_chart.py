@@ -93,14 +93,17 @@ def test_table1_from_scratch():
     rows = table1_from_scratch()
     assert [r.n for r in rows] == list(PAPER_TABLE1)
     for r in rows:
-        assert abs(r.d_min) <= 0.0012 and abs(r.d_max) <= 0.0012, r
+        # the paper rounded values read off sampled charts to 0.001 (SPEC section 5);
+        # measured: largest |difference| 0.00094 (r_max, n = 5)
+        assert abs(r.d_min) <= 0.001 and abs(r.d_max) <= 0.001, r
 
 
 @pytest.mark.parametrize("n", [7, 12])
 def test_polished_bounds_converged(n):
     a = valence_chart(n, "bclss", k=12, chart=False)
     b = valence_chart(n, "bclss", k=20, chart=False)
-    assert abs(a.r_min - b.r_min) < 1e-5 and abs(a.r_max - b.r_max) < 1e-5
+    # measured: r_min differs by 1.7e-14 (n = 12), r_max by 0 (the polish converges to the same point)
+    assert abs(a.r_min - b.r_min) < 1e-13 and abs(a.r_max - b.r_max) < 1e-13
     assert a.r_min <= a.grid_r_min + 1e-15 and a.r_max >= a.grid_r_max - 1e-15
 
 
@@ -140,10 +143,12 @@ def test_shipped_chart_structure(shipped_tables, n, scheme):
 
 def test_shipped_bounds_match_table1(shipped_tables):
     for n, (lo, hi) in PAPER_TABLE1.items():
-        assert abs(float(shipped_tables.get(n, "bclss", "r_min")) - lo) <= 0.0012
-        assert abs(float(shipped_tables.get(n, "bclss", "r_max")) - hi) <= 0.0012
+        # within the paper's rounding to 0.001; measured 0.00094 (r_max, n = 5)
+        assert abs(float(shipped_tables.get(n, "bclss", "r_min")) - lo) <= 0.001
+        assert abs(float(shipped_tables.get(n, "bclss", "r_max")) - hi) <= 0.001
         attrs = shipped_tables.dataset_attrs[f"bclss/valence_{n:02d}/bclss/r_min"]
-        assert attrs["r_min_convergence"] < 1e-5 and attrs["r_max_convergence"] < 1e-5
+        # measured: at most 2.8e-14 (r_min, n = 7) and 6.8e-14 (r_max, n = 5)
+        assert attrs["r_min_convergence"] < 3e-13 and attrs["r_max_convergence"] < 3e-13
 
 
 def test_shipped_box_spline_table(shipped_tables):

@@ -27,10 +27,9 @@ def test_regenerate_subset_matches_shipped(regenerated, shipped_tables):
     for name in names:
         a, b = regenerated.data[name], shipped_tables.data[name]
         assert a.dtype == b.dtype and a.shape == b.shape, name
-        if a.dtype.kind == "f":
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12, err_msg=name)
-        else:
-            assert np.array_equal(a, b), name
+        # measured: bit-identical (same code, same libraries, deterministic); a regeneration
+        # that differs in any bit is a change of the generator or of its libraries
+        assert np.array_equal(a, b), name
         assert regenerated.dataset_attrs[name] == shipped_tables.dataset_attrs[name], name
 
 

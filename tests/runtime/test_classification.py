@@ -124,7 +124,7 @@ def test_invariant_under_rigid_motion_scaling_relabelling(bunny, tables):
     R = _rotation(1)
     c = classify(2.5 * V @ R.T + np.array([1.0, -3.0, 0.5]), F, tables)
     np.testing.assert_array_equal(c.code, base.code)
-    np.testing.assert_allclose(c.r, base.r, atol=1e-9)
+    np.testing.assert_allclose(c.r, base.r, rtol=0, atol=2e-12)  # measured 4.5e-13
     rng = np.random.default_rng(2)
     perm = rng.permutation(V.shape[0])  # new vertex i is old perm[i]
     inv = np.argsort(perm)
@@ -133,7 +133,7 @@ def test_invariant_under_rigid_motion_scaling_relabelling(bunny, tables):
     cp = classify(V[perm], Fp, tables)
     rows = cp.of(inv[base.vertex])
     np.testing.assert_array_equal(cp.code[rows], base.code)
-    np.testing.assert_allclose(cp.r[rows], base.r, atol=1e-12)
+    np.testing.assert_allclose(cp.r[rows], base.r, rtol=0, atol=3e-13)  # measured 7.5e-14
     cf = classify(V, F[:, ::-1], tables)  # flipped orientation
     np.testing.assert_array_equal(cf.code, base.code)
 

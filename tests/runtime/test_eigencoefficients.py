@@ -77,8 +77,9 @@ def test_polar_coordinates_invariant_under_relabelling(tables, n):
             assert not deg[0] and not flat[0] and h[0, 0] >= 0
             seen.append((r[0], cb.reduce_theta(th)[0]))
     seen = np.array(seen)
-    np.testing.assert_allclose(seen[:, 0], seen[0, 0], atol=1e-12)
-    np.testing.assert_allclose(seen[:, 1], seen[0, 1], atol=1e-9)
+    # measured: r 1.1e-16 (1 ulp), reduced theta 5.6e-16 (n = 8)
+    np.testing.assert_allclose(seen[:, 0], seen[0, 0], rtol=0, atol=5e-16)
+    np.testing.assert_allclose(seen[:, 1], seen[0, 1], rtol=0, atol=3e-15)
 
 
 def test_orientation_flip_and_flat_and_degenerate(tables):

@@ -88,7 +88,9 @@ def test_limit_normals_match_fine_mesh(scheme):
         around = (Fk == v).any(axis=1)
         m = fn[around].sum(0)
         m /= np.linalg.norm(m)
-        assert np.degrees(np.arccos(min(1.0, float(N[v] @ m)))) < 1.0
+        # measured: at most 0.00103 degrees at level 5 (both schemes; 0.0037 at level 4,
+        # 0.00029 at level 6: the fine mesh converges to the exact normal)
+        assert np.degrees(np.arccos(min(1.0, float(N[v] @ m)))) < 0.003
 
 
 def test_boundary_normals_oriented():
@@ -110,7 +112,7 @@ def test_valence_300_limit():
 def test_gauss_curvature_sphere_and_boundary_nan():
     V, F = icosphere(4, radius=2.0)
     K = gauss_curvature(V, F)
-    assert np.allclose(K, 0.25, rtol=0.02)
+    assert np.allclose(K, 0.25, rtol=0.005, atol=0)  # measured: 0.0014 relative
     V, F = grid(5, 5)
     K = gauss_curvature(V, F)
     c = mesh_connectivity(V, F)

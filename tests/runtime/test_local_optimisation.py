@@ -94,8 +94,9 @@ def test_targets_on_the_margin_boundary(tables):
     rr = np.hypot(hm_o[:, 1], hm_o[:, 2]) / (np.hypot(hm_o[:, 1], hm_o[:, 2]) + hm_o[:, 0])
     tt = np.mod(np.arctan2(hm_o[:, 2], hm_o[:, 1]), 2 * np.pi)
     ell = cm == ELLIPTIC
-    np.testing.assert_allclose(rr[ell], b.r_lo_at(tt[ell]) - 0.02, atol=1e-9)
-    np.testing.assert_allclose(rr[~ell], b.r_hi_at(tt[~ell]) + 0.02, atol=1e-9)
+    # measured: 1.1e-16 (2 ulp of r ~ 0.4) for both; 1e-15 leaves room for other libms
+    np.testing.assert_allclose(rr[ell], b.r_lo_at(tt[ell]) - 0.02, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(rr[~ell], b.r_hi_at(tt[~ell]) + 0.02, rtol=0, atol=1e-15)
     # t* of the improvement lies strictly between 1 and 1/alpha_T (SPEC section 8)
     hi, _ = paper_targets(h, th, b, g3, g4, margin=0.02, improve=True)
     t = hi[:, 1] / hp[:, 1]
@@ -124,7 +125,8 @@ def test_tangential_changes_never_reduce_the_change(tables, n, seed, tang):
     dt[0, 3:6] += np.outer(tang[:3], t1) + np.outer(tang[3:], t2)
     assert np.linalg.norm(ring_displacement(Wp, dt)) >= base * (1 - 1e-12)
     # and p' solves W p' = d'
-    np.testing.assert_allclose(W @ (P[0] + ring_displacement(Wp, dd)[0]), d[0] + dd[0], atol=1e-10)
+    # measured: at most 5.7e-14 over 1200 draws of P ~ N(0, 1) (n = 5, 7, 9, 12)
+    np.testing.assert_allclose(W @ (P[0] + ring_displacement(Wp, dd)[0]), d[0] + dd[0], rtol=0, atol=2e-13)
 
 
 def _fan(center, n, radius, first_angle):
