@@ -164,3 +164,48 @@ def test_chart_equals_brute_force_on_all_segments(n):
     cols = np.arange(0, c.chart_theta.size, max(1, c.chart_theta.size // 40))
     want = brute_force_chart(n, "bclss", 6, c.chart_r, c.chart_theta[cols])
     assert np.array_equal(c.chart[:, cols], want)
+
+
+@pytest.mark.parametrize("n", [5, 7, 14, 40, 64])
+def test_characteristic_map_regular_recomputed(shipped_tables, n):
+    """The stored flag ``characteristic_map_regular`` recomputed independently: the
+    Jacobian of Psi = (psi1, psi2) by central differences of its *values* has one sign at
+    random points of all 12 triangles of a segment (the other segments are Psi turned by
+    2 pi j/n, same sign), and the generator's analytic Jacobian agrees with it."""
+    ev = ring_evaluator(n, "bclss")
+    rng = np.random.default_rng(n)
+    h = 1e-5
+    fd, exact = [], []
+    for t, (kind, _, _) in enumerate(ev.tris):
+        uv = rng.dirichlet([1.5, 1.5, 1.5], 40)[:, :2] * 0.96 + 0.01
+        x1, x2 = (uv[:, 0], uv[:, 1]) if kind == "up" else (1 - uv[:, 0], 1 - uv[:, 1])
+        tt = np.full(x1.size, t)
+
+        def psi(a, b):
+            val = ev.evaluate(tt, a, b)[0]
+            return val[:, 1], val[:, 2]
+
+        (s1a, s2a), (s1b, s2b) = psi(x1 + h, x2), psi(x1 - h, x2)
+        (t1a, t2a), (t1b, t2b) = psi(x1, x2 + h), psi(x1, x2 - h)
+        fd.append(((s1a - s1b) * (t2a - t2b) - (s2a - s2b) * (t1a - t1b)) / (4 * h * h))
+        exact.append(curvature_form(ev.evaluate(tt, x1, x2))[1])
+    fd, exact = np.concatenate(fd), np.concatenate(exact)
+    regular = bool((fd > 0).all() or (fd < 0).all())
+    assert regular == bool(shipped_tables.get(n, "bclss", "characteristic_map_regular"))
+    assert regular and np.abs(fd).min() > 0.5 * np.abs(fd).max()  # measured ratio >= 0.61
+    # central differences err by O(h^2) + rounding/h^2: measured 4.1e-10 relative (n = 40)
+    np.testing.assert_allclose(exact, fd, rtol=2e-9, atol=0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [5, 7, 14])
+def test_bounds_converged_beyond_both_stored_resolutions(shipped_tables, n):
+    """The stored ``r_*_convergence`` attributes (16 vs 24 samples per edge) say r_min /
+    r_max are converged; recomputed at 32 samples per edge they agree with the stored
+    values to the same order (measured 4.4e-14 (r_max, n = 5), 7.6e-14 (r_min, n = 14))."""
+    fine = valence_chart(n, "bclss", k=32, chart=False)
+    attrs = shipped_tables.dataset_attrs[f"bclss/valence_{n:02d}/bclss/r_min"]
+    for name, value in (("r_min", fine.r_min), ("r_max", fine.r_max)):
+        stored = float(shipped_tables.get(n, "bclss", name))
+        assert abs(value - stored) < 3e-13, (name, value - stored)
+        assert attrs[f"{name}_convergence"] < 3e-13

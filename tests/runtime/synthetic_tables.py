@@ -1,51 +1,40 @@
-"""Tables with shape-chart data for the runtime tests.
+"""Table variants for the runtime tests.
 
-Until the shipped tables carry ``r_min``, ``r_max``, ``r_lo``, ``r_hi`` (checked with
-``tables.has(7, "bclss", "r_lo")``), :func:`chart_tables` adds a stand-in built from the
-paper's Table 1 (SPEC section 5): constant ``r_lo = r_min``, ``r_hi = r_max``, and the
-chart that follows from them, for n = 5, 7..14. That stand-in is conservative (the true
-chart is elliptic up to ``r_lo(theta) >= r_min``), so tests that need the *true* chart
-(e.g. hybrid vertices against brute force) check :func:`has_shipped_chart`.
+:func:`chart_tables` is the shipped file, checked to carry the shape-chart data of every
+supported valence (the runtime tests rely on the true charts, never on a stand-in).
+:func:`chart_free_tables` is the shipped file without its chart part, as
+``bclss-tables generate --no-charts`` writes it.
 """
 
 from dataclasses import replace
 from functools import lru_cache
 
-import numpy as np
+from bclss_runtime.chart_bounds import has_chart
+from bclss_runtime.table_file import load_tables
 
-from bclss_runtime.table_file import load_tables, valence_group
-
-TABLE1 = {
-    5: (0.403, 0.485), 7: (0.404, 0.455), 8: (0.385, 0.474), 9: (0.368, 0.492),
-    10: (0.353, 0.513), 11: (0.339, 0.536), 12: (0.326, 0.562), 13: (0.313, 0.593),
-    14: (0.301, 0.631),
-}
-
-
-def has_shipped_chart(tables=None):
-    tables = load_tables() if tables is None else tables
-    return tables.has(7, "bclss", "r_lo")
+CHART_DATASETS = (
+    "r_min", "r_max", "r_min_at", "r_max_at", "theta", "r_lo", "r_hi", "chart", "chart_r",
+    "chart_theta", "characteristic_map_regular", "psi3_elliptic", "psi45_hyperbolic",
+    "rows_monotone", "elliptic_everywhere", "hyperbolic_everywhere",
+)
+"""Per-valence datasets of the chart part (tables/SCHEMA.md); ``--no-charts`` omits them."""
 
 
 @lru_cache(maxsize=1)
 def chart_tables():
-    """The shipped tables if they have charts, else the Table 1 stand-in."""
+    """The shipped tables; AssertionError if a valence 5, 7..64 lacks its chart."""
+    tables = load_tables()
+    missing = [n for n in [5, *range(7, 65)] if not has_chart(tables, n)]
+    assert not missing, f"shipped tables have no chart for valences {missing}"
+    return tables
+
+
+@lru_cache(maxsize=1)
+def chart_free_tables():
+    """The shipped tables without the chart part (datasets, box spline, chart root attributes)."""
     base = load_tables()
-    if has_shipped_chart(base):
-        return base
-    data = dict(base.data)
-    T, R = 1440, 200
-    theta = np.arange(T) * (2 * np.pi / T)
-    chart_r = (np.arange(R) + 0.5) / R
-    for n, (rmin, rmax) in TABLE1.items():
-        g = valence_group(n, "bclss")
-        row = np.where(chart_r < rmin, 2, np.where(chart_r > rmax, 0, 1)).astype(np.uint8)
-        data.update({
-            f"{g}/r_min": np.float64(rmin), f"{g}/r_max": np.float64(rmax),
-            f"{g}/theta": theta, f"{g}/r_lo": np.full(T, rmin), f"{g}/r_hi": np.full(T, rmax),
-            f"{g}/chart": np.repeat(row[:, None], 360, axis=1), f"{g}/chart_r": chart_r,
-            f"{g}/chart_theta": (np.arange(360) + 0.5) * (2 * np.pi / 360),
-            f"{g}/elliptic_everywhere": np.uint8(1), f"{g}/hyperbolic_everywhere": np.uint8(1),
-            f"{g}/rows_monotone": np.uint8(1),
-        })
-    return replace(base, data=data)
+    data = {k: v for k, v in base.data.items()
+            if k.rsplit("/", 1)[-1] not in CHART_DATASETS and not k.startswith("bclss/box_spline/")}
+    attrs = {k: v for k, v in base.attrs.items() if k != "chart_valences" and not k.startswith("max_")}
+    return replace(base, data=data, attrs=attrs,
+                   dataset_attrs={k: v for k, v in base.dataset_attrs.items() if k in data})

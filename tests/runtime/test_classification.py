@@ -20,7 +20,7 @@ from bclss_runtime.mesh import mesh_connectivity, remove_unreferenced_vertices
 from bclss_runtime.subdivision import subdivide
 
 from .synthetic_meshes import icosphere
-from .synthetic_tables import chart_tables, has_shipped_chart
+from .synthetic_tables import chart_free_tables, chart_tables
 
 
 @pytest.fixture(scope="module")
@@ -55,10 +55,10 @@ def _stable_chart_class(tables, n, r, theta):
 
 def test_bounds_decide_as_the_stored_chart(tables):
     """Where the chart-free bounds decide, the class is the stored chart's class at the
-    cell containing (r, theta): an independent check of r_min / r_max against the chart
-    (classify_polar's codes themselves come from r_lo / r_hi)."""
+    cell containing (r, theta). The chart is the generator's independent result (interval
+    counting of the curvature sign D at every cell), not derived from r_min / r_max."""
     rng = np.random.default_rng(0)
-    checked = 0
+    checked, seen = 0, set()
     for n in tables.valences("bclss"):
         if not (has_chart(tables, n) and tables.has(n, "bclss", "chart")):
             continue
@@ -69,14 +69,13 @@ def test_bounds_decide_as_the_stored_chart(tables):
         code, _, by = classify_polar(r, th, b)
         decided = by == 1
         assert decided[(r < b.r_min) | (r > b.r_max)].all()
-        implied = np.where(r < b.r_min, ELLIPTIC, HYPERBOLIC)  # what the bounds say
-        np.testing.assert_array_equal(code[decided], implied[decided], err_msg=f"valence {n}")
         ref = _stable_chart_class(tables, n, r, th)
         use = decided & (ref >= 0)
         assert use.sum() >= 0.9 * decided.sum()  # only cells at a class change are skipped
-        np.testing.assert_array_equal(implied[use], ref[use], err_msg=f"valence {n}")
+        np.testing.assert_array_equal(code[use], ref[use], err_msg=f"valence {n}")
+        seen |= set(ref[use].tolist())
         checked += int(use.sum())
-    assert checked > 0
+    assert checked > 0 and seen == {ELLIPTIC, HYPERBOLIC}
 
 
 def test_bunny_classes_and_reporting(bunny, tables):
@@ -92,8 +91,9 @@ def test_bunny_classes_and_reporting(bunny, tables):
     assert np.isfinite(c.d[sup]).all() and np.isfinite(c.r[sup]).all()
     assert (c.level[sup] == (~c.exact_at_level0[sup]).astype(int)).all()
     assert c.counts()["hybrid"] > 0
-    with pytest.raises(Exception):
-        c.of([int(np.flatnonzero(conn.valence == 6)[0])])
+    regular = int(np.flatnonzero(conn.valence == 6)[0])
+    with pytest.raises(MeshError, match=rf"vertex {regular} is regular or absent: not classified"):
+        c.of([regular])
 
 
 def test_boundary_and_untabled_are_unsupported(bunny, tables):
@@ -104,13 +104,22 @@ def test_boundary_and_untabled_are_unsupported(bunny, tables):
     bd = conn.is_boundary_vertex[c.vertex]
     assert bd.any() and (c.code[bd] == UNSUPPORTED).all()
     assert all(s == "boundary vertex" for s in c.note[bd])
-    # shipped tables without charts: valences are reported, not dropped
-    from bclss_runtime.table_file import load_tables
 
-    plain = load_tables()
-    if not has_shipped_chart(plain):
-        cp = classify(V, F, plain)
-        assert (cp.code == UNSUPPORTED).all() and len(cp) == len(classify(V, F, tables))
+
+def test_tables_without_charts_report_every_vertex_unsupported(bunny, tables):
+    """Tables as ``generate --no-charts`` writes them: every non-regular vertex is still
+    listed, as unsupported, with the reason (no chart) for the valences >= 5."""
+    V, F = bunny
+    with_charts = classify(V, F, tables)
+    cp = classify(V, F, chart_free_tables())
+    np.testing.assert_array_equal(cp.vertex, with_charts.vertex)
+    assert (cp.code == UNSUPPORTED).all()
+    big = cp.valence >= 5
+    assert big.sum() == 263  # 299 extraordinary, 36 of valence 3 or 4
+    for n, note in zip(cp.valence[big], cp.note[big]):
+        assert note == f"valence {n}: tables have no shape chart", note
+    assert np.isnan(cp.r).all() and np.isnan(cp.d).all()
+    np.testing.assert_array_equal(cp.note[~big], with_charts.note[~big])
 
 
 def _rotation(seed):
@@ -181,9 +190,8 @@ def test_bunny_against_brute_force_curvature_sign(bunny, tables):
     for code in (ELLIPTIC, HYPERBOLIC):
         rows = np.flatnonzero((c.code == code) & (c.margin > 0.06) & (c.decided_by == 1))
         picks += [(r, code) for r in rows[:2]]
-    if has_shipped_chart():
-        rows = np.flatnonzero((c.code == HYBRID) & (c.margin > 0.01))
-        picks += [(r, HYBRID) for r in rows[:1]]
+    rows = np.flatnonzero((c.code == HYBRID) & (c.margin > 0.01))
+    picks += [(r, HYBRID) for r in rows[:1]]
     assert len(picks) >= 4
     for row, code in picks:
         K = _brute_force_sign(V, F, c.vertex[row])

@@ -102,10 +102,18 @@ def test_boundary_normals_oriented():
 
 
 def test_valence_300_limit():
+    """Apex and bottom of valence 300: the limit points are on the axis (symmetry) and are
+    the limits of subdivision, approached by exactly mu_300 per step (mu_4 at the ring)."""
     V, F = cone(300)
     L = limit_positions(V, F, "bclss")
     N = limit_normals(V, F, "bclss")
-    assert L.shape == (302, 3) and np.isfinite(L).all()
+    assert L.shape == (302, 3)
+    assert np.abs(L[[0, 301], :2]).max() <= 2e-16  # measured 3.4e-17
+    err = np.array([np.linalg.norm(subdivide(V, F, k, "bclss")[0][:302] - L, axis=1) for k in range(1, 4)])
+    mu = subdominant_eigenvalue(mesh_connectivity(V, F).valence) ** 2  # 0.3906 (apex), 0.1406 (ring)
+    # measured: ratios equal mu to 3.6e-13 relative; a limit point off by delta would give
+    # |c mu^k - delta| instead, whose ratios are not mu
+    np.testing.assert_allclose(err[1:] / err[:-1], np.broadcast_to(mu, (2, 302)), rtol=2e-12, atol=0)
     assert np.allclose(N[0], [0, 0, 1], atol=1e-12) and np.allclose(N[301], [0, 0, -1], atol=1e-12)
 
 
@@ -120,9 +128,17 @@ def test_gauss_curvature_sphere_and_boundary_nan():
 
 
 def test_gauss_curvature_bunny_limit_surface():
+    """Against libigl (angle defect over its mixed Voronoi mass matrix, Meyer et al. 2003)
+    and Gauss-Bonnet (the bunny is closed, genus 0: total curvature 4 pi)."""
+    igl = pytest.importorskip("igl")
     from bclss_runtime.bundled import bundled_mesh
 
     V, F = bundled_mesh("bunny")
     Vk, Fk = subdivide(V, F, 2, "bclss")
-    K = gauss_curvature(limit_positions(Vk, Fk, "bclss"), Fk)
-    assert K.shape == (len(Vk),) and np.isfinite(K).all()
+    L = limit_positions(Vk, Fk, "bclss")
+    K = gauss_curvature(L, Fk)
+    area = igl.massmatrix(L, Fk, igl.MASSMATRIX_TYPE_VORONOI).diagonal()
+    K_igl = igl.gaussian_curvature(L, Fk) / area
+    scale = np.abs(K_igl).max()
+    np.testing.assert_allclose(K, K_igl, rtol=0, atol=5e-14 * scale)  # measured 1.3e-14 * scale
+    assert abs((K * area).sum() - 4 * np.pi) < 1e-11  # measured 1.8e-12

@@ -183,38 +183,94 @@ def _make_hybrid(V, F, tables):
     return V
 
 
+def _ring_from_faces(F, v):
+    """Counter-clockwise 1-ring of interior vertex v, chained from its faces (some start)."""
+    nxt = {}
+    for f in F[(F == v).any(axis=1)]:
+        k = int(np.flatnonzero(f == v)[0])
+        nxt[int(f[(k + 1) % 3])] = int(f[(k + 2) % 3])
+    ring = [next(iter(nxt))]
+    while len(ring) < len(nxt):
+        ring.append(nxt[ring[-1]])
+    return np.array(ring)
+
+
+def _closed_ring_as_classified(V, F, tables, cls, v):
+    """[v, p_1..p_n] starting at the neighbour for which W p equals the classified d."""
+    ring = _ring_from_faces(F, v)
+    W = tables.get(ring.size, "bclss", "W")
+    d = cls.d[cls.of([v])[0]]
+    for s in range(ring.size):
+        closed = np.concatenate([[v], np.roll(ring, -s)])
+        if np.allclose(W @ V[closed], d, rtol=0, atol=1e-13 * np.abs(d).max()):
+            return closed
+    raise AssertionError(f"no cyclic start of vertex {v}'s ring reproduces its coefficients")
+
+
+def _joint_min_norm(V, F, tables, res):
+    """The joint solve of SPEC section 8, assembled here from W and the faces.
+
+    Unknowns: the union of the corrected vertices' closed 1-rings (one per vertex, shared
+    or not); rows: all 6 rows of W_n per corrected vertex (no other BCLSS vertex touches
+    the rings of these nets), right side 0 on d0..d2 and (h' - h) nrm on d3..d5. If the
+    stacked matrix has not full row rank (rank tolerance 1e-10 of the largest singular
+    value, the module's), the d0 rows are dropped; then numpy's least-squares minimum-norm
+    solution. Returns (columns, dp, dropped, exact).
+    """
+    b = res.before
+    rings = [_closed_ring_as_classified(V, F, tables, b, v) for v in res.vertex]
+    cols = np.unique(np.concatenate(rings))
+    J = np.zeros((6 * len(rings), cols.size))
+    rhs = np.zeros((6 * len(rings), 3))
+    for i, closed in enumerate(rings):
+        J[6 * i:6 * i + 6, np.searchsorted(cols, closed)] = tables.get(closed.size - 1, "bclss", "W")
+        normal = b.normal[b.of([res.vertex[i]])[0]]
+        rhs[6 * i + 3:6 * i + 6] = (res.h_target[i] - res.h[i])[:, None] * normal[None, :]
+    s = np.linalg.svd(J, compute_uv=False)
+    dropped = (s > 1e-10 * s[0]).sum() < J.shape[0]
+    keep = np.arange(J.shape[0]) % 6 != 0 if dropped else np.ones(J.shape[0], bool)
+    dp = np.linalg.lstsq(J[keep], rhs[keep], rcond=1e-10)[0]
+    exact = np.linalg.norm(J[keep] @ dp - rhs[keep]) <= 1e-9 * np.linalg.norm(rhs[keep])
+    return cols, dp, dropped, exact
+
+
 @pytest.mark.parametrize("nA,nB,shared", [(5, 7, 1), (5, 5, 1), (5, 5, 2), (7, 8, 2)])
 def test_overlapping_rings_single_consistent_solution(tables, nA, nB, shared):
+    """isolation_steps=0 (the paper's setting): the joint solve equals numpy's
+    least-squares minimum-norm solution of the system assembled independently."""
     V, F = _overlap_net(nA, nB, shared)
     V = _make_hybrid(V, F, tables)
     c = classify(V, F, tables)
-    assert (c.code[c.of([0, 1])] == HYBRID).all()
-    res = correct_optimize(V, F, tables=tables, isolation_steps=0)  # the paper's setting
+    assert (c.code[c.of([0, 1])] == HYBRID).all() and (c.level[c.of([0, 1])] == 0).all()
+    res = correct_optimize(V, F, tables=tables, isolation_steps=0)
     assert res.level == 0
-    np.testing.assert_array_equal(np.sort(res.vertex), [0, 1])
+    np.testing.assert_array_equal(res.vertex, [0, 1])
     assert (res.cluster >= 0).all() and res.cluster[0] == res.cluster[1]
     assert res.success.all()
-    if (nA, nB, shared) == (5, 5, 2):
-        # 10 unknowns, 10 rows without d0, yet singular: beyond the paper (SPEC: at most
-        # min(n1, n2) - 5 shared vertices, n1 = n2 = 5 only with one); least squares
-        assert res.dropped_d0.all()
-        return
-    assert res.exact.all()
+    cols, dp, dropped, exact = _joint_min_norm(V, F, tables, res)
+    # (5, 5, 1): 11 unknowns < 12 rows, d0 rows dropped, exact; (5, 5, 2): 10 rows, 10
+    # unknowns, yet singular (beyond the paper: SPEC allows at most min(n1, n2) - 5 shared
+    # vertices), so least squares; the others: full rank, exact with d0
+    assert (dropped, exact) == {(5, 7, 1): (False, True), (5, 5, 1): (True, True),
+                                (5, 5, 2): (True, False), (7, 8, 2): (False, True)}[(nA, nB, shared)]
+    np.testing.assert_array_equal(res.dropped_d0, [dropped, dropped])
+    np.testing.assert_array_equal(res.exact, [exact, exact])
+    others = np.setdiff1d(np.arange(V.shape[0]), cols)
+    np.testing.assert_array_equal(res.V[others], V[others])
+    scale = np.abs(dp).max()
+    # measured: agrees to 9.9e-15 * scale (5-5-1)
+    np.testing.assert_allclose(res.V[cols] - V[cols], dp, rtol=0, atol=5e-14 * scale)
+    # one position per shared vertex, and it moved
+    shared_ids = [2] if shared == 1 else [2, 3]
+    assert (np.linalg.norm(res.V[shared_ids] - V[shared_ids], axis=1) > 1e-3 * scale).all()
     a = res.after
     ra, rb = a.of([0, 1]), res.before.of([0, 1])
-    assert not (a.code[ra] == HYBRID).any()
-    scale = np.abs(res.before.d[rb, :3]).max()
-    np.testing.assert_allclose(a.d[ra, 1:3], res.before.d[rb, 1:3], atol=1e-12 * scale)
-    # one position per shared vertex, and it moved: both systems hold with it
-    shared_ids = [2] if shared == 1 else [2, 3]
-    assert np.linalg.norm(res.V[shared_ids] - V[shared_ids]) > 0
-    rows_free = 6 * 2 - (2 if (nA + nB + 2 - shared) < 12 else 0)
-    if nA + nB + 2 - shared >= 12:  # enough unknowns: d0 kept too
-        assert not res.dropped_d0.any()
-        np.testing.assert_allclose(a.d[ra, 0], res.before.d[rb, 0], atol=1e-12 * scale)
-    else:  # the paper's n1 = n2 = 5 case: d0 rows dropped, limit points move
-        assert res.dropped_d0.all()
-    assert rows_free > 0
+    np.testing.assert_array_equal(a.code[ra], res.target)
+    if exact:  # d1, d2 kept, and d0 unless its rows were dropped; measured 2.8e-16 and 3.7e-16 (h)
+        kept = [1, 2] if dropped else [0, 1, 2]
+        dscale = np.abs(res.before.d[rb, :3]).max()
+        np.testing.assert_allclose(a.d[ra][:, kept], res.before.d[rb][:, kept], rtol=0, atol=1e-15 * dscale)
+        np.testing.assert_allclose(a.h[ra], res.h_target, rtol=0, atol=1.5e-15 * np.abs(res.h_target).max())
 
 
 def _assert_d012_kept(res):
@@ -250,12 +306,9 @@ def test_bunny_default_keeps_d012(tables):
     assert res.vertex.size > 0
     assert res.exact.all() and not res.dropped_d0.any() and res.success.all()
     _assert_d012_kept(res)
-    # the level is the smallest that is exact: one step is not (overlapping systems)
-    one = correct_optimize(V, F, tables=tables, isolation_steps=1)
-    if not (one.exact.all() and not one.dropped_d0.any()):
-        assert res.level == 2
-    else:
-        assert res.level == 1
+    # the level is the smallest that is exact: 0 is ruled out (adjacent modified vertices),
+    # one step is not exact (test_one_step_exact_flags_match_the_corrected_mesh), so 2
+    assert res.level == 2 and res.F.shape[0] == 16 * F.shape[0]
 
 
 def test_after_equals_reclassification(tables):
@@ -269,17 +322,26 @@ def test_after_equals_reclassification(tables):
         np.testing.assert_allclose(full.d, res.after.d, rtol=0, atol=1e-14 * np.nanmax(np.abs(full.d)))
 
 
-def test_adjacent_vertices_are_isolated_by_one_step(tables):
+def test_one_step_exact_flags_match_the_corrected_mesh(tables):
+    """isolation_steps=1 on the bunny: every one of the 20 hybrid vertices, judged by
+    classifying the corrected mesh afresh, reaches its target class; a vertex reported
+    exact keeps d1, d2 and reaches h' exactly, and every cluster reported inexact really
+    misses a constraint (so "auto" must go on to level 2)."""
     V, F = bundled_mesh()
     res = correct_optimize(V, F, tables=tables, isolation_steps=1)
-    assert res.level == 1
-    assert res.success.all()
-    assert np.isin(res.after.code[res.after.of(res.vertex)], (ELLIPTIC, HYPERBOLIC)).all()
-    ex = res.exact
-    rb, ra = res.before.of(res.vertex[ex]), res.after.of(res.vertex[ex])
-    if ex.any():
-        scale = np.abs(res.before.d[rb, :3]).max()
-        np.testing.assert_allclose(res.after.d[ra, 1:3], res.before.d[rb, 1:3], atol=1e-12 * scale)
+    assert res.level == 1 and res.vertex.size == 20 and res.success.all()
+    full = classify(res.V, res.F, tables)
+    rb, ra = res.before.of(res.vertex), full.of(res.vertex)
+    np.testing.assert_array_equal(full.code[ra], res.target)
+    scale = np.abs(res.before.d[rb, :3]).max(axis=(1, 2))
+    miss = np.maximum(np.abs(full.d[ra, 1:3] - res.before.d[rb, 1:3]).max(axis=(1, 2)) / scale,
+                      np.abs(full.h[ra] - res.h_target).max(axis=1) / np.abs(res.h_target).max(axis=1))
+    assert res.exact.sum() == 2  # measured: 2 of 20 (both solved alone)
+    assert (miss[res.exact] <= 3e-14).all(), miss[res.exact]  # measured 1.5e-15, 7.4e-15
+    for cl in np.unique(res.cluster[~res.exact]):
+        # measured: the least-missing inexact cluster misses by 7.1e-4; 1e-9 is the
+        # module's own exactness threshold on the residual
+        assert miss[res.cluster == cl].max() > 1e-9, (cl, miss[res.cluster == cl])
 
 
 def test_isolation_steps_zero_refused_when_modified_vertices_are_adjacent(tables):

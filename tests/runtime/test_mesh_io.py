@@ -28,11 +28,23 @@ def test_round_trip(tmp_path, bunny, ext):
     V2, F2 = read_mesh(path)
     assert V2.dtype == np.float64 and F2.dtype == np.int64
     if ext == "stl":  # STL is not indexed: meshio merges identical points in its own order
-        assert np.array_equal(np.sort(V2, axis=0), np.sort(V, axis=0))
         assert V2.shape == V.shape and F2.shape == F.shape
-        assert np.allclose(V2[F2].mean(axis=1).sum(0), V[F].mean(axis=1).sum(0))
+        # the bunny's points are distinct: map each read point to its original by exact match
+        _, first, inverse = np.unique(np.vstack([V, V2]), axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        assert first.size == V.shape[0] and (first < V.shape[0]).all()
+        old = first[inverse[V.shape[0]:]]  # read vertex i is original vertex old[i]
+        np.testing.assert_array_equal(V[old], V2)
+        # the same oriented triangles (each rotated to start at its smallest id), same order
+        np.testing.assert_array_equal(_canonical(old[F2]), _canonical(F))
     else:
         assert np.array_equal(V2, V) and np.array_equal(F2, F)
+
+
+def _canonical(F):
+    """Each face cyclically rotated to start at its smallest vertex id (orientation kept)."""
+    k = np.argmin(F, axis=1)
+    return np.take_along_axis(F, (k[:, None] + np.arange(3)) % 3, axis=1)
 
 
 def test_bundled_bunny():
