@@ -71,3 +71,11 @@ def grid(nx=4, ny=3):
     c, d = vid[1:, 1:].ravel(), vid[:-1, 1:].ravel()
     F = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
     return V, F.astype(np.int64)
+
+
+def saddle_cone(n, height=1.0, wave=0.1):
+    """:func:`cone` with the ring lifted by ``wave cos(2 phi)``: apex (0) and bottom (n + 1)
+    get nonzero index-2 components (r > 0) instead of the pure-psi3 r = 0 of the cone."""
+    V, F = cone(n, height)
+    V[1:n + 1, 2] += wave * np.cos(2 * (2 * np.pi * np.arange(n) / n))
+    return V, F

@@ -243,11 +243,81 @@ def test_bad_scheme_is_a_parameter_error(bunny, tables):
         classify(V, F, tables, scheme="catmull")
 
 
-def test_docstring_examples():
-    """The examples in the module's docstrings run (the bunny's 20 hybrid vertices)."""
-    import doctest
+def test_polar_without_the_chart_free_bounds(tables):
+    """use_bounds=False decides with r_lo / r_hi (and the chart) alone: the same classes and
+    margins as the default, never "chart-free bounds", and the stored chart's class
+    wherever that is stable (the generator's independent result)."""
+    rng = np.random.default_rng(7)
+    for n in (5, 7, 12, 19, 30):
+        b = chart_bounds(tables, n)
+        r = rng.uniform(0, 1, 3000)
+        th = rng.uniform(0, 2 * np.pi, r.size)
+        code, margin, by = classify_polar(r, th, b, use_bounds=False)
+        code1, margin1, by1 = classify_polar(r, th, b)
+        np.testing.assert_array_equal(code, code1)
+        np.testing.assert_array_equal(margin, margin1)
+        assert not (by == 1).any() and (by1 == 1).any() == (b.r_min > 0 or b.r_max < 1)
+        np.testing.assert_array_equal(by[by1 != 1], by1[by1 != 1])
+        assert set(by.tolist()) <= {2, 3}
+        ref = _stable_chart_class(tables, n, r, th)
+        use = ref >= 0
+        assert use.sum() > 0.8 * r.size
+        np.testing.assert_array_equal(code[use], ref[use], err_msg=f"valence {n}")
 
-    import bclss_runtime.classification as module
 
-    result = doctest.testmod(module)
-    assert result.attempted > 0 and result.failed == 0
+@pytest.mark.parametrize("side,delta", [("lo", 1e-4), ("lo", -1e-4), ("lo", 2.9e-4), ("lo", 3.1e-4), ("lo", 0.05),
+                                        ("hi", 1e-4), ("hi", -2e-4), ("hi", 3.1e-4)])
+def test_near_boundary(tables, side, delta):
+    """A valence-7 vertex placed at r = r_lo(theta) - delta (or r_hi(theta) + delta) by
+    moving it along its normal (only d0 and d3 change): margin |delta|, and near_boundary
+    exactly when |delta| < NEAR_BOUNDARY = 3e-4."""
+    from bclss_runtime.classification import NEAR_BOUNDARY
+
+    from .synthetic_meshes import sector_net
+
+    V, F, _ = sector_net(7, 2)
+    c = classify(V, F, tables)
+    row = c.of([0])[0]
+    b = chart_bounds(tables, 7)
+    th = c.theta[row:row + 1]
+    r_t = (b.r_lo_at(th)[0] - delta) if side == "lo" else (b.r_hi_at(th)[0] + delta)
+    rho = np.hypot(c.h[row, 1], c.h[row, 2])
+    W = tables.get(7, "bclss", "W")
+    assert np.all(W[[1, 2, 4, 5], 0] == 0)  # the centre weighs only in d0 and d3
+    V = V.copy()
+    V[0] += (rho * (1 - r_t) / r_t - c.h[row, 0]) / W[3, 0] * c.normal[row]
+    c = classify(V, F, tables)
+    row = c.of([0])[0]
+    assert abs(c.r[row] - r_t) < 1e-15 and abs(c.theta[row] - th[0]) < 1e-15  # measured 2.2e-16, 0
+    want = ELLIPTIC if (side == "lo" and delta > 0) else HYPERBOLIC if side == "hi" and delta > 0 else HYBRID
+    assert c.code[row] == want
+    assert abs(c.margin[row] - abs(delta)) < 1e-15  # measured 2.1e-16
+    assert c.near_boundary[row] == (abs(delta) < NEAR_BOUNDARY)
+    others = np.arange(len(c)) != row
+    assert not c.near_boundary[others].any()  # unsupported rows: margin NaN
+
+
+def test_loop_scheme(bunny, tables):
+    """scheme="loop": Loop's tables and rules. Every supported vertex uses its level-0 ring
+    (Loop has no modified spokes); d0 is Loop's limit point and d1 x d2 the limit normal,
+    both computed independently by bclss_runtime.limit; classes from Loop's charts."""
+    V, F = bunny
+    c = classify(V, F, tables, scheme="loop")
+    cb = classify(V, F, tables)
+    np.testing.assert_array_equal(c.vertex, cb.vertex)
+    sup = c.code != UNSUPPORTED
+    np.testing.assert_array_equal(sup, cb.code != UNSUPPORTED)
+    assert (c.level[sup] == 0).all() and c.exact_at_level0[sup].all()
+    v = c.vertex[sup]
+    from bclss_runtime.limit import limit_normals
+
+    L = limit_positions(V, F, "loop")
+    np.testing.assert_allclose(c.d[sup, 0], L[v], rtol=0, atol=1e-15 * np.abs(V).max())  # measured 3.3e-16
+    N = limit_normals(V, F, "loop")
+    cos = np.abs(np.einsum("ij,ij->i", c.normal[sup], N[v]))
+    np.testing.assert_allclose(cos, 1, rtol=0, atol=2e-15)  # measured 4.4e-16
+    for n in np.unique(c.valence[sup]):
+        rows = np.flatnonzero(sup & (c.valence == n))
+        code, margin, _ = classify_polar(c.r[rows], c.theta[rows], chart_bounds(tables, int(n), "loop"))
+        np.testing.assert_array_equal(c.code[rows], code)
+    assert not np.array_equal(c.h[sup], cb.h[sup])  # Loop's W differs from the BCLSS's

@@ -383,3 +383,64 @@ def test_isolation_steps_three_is_accepted(tables):
     V, F = bundled_mesh("bunny")
     res = correct_optimize(V, F, tables=tables, isolation_steps=3)
     assert res.level == 3 and res.F.shape[0] == 64 * F.shape[0] and res.success.all()
+
+
+def test_paper_targets_chart_free(tables):
+    """use_chart=False: the un-improved target (alpha_T h3, h4, h5) sits at r_min - margin
+    or r_max + margin; the improvement scales it by t* in (1, 1/alpha_T), keeping r."""
+    n = 8
+    b = chart_bounds(tables, n)
+    g3, g4 = normal_metric(tables.get(n, "bclss", "W_pinv"))
+    rng = np.random.default_rng(5)
+    th = rng.uniform(0, 2 * np.pi, 200)
+    r = rng.uniform(b.r_min + 1e-3, b.r_max - 1e-3, th.size)
+    h = np.stack([1 - r, r * np.cos(th), r * np.sin(th)], axis=1)
+    raw, code = paper_targets(h, th, b, g3, g4, margin=0.02, improve=False, use_chart=False)
+    np.testing.assert_array_equal(raw[:, 1:], h[:, 1:])
+    rho = np.hypot(raw[:, 1], raw[:, 2])
+    r_raw = rho / (rho + raw[:, 0])
+    want = np.where(code == ELLIPTIC, b.r_min - 0.02, b.r_max + 0.02)
+    np.testing.assert_allclose(r_raw, want, rtol=0, atol=5e-16)  # measured 1.1e-16
+    assert {ELLIPTIC, HYPERBOLIC} == set(code.tolist())
+    imp, code2 = paper_targets(h, th, b, g3, g4, margin=0.02, improve=True, use_chart=False)
+    np.testing.assert_array_equal(code2, code)
+    t = imp / raw
+    np.testing.assert_allclose(t, t[:, :1] * np.ones(3), rtol=1e-15, atol=0)  # one factor per row
+    alpha = raw[:, 0] / h[:, 0]
+    assert ((t[:, 0] - 1) * (1 / alpha - t[:, 0]) > 0).all()
+
+
+def test_optimize_paper_targets_with_chart_free_bounds(bunny2, tables):
+    """target="paper", bounds="chart_free" on the isolated bunny: every corrected vertex,
+    classified afresh, sits at r_min - margin / r_max + margin, theta kept; the
+    improvement never costs more than the raw target."""
+    from bclss_runtime.chart_bounds import chart_bounds as bounds_of
+
+    V, F = bunny2
+    res = correct_optimize(V, F, tables=tables, target="paper", bounds="chart_free")
+    raw = correct_optimize(V, F, tables=tables, target="paper", bounds="chart_free", improve=False)
+    for r in (res, raw):
+        assert r.level == 0 and r.vertex.size == 20 and r.exact.all() and r.uncorrectable.size == 0
+        full = classify(r.V, r.F, tables)
+        ra, rb = full.of(r.vertex), r.before.of(r.vertex)
+        np.testing.assert_array_equal(full.code[ra], r.target)
+        want = np.array([bounds_of(tables, int(n)).r_min - 0.02 if t == ELLIPTIC else bounds_of(tables, int(n)).r_max + 0.02
+                         for n, t in zip(r.valence, r.target)])
+        np.testing.assert_allclose(full.r[ra], want, rtol=0, atol=2e-13)  # measured 5.1e-14
+        np.testing.assert_allclose(full.theta[ra], r.before.theta[rb], rtol=0, atol=4e-13)  # measured 9.1e-14
+    np.testing.assert_array_equal(res.target, raw.target)
+    assert (res.ring_change <= raw.ring_change * (1 + 1e-12)).all()
+
+
+def test_uncorrectable_large_valence_is_reported():
+    """Valence 32 (no reachable class at any theta): the hybrid apex and bottom of a
+    saddle-shaped cone are reported uncorrectable by id; nothing moves."""
+    from .synthetic_meshes import saddle_cone
+
+    V, F = saddle_cone(32)
+    for target in ("min_norm", "paper"):
+        res = correct_optimize(V, F, target=target)
+        np.testing.assert_array_equal(res.before.vertex[res.before.code == HYBRID], [0, 33])
+        np.testing.assert_array_equal(res.uncorrectable, [0, 33])
+        assert res.vertex.size == 0 and res.level == 0
+        np.testing.assert_array_equal(res.V, V)

@@ -139,3 +139,94 @@ def test_total_scale_factor_bad_parameters(tables):
                      (dict(margin="x"), "margin")):
         with pytest.raises(ParameterError, match=name):
             total_scale_factor(h, th, b, **kw)
+
+
+def _target_r(tables, valence, target, theta, bounds, margin=0.02):
+    """The r each corrected vertex must land on (module docstring of symmetric_correction)."""
+    from bclss_runtime.chart_bounds import chart_bounds
+
+    out = np.empty(theta.size)
+    for i, (n, t) in enumerate(zip(valence, target)):
+        b = chart_bounds(tables, int(n))
+        if bounds == "chart":
+            out[i] = b.r_lo_at(theta[i:i + 1])[0] - margin if t == ELLIPTIC else b.r_hi_at(theta[i:i + 1])[0] + margin
+        else:
+            out[i] = b.r_min - margin if t == ELLIPTIC else b.r_max + margin
+    return out
+
+
+@pytest.fixture(scope="module")
+def forced(bunny, tables):
+    V, F = bunny
+    return {(t, b): correct_symmetric(V, F, target=t, bounds=b, tables=tables)
+            for t in ("nearest", "elliptic", "hyperbolic") for b in ("chart", "chart_free")}
+
+
+@pytest.mark.parametrize("target", ["nearest", "elliptic", "hyperbolic"])
+@pytest.mark.parametrize("bounds", ["chart", "chart_free"])
+def test_targets_and_chart_free_bounds(forced, tables, target, bounds):
+    """Every hybrid vertex of the level-1 bunny is corrected to the class asked for, and a
+    fresh classification of the result finds it exactly at r_lo(theta) - margin /
+    r_hi(theta) + margin (r_min - margin / r_max + margin for "chart_free"), theta kept."""
+    res = forced[(target, bounds)]
+    cls = res.classification
+    np.testing.assert_array_equal(res.vertex, cls.vertex[cls.code == HYBRID])
+    assert res.vertex.size == 20 and res.uncorrectable.size == 0
+    if target != "nearest":
+        assert (res.target == (ELLIPTIC if target == "elliptic" else HYPERBOLIC)).all()
+    after = classify(res.V, res.F, tables)
+    ra, rb = after.of(res.vertex), cls.of(res.vertex)
+    np.testing.assert_array_equal(after.code[ra], res.target)
+    want = _target_r(tables, res.valence, res.target, cls.theta[rb], bounds)
+    np.testing.assert_allclose(after.r[ra], want, rtol=0, atol=4e-14)  # measured 9.3e-15
+    np.testing.assert_allclose(after.theta[ra], cls.theta[rb], rtol=0, atol=1e-15)  # measured 0
+
+
+def test_chart_free_bounds_move_further(forced):
+    """r_min <= r_lo(theta) and r_max >= r_hi(theta): the chart-free targets need a larger
+    factor towards elliptic and a smaller one towards hyperbolic, vertex by vertex."""
+    for target, sign in (("elliptic", 1), ("hyperbolic", -1)):
+        chart, free = forced[(target, "chart")], forced[(target, "chart_free")]
+        np.testing.assert_array_equal(chart.vertex, free.vertex)
+        assert (sign * (free.alpha_T - chart.alpha_T) >= 0).all()
+        assert (sign * (free.alpha_T - chart.alpha_T) > 0).any()
+        assert ((chart.alpha_T > 1) if sign > 0 else (chart.alpha_T < 1)).all()
+
+
+def test_total_scale_factor_chart_free(tables):
+    """use_chart=False: r' = rho/(rho + alpha_T h3) lands on r_min - margin or r_max + margin,
+    the nearer of the two in |log alpha_T|; unreachable (h3 = 0) is NaN / -1."""
+    from bclss_runtime.chart_bounds import chart_bounds
+
+    b = chart_bounds(tables, 9)
+    rng = np.random.default_rng(4)
+    r = rng.uniform(b.r_min + 1e-3, b.r_max - 1e-3, 300)
+    th = rng.uniform(0, 2 * np.pi, r.size)
+    h = np.stack([1 - r, r * np.cos(th), r * np.sin(th)], axis=1) * rng.uniform(0.1, 10, (r.size, 1))
+    h[0, 0] = 0.0
+    alpha, code = total_scale_factor(h, th, b, margin=0.01, use_chart=False)
+    assert np.isnan(alpha[0]) and code[0] == -1
+    rho = np.hypot(h[1:, 1], h[1:, 2])
+    r_new = rho / (rho + alpha[1:] * h[1:, 0])
+    want = np.where(code[1:] == ELLIPTIC, b.r_min - 0.01, b.r_max + 0.01)
+    np.testing.assert_allclose(r_new, want, rtol=0, atol=5e-16)  # measured 1.1e-16 (1 ulp)
+    other = np.where(code[1:] == ELLIPTIC, b.r_max + 0.01, b.r_min - 0.01)
+    alpha_other = rho * (1 - other) / (other * h[1:, 0])
+    assert (np.abs(np.log(alpha[1:])) <= np.abs(np.log(alpha_other))).all()
+    assert {ELLIPTIC, HYPERBOLIC} == set(code[1:].tolist())
+
+
+def test_uncorrectable_large_valence_is_reported():
+    """Valence 32 (r_lo = 0, r_hi = 1 for every theta, the stored chart hybrid everywhere):
+    both hybrid vertices of a saddle-shaped cone are reported uncorrectable by id, and the
+    result is the plain BCLSS step."""
+    from .synthetic_meshes import saddle_cone
+
+    V, F = saddle_cone(32)
+    res = correct_symmetric(V, F)
+    cls = res.classification
+    np.testing.assert_array_equal(cls.vertex[cls.code == HYBRID], [0, 33])
+    assert (cls.decided_by[cls.of([0, 33])] == 3).all()  # by the sampled chart
+    np.testing.assert_array_equal(res.uncorrectable, [0, 33])
+    assert res.vertex.size == 0
+    np.testing.assert_array_equal(res.V, subdivide(V, F, 1)[0])
