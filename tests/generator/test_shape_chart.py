@@ -209,3 +209,78 @@ def test_bounds_converged_beyond_both_stored_resolutions(shipped_tables, n):
         stored = float(shipped_tables.get(n, "bclss", name))
         assert abs(value - stored) < 3e-13, (name, value - stored)
         assert attrs[f"{name}_convergence"] < 3e-13
+
+
+OFFSETS = (0.0, 0.25, 0.5, 0.75)
+
+
+@pytest.fixture(scope="module")
+def offset_boundaries():
+    """r_lo, r_hi of valences 7 and 14 recomputed by the generator's own method (16 samples
+    per edge, refined around the attaining samples) on the stored theta grid shifted by a
+    fraction f of its step, i.e. at the angles between the stored grid points."""
+    import generator.shape_chart as sc
+
+    grid = sc.theta_grid
+    out = {}
+    try:
+        for n in (7, 14):
+            step = 2 * np.pi / grid(n).size
+            for f in OFFSETS:
+                sc.theta_grid = lambda n_, approx=1440, f=f: grid(n_, approx) + f * step
+                c = sc.valence_chart(n, "bclss", k=16, chart=False, polish=False)
+                out[n, f] = (c.theta, c.r_lo, c.r_hi)
+    finally:
+        sc.theta_grid = grid
+    return out
+
+
+def _interpolation_errors(shipped_tables, offset_boundaries, n, f):
+    theta = shipped_tables.get(n, "bclss", "theta")
+    at, lo, hi = offset_boundaries[n, f]
+    errs = {}
+    for side, exact in (("lo", lo), ("hi", hi)):
+        stored = shipped_tables.get(n, "bclss", f"r_{side}")
+        errs[side] = np.abs(np.interp(at, theta, stored, period=2 * np.pi) - exact).max()
+    return errs
+
+
+# measured max over f = 1/4, 1/2, 3/4 (the error is largest at the quarter points)
+MEASURED_INTERPOLATION_ERROR = {(7, "lo"): 1.9e-6, (7, "hi"): 9.7e-8, (14, "lo"): 2.1e-7, (14, "hi"): 1.2e-6}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [7, 14])
+def test_stored_boundaries_interpolate_within_the_stated_error(shipped_tables, offset_boundaries, n):
+    """Linear interpolation of the stored r_lo / r_hi errs between the grid angles by at most
+    the stated ``interpolation_error`` (dataset attribute) and the root maximum, and by at
+    most a few times the error measured today."""
+    for side in ("lo", "hi"):
+        zero = _interpolation_errors(shipped_tables, offset_boundaries, n, 0.0)[side]
+        assert zero == 0.0, (n, side, zero)  # the recomputation reproduces the stored values
+    worst = {side: max(_interpolation_errors(shipped_tables, offset_boundaries, n, f)[side] for f in OFFSETS[1:])
+             for side in ("lo", "hi")}
+    for side, err in worst.items():
+        stated = shipped_tables.dataset_attrs[f"bclss/valence_{n:02d}/bclss/r_{side}"]["interpolation_error"]
+        assert err <= stated, (n, side, err, stated)
+        assert err <= shipped_tables.attrs[f"max_r_{side}_interpolation_error"]
+        assert err <= 4 * MEASURED_INTERPOLATION_ERROR[n, side], (n, side, err)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [7, 14])
+def test_stated_interpolation_error_is_the_midpoint_error(shipped_tables, offset_boundaries, n):
+    """tables/SCHEMA.md: ``interpolation_error`` is "linear interpolation vs exact at
+    mid-points". Recomputed at the mid-points with the method that produced the stored
+    values, the error must equal the stated one to within the stated sampling error."""
+    mid = _interpolation_errors(shipped_tables, offset_boundaries, n, 0.5)
+    for side, err in mid.items():
+        attrs = shipped_tables.dataset_attrs[f"bclss/valence_{n:02d}/bclss/r_{side}"]
+        stated, sampling = attrs["interpolation_error"], attrs["sampling_error"]
+        assert abs(stated - err) <= sampling + 1e-9, (
+            f"valence {n} r_{side}: stated interpolation_error {stated:.3g}, but linear interpolation "
+            f"of the stored values errs by {err:.3g} at the mid-points (recomputed with refinement; "
+            f"sampling error {sampling:.2g}). The stored figure compares the refined boundary with "
+            "the unrefined grid-sample boundary at the mid-points (generator/chart_tables.py passes "
+            "c.Q, the grid samples only, to ring_boundaries), i.e. it measures the refinement, "
+            "not the interpolation")
