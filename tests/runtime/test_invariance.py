@@ -19,8 +19,6 @@ both meshes (:func:`_coordinate_map`).
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
@@ -32,6 +30,10 @@ from bclss_runtime.local_optimisation import correct_optimize
 from bclss_runtime.subdivision import subdivide
 from bclss_runtime.symmetric_correction import correct_symmetric
 from bclss_runtime.table_file import load_tables
+
+hypothesis = pytest.importorskip("hypothesis")  # the test extra
+pytest.importorskip("meshio")  # the bundled bunny (the io extra)
+given, settings, st = hypothesis.given, hypothesis.settings, hypothesis.strategies
 
 MIRROR = np.diag([-1.0, 1.0, 1.0])
 
