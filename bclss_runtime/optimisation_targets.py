@@ -155,12 +155,12 @@ def min_norm_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nea
     u3 = s3 * h[:, 0]
     ru = s4 * np.hypot(h[:, 1], h[:, 2])
     sq = np.sqrt(g4 / g3)
-    grid = np.arange(_COARSE) * (2 * np.pi / _COARSE)
-    res = _wedge_best(u3, ru, theta, grid, bounds, sq, margin, which)
-    own = _wedge_best(u3, ru, theta, theta[:, None], bounds, sq, margin, which)
-    better = own[0] < res[0]
-    res = tuple(np.where(better, a, b) for a, b in zip(own, res))
+    # the grid is laid out around each vertex's own theta, symmetric (offset 0 = its own
+    # theta): relabelling the ring (theta + 4 pi j / n) or mirroring it (-theta) maps the
+    # grid onto itself, so the target does not depend on either
     step = 2 * np.pi / _COARSE
+    offsets = np.arange(-(_COARSE // 2), _COARSE // 2 + 1) * step
+    res = _wedge_best(u3, ru, theta, theta[:, None] + offsets[None, :], bounds, sq, margin, which)
     for _ in range(2):
         local = res[3][:, None] + np.linspace(-step, step, 17)[None, :]
         new = _wedge_best(u3, ru, theta, local, bounds, sq, margin, which)

@@ -93,14 +93,17 @@ def test_table1_from_scratch():
     rows = table1_from_scratch()
     assert [r.n for r in rows] == list(PAPER_TABLE1)
     for r in rows:
-        assert abs(r.d_min) <= 0.0012 and abs(r.d_max) <= 0.0012, r
+        # the paper rounded values read off sampled charts to 0.001 (SPEC section 5);
+        # measured: largest |difference| 0.00094 (r_max, n = 5)
+        assert abs(r.d_min) <= 0.001 and abs(r.d_max) <= 0.001, r
 
 
 @pytest.mark.parametrize("n", [7, 12])
 def test_polished_bounds_converged(n):
     a = valence_chart(n, "bclss", k=12, chart=False)
     b = valence_chart(n, "bclss", k=20, chart=False)
-    assert abs(a.r_min - b.r_min) < 1e-5 and abs(a.r_max - b.r_max) < 1e-5
+    # measured: r_min differs by 1.7e-14 (n = 12), r_max by 0 (the polish converges to the same point)
+    assert abs(a.r_min - b.r_min) < 1e-13 and abs(a.r_max - b.r_max) < 1e-13
     assert a.r_min <= a.grid_r_min + 1e-15 and a.r_max >= a.grid_r_max - 1e-15
 
 
@@ -140,10 +143,12 @@ def test_shipped_chart_structure(shipped_tables, n, scheme):
 
 def test_shipped_bounds_match_table1(shipped_tables):
     for n, (lo, hi) in PAPER_TABLE1.items():
-        assert abs(float(shipped_tables.get(n, "bclss", "r_min")) - lo) <= 0.0012
-        assert abs(float(shipped_tables.get(n, "bclss", "r_max")) - hi) <= 0.0012
+        # within the paper's rounding to 0.001; measured 0.00094 (r_max, n = 5)
+        assert abs(float(shipped_tables.get(n, "bclss", "r_min")) - lo) <= 0.001
+        assert abs(float(shipped_tables.get(n, "bclss", "r_max")) - hi) <= 0.001
         attrs = shipped_tables.attributes(f"bclss/valence_{n:02d}/bclss/r_min")
-        assert attrs["r_min_convergence"] < 1e-5 and attrs["r_max_convergence"] < 1e-5
+        # measured: at most 2.8e-14 (r_min, n = 7) and 6.8e-14 (r_max, n = 5)
+        assert attrs["r_min_convergence"] < 3e-13 and attrs["r_max_convergence"] < 3e-13
 
 
 def test_shipped_box_spline_table(shipped_tables):
@@ -159,3 +164,123 @@ def test_chart_equals_brute_force_on_all_segments(n):
     cols = np.arange(0, c.chart_theta.size, max(1, c.chart_theta.size // 40))
     want = brute_force_chart(n, "bclss", 6, c.chart_r, c.chart_theta[cols])
     assert np.array_equal(c.chart[:, cols], want)
+
+
+@pytest.mark.parametrize("n", [5, 7, 14, 40, 64])
+def test_characteristic_map_regular_recomputed(shipped_tables, n):
+    """The stored flag ``characteristic_map_regular`` recomputed independently: the
+    Jacobian of Psi = (psi1, psi2) by central differences of its *values* has one sign at
+    random points of all 12 triangles of a segment (the other segments are Psi turned by
+    2 pi j/n, same sign), and the generator's analytic Jacobian agrees with it."""
+    ev = ring_evaluator(n, "bclss")
+    rng = np.random.default_rng(n)
+    h = 1e-5
+    fd, exact = [], []
+    for t, (kind, _, _) in enumerate(ev.tris):
+        uv = rng.dirichlet([1.5, 1.5, 1.5], 40)[:, :2] * 0.96 + 0.01
+        x1, x2 = (uv[:, 0], uv[:, 1]) if kind == "up" else (1 - uv[:, 0], 1 - uv[:, 1])
+        tt = np.full(x1.size, t)
+
+        def psi(a, b):
+            val = ev.evaluate(tt, a, b)[0]
+            return val[:, 1], val[:, 2]
+
+        (s1a, s2a), (s1b, s2b) = psi(x1 + h, x2), psi(x1 - h, x2)
+        (t1a, t2a), (t1b, t2b) = psi(x1, x2 + h), psi(x1, x2 - h)
+        fd.append(((s1a - s1b) * (t2a - t2b) - (s2a - s2b) * (t1a - t1b)) / (4 * h * h))
+        exact.append(curvature_form(ev.evaluate(tt, x1, x2))[1])
+    fd, exact = np.concatenate(fd), np.concatenate(exact)
+    regular = bool((fd > 0).all() or (fd < 0).all())
+    assert regular == bool(shipped_tables.get(n, "bclss", "characteristic_map_regular"))
+    assert regular and np.abs(fd).min() > 0.5 * np.abs(fd).max()  # measured ratio >= 0.61
+    # central differences err by O(h^2) + rounding/h^2: measured 4.1e-10 relative (n = 40)
+    np.testing.assert_allclose(exact, fd, rtol=2e-9, atol=0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [5, 7, 14])
+def test_bounds_converged_beyond_both_stored_resolutions(shipped_tables, n):
+    """The stored ``r_*_convergence`` attributes (16 vs 24 samples per edge) say r_min /
+    r_max are converged; recomputed at 32 samples per edge they agree with the stored
+    values to the same order (measured 4.4e-14 (r_max, n = 5), 7.6e-14 (r_min, n = 14))."""
+    fine = valence_chart(n, "bclss", k=32, chart=False)
+    attrs = shipped_tables.attributes(f"bclss/valence_{n:02d}/bclss/r_min")
+    for name, value in (("r_min", fine.r_min), ("r_max", fine.r_max)):
+        stored = float(shipped_tables.get(n, "bclss", name))
+        assert abs(value - stored) < 3e-13, (name, value - stored)
+        assert attrs[f"{name}_convergence"] < 3e-13
+
+
+OFFSETS = (0.0, 0.25, 0.5, 0.75)
+
+
+@pytest.fixture(scope="module")
+def offset_boundaries():
+    """r_lo, r_hi of valences 7 and 14 recomputed by the generator's own method (16 samples
+    per edge, refined around the attaining samples) on the stored theta grid shifted by a
+    fraction f of its step, i.e. at the angles between the stored grid points."""
+    import generator.shape_chart as sc
+
+    grid = sc.theta_grid
+    out = {}
+    try:
+        for n in (7, 14):
+            step = 2 * np.pi / grid(n).size
+            for f in OFFSETS:
+                sc.theta_grid = lambda n_, approx=1440, f=f: grid(n_, approx) + f * step
+                c = sc.valence_chart(n, "bclss", k=16, chart=False, polish=False)
+                out[n, f] = (c.theta, c.r_lo, c.r_hi)
+    finally:
+        sc.theta_grid = grid
+    return out
+
+
+def _interpolation_errors(shipped_tables, offset_boundaries, n, f):
+    theta = shipped_tables.get(n, "bclss", "theta")
+    at, lo, hi = offset_boundaries[n, f]
+    errs = {}
+    for side, exact in (("lo", lo), ("hi", hi)):
+        stored = shipped_tables.get(n, "bclss", f"r_{side}")
+        errs[side] = np.abs(np.interp(at, theta, stored, period=2 * np.pi) - exact).max()
+    return errs
+
+
+# measured max over f = 1/4, 1/2, 3/4 (the error is largest at the quarter points)
+MEASURED_INTERPOLATION_ERROR = {(7, "lo"): 1.9e-6, (7, "hi"): 9.7e-8, (14, "lo"): 2.1e-7, (14, "hi"): 1.2e-6}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [7, 14])
+def test_stored_boundaries_interpolate_within_the_stated_error(shipped_tables, offset_boundaries, n):
+    """Linear interpolation of the stored r_lo / r_hi errs between the grid angles by at most
+    the stated ``interpolation_error`` (dataset attribute) and the root maximum, and by at
+    most a few times the error measured today."""
+    for side in ("lo", "hi"):
+        zero = _interpolation_errors(shipped_tables, offset_boundaries, n, 0.0)[side]
+        assert zero == 0.0, (n, side, zero)  # the recomputation reproduces the stored values
+    worst = {side: max(_interpolation_errors(shipped_tables, offset_boundaries, n, f)[side] for f in OFFSETS[1:])
+             for side in ("lo", "hi")}
+    for side, err in worst.items():
+        stated = shipped_tables.attributes(f"bclss/valence_{n:02d}/bclss/r_{side}")["interpolation_error"]
+        assert err <= stated, (n, side, err, stated)
+        assert err <= shipped_tables.attrs[f"max_r_{side}_interpolation_error"]
+        assert err <= 4 * MEASURED_INTERPOLATION_ERROR[n, side], (n, side, err)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [7, 14])
+def test_stated_interpolation_error_is_the_midpoint_error(shipped_tables, offset_boundaries, n):
+    """tables/SCHEMA.md: ``interpolation_error`` is "linear interpolation vs exact at
+    mid-points". Recomputed at the mid-points with the method that produced the stored
+    values, the error must equal the stated one to within the stated sampling error."""
+    mid = _interpolation_errors(shipped_tables, offset_boundaries, n, 0.5)
+    for side, err in mid.items():
+        attrs = shipped_tables.attributes(f"bclss/valence_{n:02d}/bclss/r_{side}")
+        stated, sampling = attrs["interpolation_error"], attrs["sampling_error"]
+        assert abs(stated - err) <= sampling + 1e-9, (
+            f"valence {n} r_{side}: stated interpolation_error {stated:.3g}, but linear interpolation "
+            f"of the stored values errs by {err:.3g} at the mid-points (recomputed with refinement; "
+            f"sampling error {sampling:.2g}). The stored figure compares the refined boundary with "
+            "the unrefined grid-sample boundary at the mid-points (generator/chart_tables.py passes "
+            "c.Q, the grid samples only, to ring_boundaries), i.e. it measures the refinement, "
+            "not the interpolation")

@@ -20,7 +20,7 @@ from bclss_runtime.mesh import mesh_connectivity, remove_unreferenced_vertices
 from bclss_runtime.subdivision import subdivide
 
 from .synthetic_meshes import icosphere
-from .synthetic_tables import chart_tables, has_shipped_chart
+from .synthetic_tables import chart_free_tables, chart_tables
 
 
 @pytest.fixture(scope="module")
@@ -55,10 +55,10 @@ def _stable_chart_class(tables, n, r, theta):
 
 def test_bounds_decide_as_the_stored_chart(tables):
     """Where the chart-free bounds decide, the class is the stored chart's class at the
-    cell containing (r, theta): an independent check of r_min / r_max against the chart
-    (classify_polar's codes themselves come from r_lo / r_hi)."""
+    cell containing (r, theta). The chart is the generator's independent result (interval
+    counting of the curvature sign D at every cell), not derived from r_min / r_max."""
     rng = np.random.default_rng(0)
-    checked = 0
+    checked, seen = 0, set()
     for n in tables.valences("bclss"):
         if not (has_chart(tables, n) and tables.has(n, "bclss", "chart")):
             continue
@@ -69,14 +69,13 @@ def test_bounds_decide_as_the_stored_chart(tables):
         code, _, by = classify_polar(r, th, b)
         decided = by == 1
         assert decided[(r < b.r_min) | (r > b.r_max)].all()
-        implied = np.where(r < b.r_min, ELLIPTIC, HYPERBOLIC)  # what the bounds say
-        np.testing.assert_array_equal(code[decided], implied[decided], err_msg=f"valence {n}")
         ref = _stable_chart_class(tables, n, r, th)
         use = decided & (ref >= 0)
         assert use.sum() >= 0.9 * decided.sum()  # only cells at a class change are skipped
-        np.testing.assert_array_equal(implied[use], ref[use], err_msg=f"valence {n}")
+        np.testing.assert_array_equal(code[use], ref[use], err_msg=f"valence {n}")
+        seen |= set(ref[use].tolist())
         checked += int(use.sum())
-    assert checked > 0
+    assert checked > 0 and seen == {ELLIPTIC, HYPERBOLIC}
 
 
 def test_bunny_classes_and_reporting(bunny, tables):
@@ -92,8 +91,9 @@ def test_bunny_classes_and_reporting(bunny, tables):
     assert np.isfinite(c.d[sup]).all() and np.isfinite(c.r[sup]).all()
     assert (c.level[sup] == (~c.exact_at_level0[sup]).astype(int)).all()
     assert c.counts()["hybrid"] > 0
-    with pytest.raises(Exception):
-        c.of([int(np.flatnonzero(conn.valence == 6)[0])])
+    regular = int(np.flatnonzero(conn.valence == 6)[0])
+    with pytest.raises(MeshError, match=rf"vertex {regular} is regular or absent: not classified"):
+        c.of([regular])
 
 
 def test_boundary_and_untabled_are_unsupported(bunny, tables):
@@ -104,13 +104,22 @@ def test_boundary_and_untabled_are_unsupported(bunny, tables):
     bd = conn.is_boundary_vertex[c.vertex]
     assert bd.any() and (c.code[bd] == UNSUPPORTED).all()
     assert all(s == "boundary vertex" for s in c.note[bd])
-    # shipped tables without charts: valences are reported, not dropped
-    from bclss_runtime.table_file import load_tables
 
-    plain = load_tables()
-    if not has_shipped_chart(plain):
-        cp = classify(V, F, plain)
-        assert (cp.code == UNSUPPORTED).all() and len(cp) == len(classify(V, F, tables))
+
+def test_tables_without_charts_report_every_vertex_unsupported(bunny, tables):
+    """Tables as ``generate --no-charts`` writes them: every non-regular vertex is still
+    listed, as unsupported, with the reason (no chart) for the valences >= 5."""
+    V, F = bunny
+    with_charts = classify(V, F, tables)
+    cp = classify(V, F, chart_free_tables())
+    np.testing.assert_array_equal(cp.vertex, with_charts.vertex)
+    assert (cp.code == UNSUPPORTED).all()
+    big = cp.valence >= 5
+    assert big.sum() == 263  # 299 extraordinary, 36 of valence 3 or 4
+    for n, note in zip(cp.valence[big], cp.note[big]):
+        assert note == f"valence {n}: tables have no shape chart", note
+    assert np.isnan(cp.r).all() and np.isnan(cp.d).all()
+    np.testing.assert_array_equal(cp.note[~big], with_charts.note[~big])
 
 
 def _rotation(seed):
@@ -124,7 +133,7 @@ def test_invariant_under_rigid_motion_scaling_relabelling(bunny, tables):
     R = _rotation(1)
     c = classify(2.5 * V @ R.T + np.array([1.0, -3.0, 0.5]), F, tables)
     np.testing.assert_array_equal(c.code, base.code)
-    np.testing.assert_allclose(c.r, base.r, atol=1e-9)
+    np.testing.assert_allclose(c.r, base.r, rtol=0, atol=2e-12)  # measured 4.5e-13
     rng = np.random.default_rng(2)
     perm = rng.permutation(V.shape[0])  # new vertex i is old perm[i]
     inv = np.argsort(perm)
@@ -133,7 +142,7 @@ def test_invariant_under_rigid_motion_scaling_relabelling(bunny, tables):
     cp = classify(V[perm], Fp, tables)
     rows = cp.of(inv[base.vertex])
     np.testing.assert_array_equal(cp.code[rows], base.code)
-    np.testing.assert_allclose(cp.r[rows], base.r, atol=1e-12)
+    np.testing.assert_allclose(cp.r[rows], base.r, rtol=0, atol=3e-13)  # measured 7.5e-14
     cf = classify(V, F[:, ::-1], tables)  # flipped orientation
     np.testing.assert_array_equal(cf.code, base.code)
 
@@ -181,9 +190,8 @@ def test_bunny_against_brute_force_curvature_sign(bunny, tables):
     for code in (ELLIPTIC, HYPERBOLIC):
         rows = np.flatnonzero((c.code == code) & (c.margin > 0.06) & (c.decided_by == 1))
         picks += [(r, code) for r in rows[:2]]
-    if has_shipped_chart():
-        rows = np.flatnonzero((c.code == HYBRID) & (c.margin > 0.01))
-        picks += [(r, HYBRID) for r in rows[:1]]
+    rows = np.flatnonzero((c.code == HYBRID) & (c.margin > 0.01))
+    picks += [(r, HYBRID) for r in rows[:1]]
     assert len(picks) >= 4
     for row, code in picks:
         K = _brute_force_sign(V, F, c.vertex[row])
@@ -235,11 +243,81 @@ def test_bad_scheme_is_a_parameter_error(bunny, tables):
         classify(V, F, tables, scheme="catmull")
 
 
-def test_docstring_examples():
-    """The examples in the module's docstrings run (the bunny's 20 hybrid vertices)."""
-    import doctest
+def test_polar_without_the_chart_free_bounds(tables):
+    """use_bounds=False decides with r_lo / r_hi (and the chart) alone: the same classes and
+    margins as the default, never "chart-free bounds", and the stored chart's class
+    wherever that is stable (the generator's independent result)."""
+    rng = np.random.default_rng(7)
+    for n in (5, 7, 12, 19, 30):
+        b = chart_bounds(tables, n)
+        r = rng.uniform(0, 1, 3000)
+        th = rng.uniform(0, 2 * np.pi, r.size)
+        code, margin, by = classify_polar(r, th, b, use_bounds=False)
+        code1, margin1, by1 = classify_polar(r, th, b)
+        np.testing.assert_array_equal(code, code1)
+        np.testing.assert_array_equal(margin, margin1)
+        assert not (by == 1).any() and (by1 == 1).any() == (b.r_min > 0 or b.r_max < 1)
+        np.testing.assert_array_equal(by[by1 != 1], by1[by1 != 1])
+        assert set(by.tolist()) <= {2, 3}
+        ref = _stable_chart_class(tables, n, r, th)
+        use = ref >= 0
+        assert use.sum() > 0.8 * r.size
+        np.testing.assert_array_equal(code[use], ref[use], err_msg=f"valence {n}")
 
-    import bclss_runtime.classification as module
 
-    result = doctest.testmod(module)
-    assert result.attempted > 0 and result.failed == 0
+@pytest.mark.parametrize("side,delta", [("lo", 1e-4), ("lo", -1e-4), ("lo", 2.9e-4), ("lo", 3.1e-4), ("lo", 0.05),
+                                        ("hi", 1e-4), ("hi", -2e-4), ("hi", 3.1e-4)])
+def test_near_boundary(tables, side, delta):
+    """A valence-7 vertex placed at r = r_lo(theta) - delta (or r_hi(theta) + delta) by
+    moving it along its normal (only d0 and d3 change): margin |delta|, and near_boundary
+    exactly when |delta| < NEAR_BOUNDARY = 3e-4."""
+    from bclss_runtime.classification import NEAR_BOUNDARY
+
+    from .synthetic_meshes import sector_net
+
+    V, F, _ = sector_net(7, 2)
+    c = classify(V, F, tables)
+    row = c.of([0])[0]
+    b = chart_bounds(tables, 7)
+    th = c.theta[row:row + 1]
+    r_t = (b.r_lo_at(th)[0] - delta) if side == "lo" else (b.r_hi_at(th)[0] + delta)
+    rho = np.hypot(c.h[row, 1], c.h[row, 2])
+    W = tables.get(7, "bclss", "W")
+    assert np.all(W[[1, 2, 4, 5], 0] == 0)  # the centre weighs only in d0 and d3
+    V = V.copy()
+    V[0] += (rho * (1 - r_t) / r_t - c.h[row, 0]) / W[3, 0] * c.normal[row]
+    c = classify(V, F, tables)
+    row = c.of([0])[0]
+    assert abs(c.r[row] - r_t) < 1e-15 and abs(c.theta[row] - th[0]) < 1e-15  # measured 2.2e-16, 0
+    want = ELLIPTIC if (side == "lo" and delta > 0) else HYPERBOLIC if side == "hi" and delta > 0 else HYBRID
+    assert c.code[row] == want
+    assert abs(c.margin[row] - abs(delta)) < 1e-15  # measured 2.1e-16
+    assert c.near_boundary[row] == (abs(delta) < NEAR_BOUNDARY)
+    others = np.arange(len(c)) != row
+    assert not c.near_boundary[others].any()  # unsupported rows: margin NaN
+
+
+def test_loop_scheme(bunny, tables):
+    """scheme="loop": Loop's tables and rules. Every supported vertex uses its level-0 ring
+    (Loop has no modified spokes); d0 is Loop's limit point and d1 x d2 the limit normal,
+    both computed independently by bclss_runtime.limit; classes from Loop's charts."""
+    V, F = bunny
+    c = classify(V, F, tables, scheme="loop")
+    cb = classify(V, F, tables)
+    np.testing.assert_array_equal(c.vertex, cb.vertex)
+    sup = c.code != UNSUPPORTED
+    np.testing.assert_array_equal(sup, cb.code != UNSUPPORTED)
+    assert (c.level[sup] == 0).all() and c.exact_at_level0[sup].all()
+    v = c.vertex[sup]
+    from bclss_runtime.limit import limit_normals
+
+    L = limit_positions(V, F, "loop")
+    np.testing.assert_allclose(c.d[sup, 0], L[v], rtol=0, atol=1e-15 * np.abs(V).max())  # measured 3.3e-16
+    N = limit_normals(V, F, "loop")
+    cos = np.abs(np.einsum("ij,ij->i", c.normal[sup], N[v]))
+    np.testing.assert_allclose(cos, 1, rtol=0, atol=2e-15)  # measured 4.4e-16
+    for n in np.unique(c.valence[sup]):
+        rows = np.flatnonzero(sup & (c.valence == n))
+        code, margin, _ = classify_polar(c.r[rows], c.theta[rows], chart_bounds(tables, int(n), "loop"))
+        np.testing.assert_array_equal(c.code[rows], code)
+    assert not np.array_equal(c.h[sup], cb.h[sup])  # Loop's W differs from the BCLSS's

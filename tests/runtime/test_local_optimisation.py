@@ -89,8 +89,9 @@ def test_targets_on_the_margin_boundary(tables):
     rr = np.hypot(hm_o[:, 1], hm_o[:, 2]) / (np.hypot(hm_o[:, 1], hm_o[:, 2]) + hm_o[:, 0])
     tt = np.mod(np.arctan2(hm_o[:, 2], hm_o[:, 1]), 2 * np.pi)
     ell = cm == ELLIPTIC
-    np.testing.assert_allclose(rr[ell], b.r_lo_at(tt[ell]) - 0.02, atol=1e-9)
-    np.testing.assert_allclose(rr[~ell], b.r_hi_at(tt[~ell]) + 0.02, atol=1e-9)
+    # measured: 1.1e-16 (2 ulp of r ~ 0.4) for both; 1e-15 leaves room for other libms
+    np.testing.assert_allclose(rr[ell], b.r_lo_at(tt[ell]) - 0.02, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(rr[~ell], b.r_hi_at(tt[~ell]) + 0.02, rtol=0, atol=1e-15)
     # t* of the improvement lies strictly between 1 and 1/alpha_T (SPEC section 8)
     hi, _ = paper_targets(h, th, b, g3, g4, margin=0.02, improve=True)
     t = hi[:, 1] / hp[:, 1]
@@ -119,7 +120,8 @@ def test_tangential_changes_never_reduce_the_change(tables, n, seed, tang):
     dt[0, 3:6] += np.outer(tang[:3], t1) + np.outer(tang[3:], t2)
     assert np.linalg.norm(ring_displacement(Wp, dt)) >= base * (1 - 1e-12)
     # and p' solves W p' = d'
-    np.testing.assert_allclose(W @ (P[0] + ring_displacement(Wp, dd)[0]), d[0] + dd[0], atol=1e-10)
+    # measured: at most 5.7e-14 over 1200 draws of P ~ N(0, 1) (n = 5, 7, 9, 12)
+    np.testing.assert_allclose(W @ (P[0] + ring_displacement(Wp, dd)[0]), d[0] + dd[0], rtol=0, atol=2e-13)
 
 
 def _fan(center, n, radius, first_angle):
@@ -176,38 +178,94 @@ def _make_hybrid(V, F, tables):
     return V
 
 
+def _ring_from_faces(F, v):
+    """Counter-clockwise 1-ring of interior vertex v, chained from its faces (some start)."""
+    nxt = {}
+    for f in F[(F == v).any(axis=1)]:
+        k = int(np.flatnonzero(f == v)[0])
+        nxt[int(f[(k + 1) % 3])] = int(f[(k + 2) % 3])
+    ring = [next(iter(nxt))]
+    while len(ring) < len(nxt):
+        ring.append(nxt[ring[-1]])
+    return np.array(ring)
+
+
+def _closed_ring_as_classified(V, F, tables, cls, v):
+    """[v, p_1..p_n] starting at the neighbour for which W p equals the classified d."""
+    ring = _ring_from_faces(F, v)
+    W = tables.get(ring.size, "bclss", "W")
+    d = cls.d[cls.of([v])[0]]
+    for s in range(ring.size):
+        closed = np.concatenate([[v], np.roll(ring, -s)])
+        if np.allclose(W @ V[closed], d, rtol=0, atol=1e-13 * np.abs(d).max()):
+            return closed
+    raise AssertionError(f"no cyclic start of vertex {v}'s ring reproduces its coefficients")
+
+
+def _joint_min_norm(V, F, tables, res):
+    """The joint solve of SPEC section 8, assembled here from W and the faces.
+
+    Unknowns: the union of the corrected vertices' closed 1-rings (one per vertex, shared
+    or not); rows: all 6 rows of W_n per corrected vertex (no other BCLSS vertex touches
+    the rings of these nets), right side 0 on d0..d2 and (h' - h) nrm on d3..d5. If the
+    stacked matrix has not full row rank (rank tolerance 1e-10 of the largest singular
+    value, the module's), the d0 rows are dropped; then numpy's least-squares minimum-norm
+    solution. Returns (columns, dp, dropped, exact).
+    """
+    b = res.before
+    rings = [_closed_ring_as_classified(V, F, tables, b, v) for v in res.vertex]
+    cols = np.unique(np.concatenate(rings))
+    J = np.zeros((6 * len(rings), cols.size))
+    rhs = np.zeros((6 * len(rings), 3))
+    for i, closed in enumerate(rings):
+        J[6 * i:6 * i + 6, np.searchsorted(cols, closed)] = tables.get(closed.size - 1, "bclss", "W")
+        normal = b.normal[b.of([res.vertex[i]])[0]]
+        rhs[6 * i + 3:6 * i + 6] = (res.h_target[i] - res.h[i])[:, None] * normal[None, :]
+    s = np.linalg.svd(J, compute_uv=False)
+    dropped = (s > 1e-10 * s[0]).sum() < J.shape[0]
+    keep = np.arange(J.shape[0]) % 6 != 0 if dropped else np.ones(J.shape[0], bool)
+    dp = np.linalg.lstsq(J[keep], rhs[keep], rcond=1e-10)[0]
+    exact = np.linalg.norm(J[keep] @ dp - rhs[keep]) <= 1e-9 * np.linalg.norm(rhs[keep])
+    return cols, dp, dropped, exact
+
+
 @pytest.mark.parametrize("nA,nB,shared", [(5, 7, 1), (5, 5, 1), (5, 5, 2), (7, 8, 2)])
 def test_overlapping_rings_single_consistent_solution(tables, nA, nB, shared):
+    """isolation_steps=0 (the paper's setting): the joint solve equals numpy's
+    least-squares minimum-norm solution of the system assembled independently."""
     V, F = _overlap_net(nA, nB, shared)
     V = _make_hybrid(V, F, tables)
     c = classify(V, F, tables)
-    assert (c.code[c.of([0, 1])] == HYBRID).all()
-    res = correct_optimize(V, F, tables=tables, isolation_steps=0)  # the paper's setting
+    assert (c.code[c.of([0, 1])] == HYBRID).all() and (c.level[c.of([0, 1])] == 0).all()
+    res = correct_optimize(V, F, tables=tables, isolation_steps=0)
     assert res.level == 0
-    np.testing.assert_array_equal(np.sort(res.vertex), [0, 1])
+    np.testing.assert_array_equal(res.vertex, [0, 1])
     assert (res.cluster >= 0).all() and res.cluster[0] == res.cluster[1]
     assert res.success.all()
-    if (nA, nB, shared) == (5, 5, 2):
-        # 10 unknowns, 10 rows without d0, yet singular: beyond the paper (SPEC: at most
-        # min(n1, n2) - 5 shared vertices, n1 = n2 = 5 only with one); least squares
-        assert res.dropped_d0.all()
-        return
-    assert res.exact.all()
+    cols, dp, dropped, exact = _joint_min_norm(V, F, tables, res)
+    # (5, 5, 1): 11 unknowns < 12 rows, d0 rows dropped, exact; (5, 5, 2): 10 rows, 10
+    # unknowns, yet singular (beyond the paper: SPEC allows at most min(n1, n2) - 5 shared
+    # vertices), so least squares; the others: full rank, exact with d0
+    assert (dropped, exact) == {(5, 7, 1): (False, True), (5, 5, 1): (True, True),
+                                (5, 5, 2): (True, False), (7, 8, 2): (False, True)}[(nA, nB, shared)]
+    np.testing.assert_array_equal(res.dropped_d0, [dropped, dropped])
+    np.testing.assert_array_equal(res.exact, [exact, exact])
+    others = np.setdiff1d(np.arange(V.shape[0]), cols)
+    np.testing.assert_array_equal(res.V[others], V[others])
+    scale = np.abs(dp).max()
+    # measured: agrees to 9.9e-15 * scale (5-5-1)
+    np.testing.assert_allclose(res.V[cols] - V[cols], dp, rtol=0, atol=5e-14 * scale)
+    # one position per shared vertex, and it moved
+    shared_ids = [2] if shared == 1 else [2, 3]
+    assert (np.linalg.norm(res.V[shared_ids] - V[shared_ids], axis=1) > 1e-3 * scale).all()
     a = res.after
     ra, rb = a.of([0, 1]), res.before.of([0, 1])
-    assert not (a.code[ra] == HYBRID).any()
-    scale = np.abs(res.before.d[rb, :3]).max()
-    np.testing.assert_allclose(a.d[ra, 1:3], res.before.d[rb, 1:3], atol=1e-12 * scale)
-    # one position per shared vertex, and it moved: both systems hold with it
-    shared_ids = [2] if shared == 1 else [2, 3]
-    assert np.linalg.norm(res.V[shared_ids] - V[shared_ids]) > 0
-    rows_free = 6 * 2 - (2 if (nA + nB + 2 - shared) < 12 else 0)
-    if nA + nB + 2 - shared >= 12:  # enough unknowns: d0 kept too
-        assert not res.dropped_d0.any()
-        np.testing.assert_allclose(a.d[ra, 0], res.before.d[rb, 0], atol=1e-12 * scale)
-    else:  # the paper's n1 = n2 = 5 case: d0 rows dropped, limit points move
-        assert res.dropped_d0.all()
-    assert rows_free > 0
+    np.testing.assert_array_equal(a.code[ra], res.target)
+    if exact:  # d1, d2 kept, and d0 unless its rows were dropped; measured 2.8e-16 and 3.7e-16 (h)
+        kept = [1, 2] if dropped else [0, 1, 2]
+        dscale = np.abs(res.before.d[rb, :3]).max()
+        np.testing.assert_allclose(a.d[ra][:, kept], res.before.d[rb][:, kept], rtol=0, atol=1e-15 * dscale)
+        np.testing.assert_allclose(a.h[ra], res.h_target, rtol=0, atol=1.5e-15 * np.abs(res.h_target).max())
 
 
 def _assert_d012_kept(res):
@@ -243,12 +301,9 @@ def test_bunny_default_keeps_d012(tables):
     assert res.vertex.size > 0
     assert res.exact.all() and not res.dropped_d0.any() and res.success.all()
     _assert_d012_kept(res)
-    # the level is the smallest that is exact: one step is not (overlapping systems)
-    one = correct_optimize(V, F, tables=tables, isolation_steps=1)
-    if not (one.exact.all() and not one.dropped_d0.any()):
-        assert res.level == 2
-    else:
-        assert res.level == 1
+    # the level is the smallest that is exact: 0 is ruled out (adjacent modified vertices),
+    # one step is not exact (test_one_step_exact_flags_match_the_corrected_mesh), so 2
+    assert res.level == 2 and res.F.shape[0] == 16 * F.shape[0]
 
 
 def test_after_equals_reclassification(tables):
@@ -262,17 +317,26 @@ def test_after_equals_reclassification(tables):
         np.testing.assert_allclose(full.d, res.after.d, rtol=0, atol=1e-14 * np.nanmax(np.abs(full.d)))
 
 
-def test_adjacent_vertices_are_isolated_by_one_step(tables):
+def test_one_step_exact_flags_match_the_corrected_mesh(tables):
+    """isolation_steps=1 on the bunny: every one of the 20 hybrid vertices, judged by
+    classifying the corrected mesh afresh, reaches its target class; a vertex reported
+    exact keeps d1, d2 and reaches h' exactly, and every cluster reported inexact really
+    misses a constraint (so "auto" must go on to level 2)."""
     V, F = bundled_mesh()
     res = correct_optimize(V, F, tables=tables, isolation_steps=1)
-    assert res.level == 1
-    assert res.success.all()
-    assert np.isin(res.after.code[res.after.of(res.vertex)], (ELLIPTIC, HYPERBOLIC)).all()
-    ex = res.exact
-    rb, ra = res.before.of(res.vertex[ex]), res.after.of(res.vertex[ex])
-    if ex.any():
-        scale = np.abs(res.before.d[rb, :3]).max()
-        np.testing.assert_allclose(res.after.d[ra, 1:3], res.before.d[rb, 1:3], atol=1e-12 * scale)
+    assert res.level == 1 and res.vertex.size == 20 and res.success.all()
+    full = classify(res.V, res.F, tables)
+    rb, ra = res.before.of(res.vertex), full.of(res.vertex)
+    np.testing.assert_array_equal(full.code[ra], res.target)
+    scale = np.abs(res.before.d[rb, :3]).max(axis=(1, 2))
+    miss = np.maximum(np.abs(full.d[ra, 1:3] - res.before.d[rb, 1:3]).max(axis=(1, 2)) / scale,
+                      np.abs(full.h[ra] - res.h_target).max(axis=1) / np.abs(res.h_target).max(axis=1))
+    assert res.exact.sum() == 2  # measured: 2 of 20 (both solved alone)
+    assert (miss[res.exact] <= 3e-14).all(), miss[res.exact]  # measured 1.5e-15, 7.4e-15
+    for cl in np.unique(res.cluster[~res.exact]):
+        # measured: the least-missing inexact cluster misses by 7.1e-4; 1e-9 is the
+        # module's own exactness threshold on the residual
+        assert miss[res.cluster == cl].max() > 1e-9, (cl, miss[res.cluster == cl])
 
 
 def test_isolation_steps_zero_refused_when_modified_vertices_are_adjacent(tables):
@@ -314,3 +378,64 @@ def test_isolation_steps_three_is_accepted(tables):
     V, F = bundled_mesh("bunny")
     res = correct_optimize(V, F, tables=tables, isolation_steps=3)
     assert res.level == 3 and res.F.shape[0] == 64 * F.shape[0] and res.success.all()
+
+
+def test_paper_targets_chart_free(tables):
+    """use_chart=False: the un-improved target (alpha_T h3, h4, h5) sits at r_min - margin
+    or r_max + margin; the improvement scales it by t* in (1, 1/alpha_T), keeping r."""
+    n = 8
+    b = chart_bounds(tables, n)
+    g3, g4 = normal_metric(tables.get(n, "bclss", "W_pinv"))
+    rng = np.random.default_rng(5)
+    th = rng.uniform(0, 2 * np.pi, 200)
+    r = rng.uniform(b.r_min + 1e-3, b.r_max - 1e-3, th.size)
+    h = np.stack([1 - r, r * np.cos(th), r * np.sin(th)], axis=1)
+    raw, code = paper_targets(h, th, b, g3, g4, margin=0.02, improve=False, use_chart=False)
+    np.testing.assert_array_equal(raw[:, 1:], h[:, 1:])
+    rho = np.hypot(raw[:, 1], raw[:, 2])
+    r_raw = rho / (rho + raw[:, 0])
+    want = np.where(code == ELLIPTIC, b.r_min - 0.02, b.r_max + 0.02)
+    np.testing.assert_allclose(r_raw, want, rtol=0, atol=5e-16)  # measured 1.1e-16
+    assert {ELLIPTIC, HYPERBOLIC} == set(code.tolist())
+    imp, code2 = paper_targets(h, th, b, g3, g4, margin=0.02, improve=True, use_chart=False)
+    np.testing.assert_array_equal(code2, code)
+    t = imp / raw
+    np.testing.assert_allclose(t, t[:, :1] * np.ones(3), rtol=1e-15, atol=0)  # one factor per row
+    alpha = raw[:, 0] / h[:, 0]
+    assert ((t[:, 0] - 1) * (1 / alpha - t[:, 0]) > 0).all()
+
+
+def test_optimize_paper_targets_with_chart_free_bounds(bunny2, tables):
+    """target="paper", bounds="chart_free" on the isolated bunny: every corrected vertex,
+    classified afresh, sits at r_min - margin / r_max + margin, theta kept; the
+    improvement never costs more than the raw target."""
+    from bclss_runtime.chart_bounds import chart_bounds as bounds_of
+
+    V, F = bunny2
+    res = correct_optimize(V, F, tables=tables, target="paper", bounds="chart_free")
+    raw = correct_optimize(V, F, tables=tables, target="paper", bounds="chart_free", improve=False)
+    for r in (res, raw):
+        assert r.level == 0 and r.vertex.size == 20 and r.exact.all() and r.uncorrectable.size == 0
+        full = classify(r.V, r.F, tables)
+        ra, rb = full.of(r.vertex), r.before.of(r.vertex)
+        np.testing.assert_array_equal(full.code[ra], r.target)
+        want = np.array([bounds_of(tables, int(n)).r_min - 0.02 if t == ELLIPTIC else bounds_of(tables, int(n)).r_max + 0.02
+                         for n, t in zip(r.valence, r.target)])
+        np.testing.assert_allclose(full.r[ra], want, rtol=0, atol=2e-13)  # measured 5.1e-14
+        np.testing.assert_allclose(full.theta[ra], r.before.theta[rb], rtol=0, atol=4e-13)  # measured 9.1e-14
+    np.testing.assert_array_equal(res.target, raw.target)
+    assert (res.ring_change <= raw.ring_change * (1 + 1e-12)).all()
+
+
+def test_uncorrectable_large_valence_is_reported():
+    """Valence 32 (no reachable class at any theta): the hybrid apex and bottom of a
+    saddle-shaped cone are reported uncorrectable by id; nothing moves."""
+    from .synthetic_meshes import saddle_cone
+
+    V, F = saddle_cone(32)
+    for target in ("min_norm", "paper"):
+        res = correct_optimize(V, F, target=target)
+        np.testing.assert_array_equal(res.before.vertex[res.before.code == HYBRID], [0, 33])
+        np.testing.assert_array_equal(res.uncorrectable, [0, 33])
+        assert res.vertex.size == 0 and res.level == 0
+        np.testing.assert_array_equal(res.V, V)

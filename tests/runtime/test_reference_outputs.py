@@ -6,6 +6,11 @@ the runtime before the topology redesign (``tests/data/make_bunny_reference.py``
 the vertices created after the first level as ``subdivide`` does (one refinement carried
 down, index arithmetic) instead of by a fresh edge sort per level; for those the test
 compares the positions as a set of rows, and checks the faces against ``subdivide``.
+
+A second, later change: ``correct_optimize``'s default ``min_norm`` target searches theta' on
+a grid laid out around the vertex's own theta (it was a grid fixed in absolute theta, which
+made the result depend on the ring's labelling and orientation, by up to 3.7e-8 x size).
+Its targets move by the search's resolution; those outputs are compared to it.
 """
 
 from pathlib import Path
@@ -34,6 +39,10 @@ def ref():
         return dict(data)
 
 
+RETARGETED = {  # key -> tolerance, a few times the measured change (2.2e-7, 6.9e-6, 1.7e-6, 2.1e-5)
+    "optimize_auto_V": 1e-6, "optimize_auto_h_target": 3e-5, "optimize_1_V": 5e-6, "optimize_1_h_target": 6e-5,
+}
+
 RENUMBERED = ("symmetric_b2_V", "symmetric_eps_V_head", "symmetric_eps_V_sha256", "symmetric_b2_F_sha256",
               "symmetric_eps_F_sha256")
 
@@ -50,8 +59,15 @@ def _same(a, b):
 
 
 def test_bit_identical_outputs(now, ref):
-    differ = [k for k in ref if k not in RENUMBERED and not _same(now[k], ref[k])]
+    differ = [k for k in ref if k not in RENUMBERED and k not in RETARGETED and not _same(now[k], ref[k])]
     assert not differ, differ
+
+
+def test_retargeted_optimize_outputs_agree_to_the_search_resolution(now, ref):
+    for key, tol in RETARGETED.items():
+        np.testing.assert_allclose(now[key], ref[key], rtol=0, atol=tol, err_msg=key)
+    for key in ("optimize_auto_vertex", "optimize_1_vertex", "optimize_auto_level", "optimize_1_level"):
+        assert _same(now[key], ref[key]), key
 
 
 def test_renumbered_symmetric_outputs_are_a_permutation(now, ref):
