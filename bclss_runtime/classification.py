@@ -312,11 +312,9 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         if n not in have:
             note[rows] = f"valence {n} not in the tables"
             continue
-        if not has_chart(tables, n, scheme):
-            note[rows] = f"valence {n}: tables have no shape chart"
-            continue
+        charted = has_chart(tables, n, scheme)
         W = tables.get(n, scheme, "W")
-        bounds = tables.chart_bounds(n, scheme)
+        bounds = tables.chart_bounds(n, scheme) if charted else None
         P = np.take(V, grp.closed_rings(), axis=0)
         exact = grp.exact_at_level0
         ne = np.flatnonzero(~exact)
@@ -331,15 +329,20 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         nrm, hg, degenerate, flat = oriented_normal_components(dg, P, W)
         rg, thg = polar_coordinates(hg)
         ok = ~degenerate & ~flat
-        cg = np.where(degenerate, DEGENERATE, FLAT).astype(np.int8)
+        if not charted:  # eigencoefficients only: the class needs the chart
+            ok[:] = False
+        cg = np.where(degenerate, DEGENERATE, FLAT if charted else UNSUPPORTED).astype(np.int8)
         mg = np.full(rg.shape, np.nan)
         dec = np.zeros(rg.shape, np.int8)
         if ok.all():
             cg, mg, dec = classify_polar(rg, thg, bounds)
         elif ok.any():
             cg[ok], mg[ok], dec[ok] = classify_polar(rg[ok], thg[ok], bounds)
+        if not charted:
+            note[rows] = f"valence {n}: tables have no shape chart"
+            cg[~degenerate] = UNSUPPORTED
         note[rows[degenerate]] = "degenerate tangent plane (d1 x d2 = 0)"
-        note[rows[flat]] = "flat: h = 0"
+        note[rows[flat & charted]] = "flat: h = 0"
         level[rows] = ~exact
         exact_all[rows] = exact
         d[rows], normal[rows], h[rows], r[rows], theta[rows] = dg, nrm, hg, rg, thg

@@ -14,7 +14,7 @@ from bclss_runtime.classification import (
     classify_polar,
     classify_topology,
 )
-from bclss_runtime.errors import MeshError, ParameterError
+from bclss_runtime.errors import MeshError, ParameterError, TableError
 from bclss_runtime.limit import gauss_curvature, limit_positions
 from bclss_runtime.mesh import mesh_connectivity, remove_unreferenced_vertices
 from bclss_runtime.subdivision import subdivide
@@ -111,14 +111,19 @@ def test_tables_without_charts_report_every_vertex_unsupported(bunny, tables):
     listed, as unsupported, with the reason (no chart) for the valences >= 5."""
     V, F = bunny
     with_charts = classify(V, F, tables)
-    cp = classify(V, F, chart_free_tables())
+    with pytest.raises(TableError, match="has no shape charts"):  # refused unless asked for
+        classify(V, F, chart_free_tables())
+    cp = classify(V, F, chart_free_tables(), require_charts=False)
     np.testing.assert_array_equal(cp.vertex, with_charts.vertex)
     assert (cp.code == UNSUPPORTED).all()
     big = cp.valence >= 5
     assert big.sum() == 263  # 299 extraordinary, 36 of valence 3 or 4
     for n, note in zip(cp.valence[big], cp.note[big]):
         assert note == f"valence {n}: tables have no shape chart", note
-    assert np.isnan(cp.r).all() and np.isnan(cp.d).all()
+    # eigencoefficients only: the same d, h, r, theta as with charts, no class
+    for name in ("d", "h", "normal", "r", "theta"):
+        np.testing.assert_array_equal(getattr(cp, name), getattr(with_charts, name), err_msg=name)
+    assert np.isfinite(cp.d[big]).all() and np.isnan(cp.d[~big]).all()
     np.testing.assert_array_equal(cp.note[~big], with_charts.note[~big])
 
 

@@ -75,7 +75,8 @@ def test_round_trip_exact(tmp_path, bunny, ext):
     assert m.V.dtype == np.float64 and m.F.dtype == np.int64
     assert np.array_equal(m.V.view(np.uint64), V.view(np.uint64))  # bit for bit, -0.0 included
     assert np.array_equal(m.F, F)
-    assert m == MeshFile(m.V, m.F, str(path), ext, m.kept, 0, 0)
+    assert m[:-1] == MeshFile(m.V, m.F, str(path), ext, m.kept, 0, 0, m.mesh)[:-1]
+    assert m.mesh.V is m.V and m.mesh.F is m.F  # the validated Mesh carries the same arrays
     assert np.array_equal(m.kept, np.arange(V.shape[0]))
 
 

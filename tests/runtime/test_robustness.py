@@ -64,7 +64,8 @@ def test_tables_without_charts_are_refused(bunny):
             f(V, F, tables=t)
     c = classify(V, F, tables=t, require_charts=False)  # eigencoefficients only, when asked for
     assert set(c.names) == {"unsupported"}
-    assert np.isfinite(c.d).all() is not None
+    ref = classify(V, F)
+    np.testing.assert_array_equal(c.h, ref.h)
 
 
 def test_mesh_object(bunny):
