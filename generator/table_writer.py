@@ -9,20 +9,22 @@ open and a group's digest when it first reads the group.
 """
 
 import datetime
+import io
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from bclss_runtime.atomic_write import atomic_output
+from bclss_runtime.errors import TableError
 from bclss_runtime.table_file import CONTENTS, FORMAT, FORMAT_VERSION, contents_index
 from bclss_runtime.table_schema import check_group
 
 __all__ = ["write_tables", "library_versions"]
 
-GENERATOR_VERSION = "0.1.0"
+GENERATOR_VERSION = "0.2.0"
 
 
 def library_versions():
@@ -77,32 +79,33 @@ def write_tables(path, datasets, command, extra_attrs=None):
     for group, entry in json.loads(contents).items():
         check_group(path, group, {k: arrays[f"{group}/{k}"] for k in entry["datasets"]})
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = FORMAT
-            f.attrs["format_version"] = np.int64(FORMAT_VERSION)
-            f.attrs["generator_version"] = GENERATOR_VERSION
-            f.attrs["library_versions"] = json.dumps(library_versions(), sort_keys=True)
-            f.attrs["command"] = command
-            f.attrs["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-            f.attrs["content_digest"] = digest
-            f.attrs["schema"] = "tables/SCHEMA.md"
-            for k, v in (extra_attrs or {}).items():
-                f.attrs[k] = v
-            f.create_dataset(CONTENTS, data=contents, dtype=h5py.string_dtype("utf-8"))
-            for name in sorted(datasets):
-                _, attrs = datasets[name]
-                a = arrays[name]
-                kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if a.size > 256 else {}
-                ds = f.create_dataset(name, data=a, **kw)
-                for k, v in attrs.items():
-                    ds.attrs[k] = v
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    # the HDF5 image is built in memory and written with plain file I/O (atomic_output:
+    # temporary name, rename, cleaned up on errors, Ctrl-C and SIGTERM, umask-honouring
+    # mode): a failing disk then gives an OSError naming the target, never an HDF5 error
+    # about a temporary file
+    image = io.BytesIO()
+    with h5py.File(image, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = np.int64(FORMAT_VERSION)
+        f.attrs["generator_version"] = GENERATOR_VERSION
+        f.attrs["library_versions"] = json.dumps(library_versions(), sort_keys=True)
+        f.attrs["command"] = command
+        f.attrs["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        f.attrs["content_digest"] = digest
+        f.attrs["schema"] = "tables/SCHEMA.md"
+        for k, v in (extra_attrs or {}).items():
+            f.attrs[k] = v
+        f.create_dataset(CONTENTS, data=contents, dtype=h5py.string_dtype("utf-8"))
+        for name in sorted(datasets):
+            _, attrs = datasets[name]
+            a = arrays[name]
+            kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if a.size > 256 else {}
+            ds = f.create_dataset(name, data=a, **kw)
+            for k, v in attrs.items():
+                ds.attrs[k] = v
+    with atomic_output(path, error=TableError) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(image.getbuffer())
+            fh.flush()
+            os.fsync(fh.fileno())
     return digest
