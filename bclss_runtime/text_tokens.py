@@ -263,56 +263,13 @@ def parse_floats(tokens, index, what="number"):
         width = int(L.max())
         win = _windows(tokens, index[short], width)
         win[np.arange(width) >= L[:, None]] = 0
-        part = np.empty(L.size, dtype=np.float64)
-        fast = (L - ((win[:, 0] == 45) | (win[:, 0] == 43))) <= 16  # can be 15 digits and a dot
-        if fast.any():
-            cand = np.flatnonzero(fast)
-            ok, values = _plain_decimals(win[cand], L[cand])
-            part[cand[ok]] = values[ok]
-            fast[cand[~ok]] = False
-        rest = np.flatnonzero(~fast)
-        if rest.size:
-            try:
-                part[rest] = win[rest].view(f"S{width}").ravel().astype(np.float64)
-            except ValueError:
-                _first_bad(tokens, index[short][rest], float, what)
-        out[short] = part
+        try:
+            out[short] = win.view(f"S{width}").ravel().astype(np.float64)
+        except ValueError:
+            _first_bad(tokens, index[short], float, what)
     for i in np.flatnonzero(long):  # rare: absurdly long numerals
         out[i] = _parse_one(tokens, index[i], float, what)
     return out
-
-
-_POW10 = 10.0 ** np.arange(23)
-
-
-def _plain_decimals(win, length):
-    """Values of the tokens of the form ``[+-]digits[.digits]`` with at most 15 digits.
-
-    Such a value is ``m / 10**f`` with ``m < 2**53`` and ``10**f`` both exact in float64,
-    so one IEEE division rounds it correctly (Clinger's fast path): the same float64 as
-    ``float(text)``. Other tokens (more digits, exponents, nan, ...) are left to numpy's
-    string-to-float cast.
-
-    Returns
-    -------
-    fast : (k,) bool array
-    values : (k,) float64 array (meaningful where ``fast``)
-    """
-    c0 = win[:, 0]
-    sign = ((c0 == 45) | (c0 == 43)).astype(np.int64)
-    digit = win - np.uint8(48)
-    is_digit = digit <= 9  # uint8: other bytes wrap above 9
-    is_dot = win == 46
-    n_digit = is_digit.sum(axis=1)
-    n_dot = is_dot.sum(axis=1)
-    fast = (length - sign == n_digit + n_dot) & (n_dot <= 1) & (n_digit >= 1) & (n_digit <= 15)
-    frac = np.where(n_dot > 0, length - 1 - np.argmax(is_dot, axis=1), 0)
-    m = np.zeros(win.shape[0], dtype=np.int64)
-    for c in range(win.shape[1]):
-        np.copyto(m, m * 10 + digit[:, c], where=is_digit[:, c])
-    values = m.astype(np.float64) / _POW10[np.clip(frac, 0, 22)]
-    np.negative(values, out=values, where=c0 == 45)
-    return fast, values
 
 
 def quick_lengths(tokens, index, limit=_PAD - 1):
