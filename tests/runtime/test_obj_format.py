@@ -127,6 +127,7 @@ def test_nan_coordinates_named_with_line():
     assert "NaN or infinite" in str(info.value)
 
 
+@pytest.mark.slow  # 1117 files, each also read line by line in Python: 15-25 s on the loaded 2-core machine
 def test_every_pybullet_obj_loads_or_names_its_real_fault():
     pybullet_data = pytest.importorskip("pybullet_data")
     files = sorted(glob.glob(os.path.join(pybullet_data.getDataPath(), "**", "*.obj"), recursive=True))
