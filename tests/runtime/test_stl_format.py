@@ -143,3 +143,45 @@ def test_ascii_ok(tmp_path):
     V, F = read_mesh(tmp_path / "a.stl")
     assert np.array_equal(V, [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
     assert np.array_equal(F, [[0, 1, 2]])
+
+
+def python_stl_corners(data):
+    """Corners of a binary or ASCII STL, decoded here with struct / str.split."""
+    n = struct.unpack_from("<I", data, 80)[0] if len(data) >= 84 else -1
+    if len(data) == 84 + 50 * n:
+        return np.frombuffer(data, RECORD, n, 84)["c"].astype(np.float64).reshape(-1, 3, 3)
+    words = data.decode("latin-1").split()
+    return np.array([[float(w) for w in words[i + 1:i + 4]] for i, w in enumerate(words)
+                     if w.lower() == "vertex"]).reshape(-1, 3, 3)
+
+
+@pytest.mark.slow
+def test_every_pybullet_stl_loads_or_names_its_fault():
+    import glob
+    import os
+
+    from .mesh_file_reference import fault_is_real
+
+    pybullet_data = pytest.importorskip("pybullet_data")
+    root = pybullet_data.getDataPath()
+    files = sorted(glob.glob(os.path.join(root, "**", "*.stl"), recursive=True)
+                   + glob.glob(os.path.join(root, "**", "*.STL"), recursive=True))
+    assert len(files) > 80
+    loaded = 0
+    for path in files:
+        C = python_stl_corners(open(path, "rb").read())
+        V, F = weld_by_dict(C)
+        try:
+            m = read_mesh_file(path)
+        except MeshError as exc:
+            assert str(exc).startswith(f"{path}: "), str(exc)
+            # attributes are file ids: a vertex's first corner, a facet's position
+            vertex = None if exc.vertex is None else int(F.ravel()[exc.vertex])
+            edge = None if exc.edge is None else tuple(int(F.ravel()[c]) for c in exc.edge)
+            named = MeshError(str(exc), vertex=vertex, face=exc.face, edge=edge)
+            assert fault_is_real(named, V, F.tolist(), F, list(range(len(F)))), str(exc)
+            continue
+        loaded += 1
+        assert np.array_equal(m.V[m.F], C), path
+        assert np.array_equal(m.V, V) and np.array_equal(m.F, F), path
+    assert loaded > 0
