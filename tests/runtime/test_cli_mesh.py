@@ -8,8 +8,6 @@ from bclss_runtime.cli import main
 from bclss_runtime.mesh_io import read_mesh
 from bclss_runtime.subdivision import subdivide
 
-pytest.importorskip("meshio")
-
 
 @pytest.mark.parametrize("scheme", ["bclss", "loop"])
 def test_subdivide_command(tmp_path, capsys, scheme):

@@ -36,8 +36,6 @@ def test_examples_were_found():
 
 @pytest.mark.parametrize("test", EXAMPLES)
 def test_docstring_example(test):
-    if any("bundled_mesh" in ex.source for ex in test.examples):
-        pytest.importorskip("meshio")
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     failures = []
     runner.run(test, out=failures.append)

@@ -32,7 +32,6 @@ from bclss_runtime.symmetric_correction import correct_symmetric
 from bclss_runtime.table_file import load_tables
 
 hypothesis = pytest.importorskip("hypothesis")  # the test extra
-pytest.importorskip("meshio")  # the bundled bunny (the io extra)
 given, settings, st = hypothesis.given, hypothesis.settings, hypothesis.strategies
 
 MIRROR = np.diag([-1.0, 1.0, 1.0])
