@@ -87,6 +87,20 @@ class ChartBounds:
         t = np.mod(np.asarray(theta, dtype=np.float64), p)
         return np.where(t > 0.5 * p, p - t, t)
 
+    def reduce_theta_signed(self, theta):
+        """:meth:`reduce_theta` and the sign of the map: ``theta_r = s theta + k period``.
+
+        Returns
+        -------
+        theta_reduced : (k,) float64 array
+        sign : (k,) float64 array
+            +1 where theta was shifted only, -1 where it was also mirrored.
+        """
+        p = self.period
+        t = np.mod(np.asarray(theta, dtype=np.float64), p)
+        mirrored = t > 0.5 * p
+        return np.where(mirrored, p - t, t), np.where(mirrored, -1.0, 1.0)
+
     def _interp(self, values, theta):
         t = self.reduce_theta(theta)
         return np.interp(t, self.theta, values, period=_TWO_PI)

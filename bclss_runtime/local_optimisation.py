@@ -14,9 +14,10 @@ Targets (``target=``):
   ``G = P^T P = diag(g3, g4, g4)`` (Fourier orthogonality) and
   ``u = G^(1/2) h`` the region is, in every half-plane of fixed theta', a wedge of polar
   angle ``tan(phi) = sqrt(g4/g3) r/(1 - r)``; the distance from u to each wedge is a 2-D
-  projection. theta' is searched on a 361-point grid laid out symmetrically around the
-  vertex's own theta (so the result does not depend on the ring's labelling or
-  orientation), then refined twice locally. Since the class is invariant under ``h -> t h`` (t != 0), the
+  projection. theta' is searched on a 360-point grid plus the vertex's own theta, then
+  refined twice locally, in the chart's fundamental domain (theta reduced by the chart's
+  period and evenness, the result mapped back), so it does not depend on the ring's
+  labelling or orientation. Since the class is invariant under ``h -> t h`` (t != 0), the
   antipodal half of the double cone is searched too. Including the vertex's own theta
   makes the result never worse than the paper's variant with the same margin.
 * ``"paper"``: ``h' = (alpha_T h3, h4, h5)`` with ``alpha_T`` from section 7

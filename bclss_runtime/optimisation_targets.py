@@ -155,18 +155,25 @@ def min_norm_targets(h, theta, bounds, g3, g4, margin=DEFAULT_MARGIN, which="nea
     u3 = s3 * h[:, 0]
     ru = s4 * np.hypot(h[:, 1], h[:, 2])
     sq = np.sqrt(g4 / g3)
-    # the grid is laid out around each vertex's own theta, symmetric (offset 0 = its own
-    # theta): relabelling the ring (theta + 4 pi j / n) or mirroring it (-theta) maps the
-    # grid onto itself, so the target does not depend on either
+    # search in the chart's fundamental domain: theta_r = s theta + k period. The chart is
+    # even and periodic, so the problem there is the same one; relabelling the ring
+    # (theta + 4 pi j / n) or mirroring it (-theta) gives the same theta_r, hence the same
+    # solution, mapped back by theta' = theta + s (theta'_r - theta_r): the target does not
+    # depend on the ring's labelling or orientation
+    theta_r, s_map = bounds.reduce_theta_signed(theta)
+    grid = np.arange(_COARSE) * (2 * np.pi / _COARSE)
+    res = _wedge_best(u3, ru, theta_r, grid, bounds, sq, margin, which)
+    own = _wedge_best(u3, ru, theta_r, theta_r[:, None], bounds, sq, margin, which)
+    better = own[0] < res[0]
+    res = tuple(np.where(better, a, b) for a, b in zip(own, res))
     step = 2 * np.pi / _COARSE
-    offsets = np.arange(-(_COARSE // 2), _COARSE // 2 + 1) * step
-    res = _wedge_best(u3, ru, theta, theta[:, None] + offsets[None, :], bounds, sq, margin, which)
     for _ in range(2):
         local = res[3][:, None] + np.linspace(-step, step, 17)[None, :]
-        new = _wedge_best(u3, ru, theta, local, bounds, sq, margin, which)
+        new = _wedge_best(u3, ru, theta_r, local, bounds, sq, margin, which)
         better = new[0] < res[0]
         res = tuple(np.where(better, a, b) for a, b in zip(new, res))
         step /= 8
+    res = res[:3] + (theta + s_map * (res[3] - theta_r),) + res[4:]
     dist, x3, xr, th, sign, code = res
     out = np.stack([sign * x3 / s3, sign * xr / s4 * np.cos(th), sign * xr / s4 * np.sin(th)], axis=1)
     bad = ~np.isfinite(dist)

@@ -7,10 +7,10 @@ the vertices created after the first level as ``subdivide`` does (one refinement
 down, index arithmetic) instead of by a fresh edge sort per level; for those the test
 compares the positions as a set of rows, and checks the faces against ``subdivide``.
 
-A second, later change: ``correct_optimize``'s default ``min_norm`` target searches theta' on
-a grid laid out around the vertex's own theta (it was a grid fixed in absolute theta, which
-made the result depend on the ring's labelling and orientation, by up to 3.7e-8 x size).
-Its targets move by the search's resolution; those outputs are compared to it.
+A second, later change: ``correct_optimize``'s default ``min_norm`` target searches theta' in
+the chart's fundamental domain (it searched a grid fixed in absolute theta, which made the
+result depend on the ring's labelling and orientation, by up to 3.7e-8 x size). Its targets
+move by the search's resolution; those outputs are compared to it.
 """
 
 from pathlib import Path
@@ -39,8 +39,8 @@ def ref():
         return dict(data)
 
 
-RETARGETED = {  # key -> tolerance, a few times the measured change (2.2e-7, 6.9e-6, 1.7e-6, 2.1e-5)
-    "optimize_auto_V": 1e-6, "optimize_auto_h_target": 3e-5, "optimize_1_V": 5e-6, "optimize_1_h_target": 6e-5,
+RETARGETED = {  # key -> tolerance, a few times the measured change (1.5e-8, 3.7e-7, 1.2e-7, 1.3e-6)
+    "optimize_auto_V": 5e-8, "optimize_auto_h_target": 1.2e-6, "optimize_1_V": 4e-7, "optimize_1_h_target": 4e-6,
 }
 
 RENUMBERED = ("symmetric_b2_V", "symmetric_eps_V_head", "symmetric_eps_V_sha256", "symmetric_b2_F_sha256",
