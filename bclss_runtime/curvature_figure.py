@@ -188,8 +188,11 @@ def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, z
     cmap = plt.get_cmap("RdBu_r")
     ncols = len(surfaces)
     nrows = 1 + show.size
-    fig = plt.figure(figsize=(3.3 * ncols, 3.2 * nrows), dpi=dpi, layout="constrained")
-    gs = fig.add_gridspec(nrows, ncols)
+    # a fixed grid (no layout engine: constrained layout took half the drawing time), the
+    # last narrow column for the colour bars
+    fig = plt.figure(figsize=(3.3 * ncols + 0.9, 3.2 * nrows), dpi=dpi)
+    gs = fig.add_gridspec(nrows, ncols + 1, width_ratios=[1] * ncols + [0.06], left=0.01, right=0.93,
+                          bottom=0.02, top=1 - 0.3 / nrows, wspace=0.05, hspace=0.18)
     # row 0: the whole model with its hybrid vertices
     L, Fk, K = surfaces["before"]
     ax = fig.add_subplot(gs[0, ncols // 2])
@@ -197,14 +200,11 @@ def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, z
     scale0 = float(np.percentile(finite, CLIP_PERCENTILE)) if finite.size else 1.0
     norm0 = Normalize(-scale0, scale0)
     azim, elev = (0.0, 0.0) if view is None else view
-    _draw(ax, L, Fk, K, _basis(_view_direction(azim, elev)), scale0, cmap, norm0, hybrid,
-          f"hybrid before ({hybrid.size})")
+    _draw(ax, L, Fk, K, _basis(_view_direction(azim, elev)), scale0, cmap, norm0, hybrid)
     ax.set_title(f"BCLSS limit surface: {hybrid.size} hybrid vertices (visible ones circled)", fontsize=9)
-    if hybrid.size:
-        ax.legend(loc="upper left", fontsize=7, frameon=False)
     sm = plt.cm.ScalarMappable(norm=norm0, cmap=cmap)
-    cb = fig.colorbar(sm, ax=ax, shrink=0.8, pad=0.01)
-    cb.set_label(f"Gauss curvature K (clipped at {CLIP_PERCENTILE:g}th pct of |K|)", fontsize=7)
+    cb = fig.colorbar(sm, cax=fig.add_subplot(gs[0, ncols]))
+    cb.set_label(f"K (clipped at {CLIP_PERCENTILE:g}th pct of |K|)", fontsize=7)
     cb.ax.tick_params(labelsize=7)
     # rows 1..: zooms
     conn = mesh.connectivity
@@ -232,8 +232,8 @@ def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, z
                 title += " (not corrected)"
             ax.set_title(f"vertex {int(v)}, n = {int(mesh.connectivity.valence[v])}: {title}", fontsize=8)
         sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-        cb = fig.colorbar(sm, ax=fig.axes[-ncols:], shrink=0.8, pad=0.01)
-        cb.set_label("K", fontsize=7)
+        cb = fig.colorbar(sm, cax=fig.add_subplot(gs[row, ncols]))
+        cb.set_label("Gauss curvature K", fontsize=7)
         cb.ax.tick_params(labelsize=7)
     save_png(fig, path)
     plt.close(fig)
