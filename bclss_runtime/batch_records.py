@@ -28,7 +28,7 @@ FIELDS = (
     "input", "input_sha256", "status", "task", "settings", "vertices", "faces", "before", "after",
     "near_boundary", "corrected", "uncorrectable", "uncorrectable_reason", "level", "max_relative_limit_move",
     "output", "output_sha256", "output_vertices", "output_faces", "error_class", "error_message",
-    "error_traceback", "seconds", "peak_rss_mib", "peak_rss_scope", "host", "pid",
+    "error_traceback", "seconds", "cpu_seconds", "peak_rss_mib", "peak_rss_scope", "host", "pid",
 )
 """Every record has these keys (None where not known or not applicable):
 
@@ -46,18 +46,19 @@ FIELDS = (
 * ``output`` absolute path, ``output_sha256``, ``output_vertices``, ``output_faces``;
 * ``error_class``, ``error_message`` of a failed mesh (``error_traceback`` too for an
   exception that is not a BclssError);
-* ``seconds`` spent on the mesh, ``peak_rss_mib`` and its ``peak_rss_scope`` ("task" or
+* ``seconds`` spent on the mesh (wall clock; ``cpu_seconds``: CPU time of the process
+  meanwhile, all its threads), ``peak_rss_mib`` and its ``peak_rss_scope`` ("task" or
   "process"), ``host`` and ``pid`` of the process that ran it.
 """
 
-VOLATILE = ("seconds", "peak_rss_mib", "peak_rss_scope", "host", "pid")
+VOLATILE = ("seconds", "cpu_seconds", "peak_rss_mib", "peak_rss_scope", "host", "pid")
 """Fields that depend on where and when a mesh ran; the others depend only on the input
 bytes and the settings."""
 
 _CSV_SCALARS = ("input", "input_sha256", "status", "task", "vertices", "faces")
 _CSV_TAIL = ("near_boundary", "corrected", "uncorrectable", "level", "max_relative_limit_move", "output",
              "output_sha256", "output_vertices", "output_faces", "error_class", "error_message", "seconds",
-             "peak_rss_mib", "peak_rss_scope", "host", "pid")
+             "cpu_seconds", "peak_rss_mib", "peak_rss_scope", "host", "pid")
 
 
 def stable(record):

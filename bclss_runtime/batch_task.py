@@ -84,7 +84,7 @@ def new_record(job):
         "level": None, "max_relative_limit_move": None,
         "output": job["output"], "output_sha256": None, "output_vertices": None, "output_faces": None,
         "error_class": None, "error_message": None, "error_traceback": None,
-        "seconds": None, "peak_rss_mib": None, "peak_rss_scope": None,
+        "seconds": None, "cpu_seconds": None, "peak_rss_mib": None, "peak_rss_scope": None,
         "host": socket.gethostname(), "pid": os.getpid(),
     }
 
@@ -211,7 +211,7 @@ def run_job(job):
     ``peak_rss_scope="task"``); elsewhere, or in a worker running several tasks at
     once, it is the process's peak so far (``"process"``).
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     scope = "task" if _reset_peak() else "process"
     rec = new_record(job)
     try:
@@ -227,5 +227,6 @@ def run_job(job):
         rec["status"] = "done"
     except Exception as exc:  # a bad mesh is a failed record, never the end of the batch
         failed_record(job, exc, rec)
-    rec.update(seconds=time.perf_counter() - t0, peak_rss_mib=_peak_rss_mib(), peak_rss_scope=scope)
+    rec.update(seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0,
+               peak_rss_mib=_peak_rss_mib(), peak_rss_scope=scope)
     return rec
