@@ -136,7 +136,7 @@ def add_batch_command(sub, common):
     where.add_argument("--workers", type=argparse_type(check_int, "--workers", 1), default=None, metavar="N",
                        help="local Dask cluster of N worker processes (default: one per core)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="running Dask scheduler, e.g. tcp://10.0.0.5:8786 (workers must see the same paths)")
+                       help="running Dask scheduler, e.g. tcp://HOST:8786 (workers must see the same paths)")
     where.add_argument("--serial", action="store_true", help="one mesh after the other in this process, no Dask")
     p.add_argument("--force", action="store_true", help="redo inputs an earlier run into OUTDIR has done")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

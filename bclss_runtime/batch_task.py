@@ -33,29 +33,29 @@ _CHUNK = 1 << 20
 def read_input(path):
     """Read a mesh file into a validated :class:`~bclss_runtime.mesh.Mesh`.
 
-    The one call of the mesh reader in the batch (with the file reader
-    ``read_mesh_file(path).mesh`` this body becomes one line).
+    The batch's one call of the mesh reader (with the file reader it becomes
+    ``return mesh_io.read_mesh_file(path).mesh``: one validation instead of two).
 
     Raises
     ------
     MeshError
         As :func:`bclss_runtime.mesh_io.read_mesh`.
     """
+    from . import mesh_io
     from .mesh import Mesh
-    from .mesh_io import read_mesh
 
-    return Mesh(*read_mesh(path))
+    return Mesh(*mesh_io.read_mesh(path))
 
 
 def write_output(path, V, F):
     """Write a mesh the library produced, atomically (temporary name, then rename).
 
-    The one call of the mesh writer in the batch (``write_mesh(..., validate=False)``
-    once the writer takes it: the library's output needs no second validation).
+    The batch's one call of the mesh writer (``validate=False`` once the writer takes
+    it: the library's output needs no second validation).
     """
-    from .mesh_io import write_mesh
+    from . import mesh_io
 
-    write_mesh(path, V, F)
+    mesh_io.write_mesh(path, V, F)
 
 
 def file_sha256(path):

@@ -5,8 +5,8 @@ bunny Loop-subdivided 2 or 3 times, with a little noise; half OBJ, half binary P
 temporary folder and corrects them all (``method="optimize"``) with
 
 * ``serial=True`` (this process, no Dask);
-* a local Dask cluster of 1 and of 2 single-threaded workers (started before the timed
-  run; the start-up is printed on its own);
+* a local Dask cluster of 1 and of 2 single-threaded workers, as ``workers=N`` starts
+  it (started before the timed run; the start-up is printed on its own);
 * the peer: the same per-mesh function over ``concurrent.futures.ProcessPoolExecutor``
   with 2 spawned single-threaded processes (the standard library's pool: no journal, no
   resume, no recovery from a lost worker; its start-up is inside its time).
@@ -30,7 +30,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from bclss_runtime.batch import collect_inputs, run_batch
+from bclss_runtime.batch import collect_inputs, dask_client, run_batch
 from bclss_runtime.batch_task import run_job
 from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.mesh_io import write_mesh
@@ -101,8 +101,6 @@ def main():
     ap.add_argument("--max-faces", type=int, default=100_000)
     args = ap.parse_args()
 
-    from distributed import Client, LocalCluster
-
     tmp = tempfile.mkdtemp(prefix="bench_batch_")
     try:
         src = os.path.join(tmp, "in")
@@ -129,8 +127,7 @@ def main():
 
         for w in (1, 2):
             t = time.perf_counter()
-            with LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None) as c, \
-                    Client(c) as client:
+            with dask_client(workers=w) as client:  # the local cluster run_batch(workers=w) starts
                 start = time.perf_counter() - t
                 t = time.perf_counter()
                 recs = run_batch([src], out(f"w{w}"), scheduler=client, progress=False)

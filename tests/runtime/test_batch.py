@@ -261,6 +261,8 @@ def test_task_and_options_reach_the_library(library, tmp_path, task, options):
     ({"options": {"margin": -1}}, ParameterError, "margin"),
     ({"options": {"colour": "red"}}, ParameterError, "does not apply"),
     ({"task": "classify", "options": {"method": "symmetric"}}, ParameterError, "does not apply"),
+    ({"task": "classify", "options": {"max_faces": 10**6}}, ParameterError, "does not apply"),
+    ({"options": {"max_faces": 0}}, ParameterError, "max_faces"),
     ({"task": "smooth"}, ParameterError, "task"),
     ({"serial": True, "workers": 2}, ParameterError, "serial"),
     ({"workers": 0}, ParameterError, "workers"),
@@ -271,6 +273,14 @@ def test_bad_arguments_are_refused_before_any_work(library, tmp_path, kwargs, er
     with pytest.raises(error, match=message):
         run_batch([library / "bunny.obj"], out, progress=False, **kwargs)
     assert not out.exists()
+
+
+def test_max_faces_applies_to_the_inputs(library, tmp_path):
+    # the bunny needs 2 isolation steps (902 * 16 = 14432 faces): refused per mesh, not up front
+    recs = run_batch([library / "bunny.obj", library / "tori" / "torus00.obj"], tmp_path,
+                     options={"max_faces": 5000}, serial=True, progress=False)
+    assert [r["status"] for r in recs] == ["failed", "done"]
+    assert recs[0]["error_class"] == "ParameterError" and "5,000" in recs[0]["error_message"]
 
 
 def test_outputs_that_collide_or_replace_inputs_are_refused(library, tmp_path):
