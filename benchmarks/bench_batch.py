@@ -84,7 +84,7 @@ def make_library(folder, n, min_faces, max_faces, seed=0):
     return faces
 
 
-def _report(label, n, wall, records, workers, serial_wall=None):
+def _report(label, n, wall, records, workers, serial_wall=None, driver_cpu=None):
     done = [r for r in records if r["status"] in ("done", "skipped")]
     work = sum(r["seconds"] for r in records)
     cpu = sum(r["cpu_seconds"] for r in records)
@@ -92,6 +92,13 @@ def _report(label, n, wall, records, workers, serial_wall=None):
     speed = f"  x{serial_wall / wall:4.2f} serial" if serial_wall else ""
     print(f"{label:<34} {wall:7.1f} s  {n / wall:6.2f} meshes/s{speed}  per-mesh work {work / n * 1e3:6.1f} ms "
           f"(cpu {cpu / n * 1e3:6.1f} ms)  overhead {overhead * 1e3:6.1f} ms/mesh  [{len(done)}/{n} done]")
+    if driver_cpu is not None:
+        # on an idle machine the run takes at least the larger of: the busiest worker's CPU
+        # time, and all the CPU time (workers + this process) spread over the cores
+        bound = n / max(cpu / workers, (cpu + driver_cpu) / (os.cpu_count() or 1))
+        print(f"    this process (scheduler, client, records): cpu {driver_cpu / n * 1e3:5.1f} ms/mesh; "
+              f"CPU-time bound on an idle machine {bound:5.2f} meshes/s")
+    return cpu
 
 
 def main():
@@ -119,7 +126,8 @@ def main():
         t = time.perf_counter()
         recs = run_batch([src], out("serial"), serial=True, progress=False)
         serial_wall = time.perf_counter() - t
-        _report("serial (this process)", n, serial_wall, recs, 1)
+        serial_cpu = _report("serial (this process)", n, serial_wall, recs, 1)
+        print(f"    serial CPU-time throughput {n / serial_cpu:5.2f} meshes/s")
         levels = np.bincount([r["level"] for r in recs if r["level"] is not None])
         print(f"    output levels (count per level 0, 1, 2, ...): {levels.tolist()}; "
               f"corrected vertices {sum(len(r['corrected'] or ()) for r in recs)}")
@@ -129,10 +137,10 @@ def main():
             t = time.perf_counter()
             with dask_client(workers=w) as client:  # the local cluster run_batch(workers=w) starts
                 start = time.perf_counter() - t
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 recs = run_batch([src], out(f"w{w}"), scheduler=client, progress=False)
-                wall = time.perf_counter() - t
-            _report(f"Dask, workers={w} (start {start:.1f} s)", n, wall, recs, w, serial_wall)
+                wall, driver = time.perf_counter() - t, time.process_time() - c
+            _report(f"Dask, workers={w} (start {start:.1f} s)", n, wall, recs, w, serial_wall, driver)
             shutil.rmtree(os.path.join(tmp, f"w{w}"))
 
         jobs = [{"input": p, "output": os.path.join(tmp, "peer", rel), "tables": None,
