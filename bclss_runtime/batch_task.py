@@ -33,8 +33,7 @@ _CHUNK = 1 << 20
 def read_input(path):
     """Read a mesh file into a validated :class:`~bclss_runtime.mesh.Mesh`.
 
-    The batch's one call of the mesh reader (with the file reader it becomes
-    ``return mesh_io.read_mesh_file(path).mesh``: one validation instead of two).
+    The batch's one call of the mesh reader: one validation, carried on as the Mesh.
 
     Raises
     ------
@@ -42,20 +41,19 @@ def read_input(path):
         As :func:`bclss_runtime.mesh_io.read_mesh`.
     """
     from . import mesh_io
-    from .mesh import Mesh
 
-    return Mesh(*mesh_io.read_mesh(path))
+    return mesh_io.read_mesh_file(path).mesh
 
 
 def write_output(path, V, F):
     """Write a mesh the library produced, atomically (temporary name, then rename).
 
-    The batch's one call of the mesh writer (``validate=False`` once the writer takes
-    it: the library's output needs no second validation).
+    The batch's one call of the mesh writer; the library's output needs no second
+    validation.
     """
     from . import mesh_io
 
-    mesh_io.write_mesh(path, V, F)
+    mesh_io.write_mesh(path, V, F, validate=False)
 
 
 def file_sha256(path):

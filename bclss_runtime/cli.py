@@ -79,7 +79,9 @@ def build_parser():
     p.set_defaults(func=_cmd_subdivide)
 
     add_correction_commands(sub, common)
-    __import__("bclss_runtime.batch_commands").batch_commands.add_batch_command(sub, common)
+    from .batch_commands import add_batch_command
+
+    add_batch_command(sub, common)
     return parser
 
 

@@ -124,19 +124,30 @@ def build_datasets(valences, charts=True, progress=False, workers=None):
     extra_attrs : dict
         Root attributes: valence lists and the worst convergence figures of the bounds.
     """
-    out, evidence = {}, {}
     with worker_pool(workers) as pool:
         jobs = pool.map(valence_datasets, valences, [charts] * len(valences))
-        for d, ev in _progress(jobs, progress, "valences", len(valences)):
-            out.update(d)
-            evidence.update(ev)
+        return assemble_datasets(_progress(jobs, progress, "valences", len(valences)), valences, charts)
+
+
+_EVIDENCE_KEYS = ("r_min_convergence", "r_max_convergence", "r_lo_interpolation_error",
+                  "r_hi_interpolation_error", "r_lo_sampling_error", "r_hi_sampling_error")
+
+
+def assemble_datasets(results, valences, charts):
+    """Datasets and root attributes from per-valence ``(datasets, evidence)`` results.
+
+    The one assembly of :func:`build_datasets` and of the distributed build
+    (:mod:`generator.distributed`), so both give the same content digest.
+    """
+    out, evidence = {}, {}
+    for d, ev in results:
+        out.update(d)
+        evidence.update(ev)
     extra = {"valences": np.array(valences, dtype=np.int64)}
     if charts:
         out.update(box_spline_datasets())
-        cv = CHART_VALENCES(valences)
-        extra["chart_valences"] = np.array(cv, dtype=np.int64)
+        extra["chart_valences"] = np.array(CHART_VALENCES(valences), dtype=np.int64)
         if evidence:
-            for key in ("r_min_convergence", "r_max_convergence", "r_lo_interpolation_error",
-                        "r_hi_interpolation_error", "r_lo_sampling_error", "r_hi_sampling_error"):
+            for key in _EVIDENCE_KEYS:
                 extra[f"max_{key}"] = float(np.nanmax([e[key] for e in evidence.values()]))
     return out, extra

@@ -110,7 +110,16 @@ def _cmd_generate(args):
     out = check_output(args.output, (".h5", ".hdf5")) if args.output else default_output()
     command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
     t0 = time.perf_counter()
-    datasets, extra = build_datasets(valences, charts=not args.no_charts, progress=not args.quiet)
+    if args.scheduler:
+        from .distributed import build_datasets_distributed
+
+        datasets, extra = build_datasets_distributed(valences, charts=not args.no_charts, progress=not args.quiet,
+                                                     scheduler=args.scheduler)
+    else:
+        if args.workers is not None and args.workers < 1:
+            raise UsageError(f"--workers must be >= 1, got {args.workers}")
+        datasets, extra = build_datasets(valences, charts=not args.no_charts, progress=not args.quiet,
+                                         workers=args.workers)
     try:
         digest = write_tables(out, datasets, command, extra_attrs=extra)
     except (OSError, RuntimeError) as exc:  # h5py reports a failed write on close as RuntimeError
@@ -229,6 +238,12 @@ def build_parser():
     g.add_argument("-o", "--output", default=None, help="output file (default tables/bclss_tables.h5)")
     g.add_argument("--no-charts", action="store_true", help="eigen part only")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
+    where = g.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default: the cores)")
+    where.add_argument("--scheduler", default=None,
+                       help="address of a running Dask scheduler (tcp://HOST:8786): one task per valence "
+                            "on its workers (needs bclss[distributed]); the file's digest equals a local run's")
     g.set_defaults(func=_cmd_generate)
     t = sub.add_parser("table1", help="reproduce the paper's Table 1 (r_min / r_max, n = 5, 7..14)")
     t.add_argument("--from-tables", action="store_true", help="read the shipped tables instead (fast)")

@@ -16,17 +16,12 @@ another worker (the scheduler re-runs the tasks of a lost worker).
 
 import uuid
 
-import numpy as np
-
 from bclss_runtime.errors import UsageError
 
-from .build_tables import valence_datasets
-from .chart_tables import CHART_VALENCES, box_spline_datasets
+from .build_tables import assemble_datasets, valence_datasets
 
 __all__ = ["map_valences", "build_datasets_distributed"]
 
-_EVIDENCE_KEYS = ("r_min_convergence", "r_max_convergence", "r_lo_interpolation_error",
-                  "r_hi_interpolation_error", "r_lo_sampling_error", "r_hi_sampling_error")
 
 
 def _worker_versions():
@@ -94,22 +89,6 @@ def map_valences(client, valences, charts=True, progress=False):
         client.cancel(futures)
 
 
-def _assemble(results, valences, charts):
-    """Datasets and root attributes from per-valence results, as build_datasets assembles them."""
-    out, evidence = {}, {}
-    for d, ev in results:
-        out.update(d)
-        evidence.update(ev)
-    extra = {"valences": np.array(valences, dtype=np.int64)}
-    if charts:
-        out.update(box_spline_datasets())
-        extra["chart_valences"] = np.array(CHART_VALENCES(valences), dtype=np.int64)
-        if evidence:
-            for key in _EVIDENCE_KEYS:
-                extra[f"max_{key}"] = float(np.nanmax([e[key] for e in evidence.values()]))
-    return out, extra
-
-
 def build_datasets_distributed(valences, charts=True, progress=False, scheduler=None, workers=None):
     """All datasets for ``valences``, computed on a Dask cluster.
 
@@ -144,4 +123,4 @@ def build_datasets_distributed(valences, charts=True, progress=False, scheduler=
     valences = [int(n) for n in valences]
     with dask_client(scheduler, workers) as client:
         _check_workers(client)
-        return _assemble(map_valences(client, valences, charts, progress), valences, charts)
+        return assemble_datasets(map_valences(client, valences, charts, progress), valences, charts)
