@@ -101,7 +101,8 @@ def expect_typed_error(out, where, *, key, culprit=None, culprit_text="", error_
     check_unmodified(out, where)
     if out.kind != "error":
         defect(key, f"{where}: {out.describe()}; wanted a typed error"
-               + (f" ({'/'.join(error_names)})" if error_names else "") + (f" naming {culprit_text}" if culprit_text else ""))
+               + (f" ({'/'.join(error_names)})" if error_names else "")
+               + (f" naming {culprit_text}" if culprit_text else ""))
     if not out.typed:
         defect(f"{key}:untyped", f"{where}: untyped {out.exc_type}: {out.message!r}; wanted a BclssError subclass"
                + (f" ({'/'.join(error_names)})" if error_names else "") + f"\n{out.trace[-1500:]}")

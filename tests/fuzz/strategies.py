@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from . import meshes as M
 
-__all__ = ["FULL", "PROFILE", "FUZZ", "MeshCase", "valid_meshes", "array_layouts", "InvalidCase",
+__all__ = ["FULL", "PROFILE", "FUZZ", "budget", "MeshCase", "valid_meshes", "array_layouts", "InvalidCase",
            "invalid_meshes", "power_of_two_scales", "decimal_scales", "MAX_FAN"]
 
 FULL = os.environ.get("BCLSS_FUZZ", "").strip().lower() == "full"
@@ -26,6 +26,14 @@ try:
     FUZZ = settings.get_profile(PROFILE)  # registered by tests/fuzz/conftest.py
 except InvalidArgument:  # imported outside pytest (a script exploring the strategies)
     FUZZ = settings(deadline=None)
+
+
+def budget(ci, full):
+    """Settings of a test drawing ``ci`` examples in CI and ``full`` with BCLSS_FUZZ=full
+    (for parametrized tests, whose cases multiply)."""
+    return settings(FUZZ, max_examples=full if FULL else ci)
+
+
 MAX_FAN = 1000 if FULL else 80
 """Largest fan valence drawn (the tables stop at 64; above, vertices are unsupported)."""
 _SIZE = 3 if FULL else 2  # icosphere level, torus / grid resolution scale

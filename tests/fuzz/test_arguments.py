@@ -30,7 +30,7 @@ from bclss_runtime.table_file import default_table_path, load_tables
 from . import meshes as M
 from .invariants import defect, expect_ok, expect_typed_error, names_word, record_correct
 from .isolation import run_isolated, shipped_tables
-from .strategies import FUZZ, valid_meshes
+from .strategies import budget, valid_meshes
 
 pytestmark = pytest.mark.fuzz
 
@@ -185,7 +185,7 @@ def _judgement(rule, value):
 
 
 @pytest.mark.parametrize("func,param,rule", PARAMS, ids=[f"{f}-{p}" for f, p, _ in PARAMS])
-@FUZZ
+@budget(6, 40)
 @given(case=SMALL, value=st.sampled_from(JUNK + [_Odd()]))
 def test_argument(func, param, rule, case, value):
     assume(not (param == "tables" and value is None))  # the default: loading it per case is slow
@@ -255,7 +255,7 @@ def _expect_size_guard(out, where, param):
                        culprit_text=f"{param!r}, the estimated size and the limit")
 
 
-@FUZZ
+@budget(6, 30)
 @given(case=SMALL, extra=st.one_of(st.integers(0, 3), st.integers(4, 200)), scheme=st.sampled_from(("bclss", "loop")))
 @example(case=None, extra=100, scheme="bclss")
 def test_subdivide_size_guard(case, extra, scheme):

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from bclss_runtime.bundled import data_path
@@ -29,7 +29,7 @@ from . import meshes as M
 from .invariants import defect, record_correct
 from .invariants import TALLY
 from .isolation import run_cli, shipped_tables, start_cli
-from .strategies import FULL, FUZZ
+from .strategies import FULL, budget
 
 pytestmark = pytest.mark.fuzz
 
@@ -110,7 +110,8 @@ BROKEN = [("info", "directory", "obj"), ("classify", "fifo", "ply"), ("subdivide
           ("info", "garbage", "stl"), ("correct", "empty", "obj"), ("info", "missing", "obj")]
 if FULL:
     BROKEN = [(c, k, f) for c in ("info", "subdivide", "classify", "correct", "figure")
-              for k in ("directory", "fifo", "truncated", "garbage", "empty", "missing") for f in ("obj", "off", "ply", "stl")]
+              for k in ("directory", "fifo", "truncated", "garbage", "empty", "missing")
+              for f in ("obj", "off", "ply", "stl")]
 
 
 def _broken_file(folder, kind, fmt):
@@ -136,7 +137,8 @@ def test_broken_file(command, kind, fmt, folder):
     path = _broken_file(folder, kind, fmt)
     out = os.path.join(folder, "out.obj")
     argv = {"info": ["info", path], "classify": ["classify", path], "subdivide": ["subdivide", path, "-o", out],
-            "correct": ["correct", path, "-o", out], "figure": ["figure", path, "-o", os.path.join(folder, "f.png")]}[command]
+            "correct": ["correct", path, "-o", out],
+            "figure": ["figure", path, "-o", os.path.join(folder, "f.png")]}[command]
     res = run_cli("bclss", *argv, timeout=60)
     where = f"bclss {command} on a {kind} .{fmt} file"
     _typed_failure(res, where, "cli-broken-file", names=("bad." + fmt,))
@@ -292,7 +294,7 @@ OPTIONS = st.lists(st.sampled_from([
     ["--valence", "2-1"], ["--from-tables"], ["--no-charts"], ["--bogus"], ["MESH"], ["BROKEN"]]), max_size=5)
 
 
-@settings(FUZZ, max_examples=FUZZ.max_examples if FULL else 3)
+@budget(3, 60)
 @given(program=st.sampled_from(["bclss", "bclss", "bclss-tables"]), data=st.data())
 def test_random_command_line(program, data):
     """Random (mostly wrong) command lines: status 0 or 2, never a traceback."""

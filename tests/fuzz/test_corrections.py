@@ -67,7 +67,7 @@ def test_correct_symmetric(case, a, b, target, bounds, margin):
             mean = _ring_mean(plain, Fp, res.vertex)
             want[res.vertex] = res.alpha[:, None] * plain[res.vertex] + (1 - res.alpha[:, None]) * mean
         err = np.abs(res.V - want).max()
-        if not np.array_equal(res.F, Fp) or err > 1e-12 * scale:  # measured: <= 5e-16 relative
+        if not np.array_equal(res.F, Fp) or err > 2e-15 * scale:  # measured: <= 2.0e-16 relative
             defect("correct-symmetric-steps", f"{where}: differs from S_(a,b) done by hand (plain BCLSS, then "
                    f"alpha p0 + (1 - alpha) mean(ring)) by {err:.3g}")
     if res.vertex.size and b >= 1:
@@ -81,7 +81,7 @@ def test_correct_symmetric(case, a, b, target, bounds, margin):
                    f"{res.target[bad][:5].tolist()} (0 hyperbolic, 2 elliptic)")
         moved = limit_positions(res.V, res.F)[res.vertex] - limit_positions(V1, F1)[res.vertex]
         err = np.abs(moved - res.limit_displacement).max()
-        if err > 1e-9 * max(1.0, np.abs(moved).max(), np.abs(case.V).max()):  # measured: <= 3e-16
+        if err > 5e-15 * max(1.0, np.abs(moved).max(), np.abs(case.V).max()):  # measured: <= 4.7e-16
             defect("correct-symmetric-displacement", f"{where}: limit points move by {np.abs(moved).max():.3g}, "
                    f"predicted limit_displacement differs by {err:.3g}")
     record_correct()
@@ -114,7 +114,8 @@ def test_correct_optimize(case, steps, target, which):
         L0, L1 = limit_positions(Vw, Fw)[: len(case.V)][ev], limit_positions(res.V, res.F)[: len(case.V)][ev]
         N0, N1 = limit_normals(Vw, Fw)[: len(case.V)][ev], limit_normals(res.V, res.F)[: len(case.V)][ev]
         errs = np.abs(L0 - L1).max() / scale, np.nanmax(np.abs(N0 - N1)) if ev.any() else 0.0
-        if max(errs) > 1e-9:  # README: unchanged to 1e-15; measured <= 2e-15
+        # measured: limit points <= 4.9e-16 relative, normals <= 1.1e-12 (README: 1e-15 on the bunny)
+        if errs[0] > 5e-15 or errs[1] > 1e-11:
             defect("correct-optimize-exact", f"{where}: exact solves moved the limit points of the extraordinary "
                    f"vertices by {errs[0]:.3g} (relative) and their normals by {errs[1]:.3g}")
     record_correct()
@@ -134,7 +135,8 @@ def test_apply_correction_stencil(case, data):
     want = case.V.copy()
     want[verts] = alpha[:, None] * case.V[verts] + (1 - alpha[:, None]) * mean
     scale = max(1.0, np.abs(case.V).max())
-    if np.abs(Vn - want).max() > 1e-13 * scale or np.abs(delta - (case.V[verts] - mean)).max() > 1e-13 * scale:
+    tol = 2e-15 * scale  # measured: <= 3.1e-16 relative
+    if np.abs(Vn - want).max() > tol or np.abs(delta - (case.V[verts] - mean)).max() > tol:
         defect("stencil-value", f"{where}: differs from alpha p0 + (1 - alpha) mean(ring) by "
                f"{np.abs(Vn - want).max():.3g}")
     record_correct()

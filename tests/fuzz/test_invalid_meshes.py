@@ -12,7 +12,7 @@ import tempfile
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from bclss_runtime.classification import classify
@@ -26,7 +26,7 @@ from bclss_runtime.symmetric_correction import apply_correction_stencil, correct
 from . import meshes as M
 from .invariants import defect, expect_ok, expect_typed_error, names_culprit, record_correct
 from .isolation import run_isolated, shipped_tables
-from .strategies import FULL, FUZZ, INVALID_KINDS, invalid_meshes
+from .strategies import INVALID_KINDS, budget, invalid_meshes
 
 pytestmark = pytest.mark.fuzz
 
@@ -60,7 +60,7 @@ def _culprit_text(culprits):
 
 
 # every kind in CI, one case each (each case goes through all 15 functions)
-_PER_KIND = settings(FUZZ, max_examples=FUZZ.max_examples if FULL else 1)
+_PER_KIND = budget(1, 40)
 
 
 @pytest.mark.parametrize("kind", INVALID_KINDS)

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from bclss_runtime.mesh_io import read_mesh, write_mesh
@@ -25,7 +25,7 @@ from bclss_runtime.mesh_io import read_mesh, write_mesh
 from . import meshes as M
 from .invariants import defect, expect_ok, expect_typed_error, names_culprit, record_correct
 from .isolation import run_isolated
-from .strategies import FULL, FUZZ, invalid_meshes, valid_meshes
+from .strategies import FUZZ, budget, invalid_meshes, valid_meshes
 
 pytestmark = pytest.mark.fuzz
 
@@ -116,7 +116,7 @@ BROKEN = ("truncated", "garbage tail", "garbage", "empty", "directory", "fifo", 
 
 @pytest.mark.parametrize("fmt", FORMATS)
 @pytest.mark.parametrize("kind", BROKEN)
-@settings(FUZZ, max_examples=FUZZ.max_examples if FULL else 1)
+@budget(1, 15)
 @given(cut=st.floats(0.02, 0.98), seed=st.integers(0, 2**32 - 1))
 def test_broken_file(kind, fmt, cut, seed):
     folder = tempfile.mkdtemp()
@@ -165,7 +165,7 @@ def _obj_text(V, F, style, rng):
 
 
 @pytest.mark.parametrize("style", ("negative", "textured", "normals", "uv"))
-@settings(FUZZ, max_examples=FUZZ.max_examples if FULL else 2)
+@budget(2, 60)
 @given(case=valid_meshes(allow_union=False), seed=st.integers(0, 2**32 - 1))
 def test_obj_face_forms(style, case, seed):
     folder = tempfile.mkdtemp()
@@ -206,7 +206,7 @@ def _write_raw(path, fmt, V, F):
 
 @pytest.mark.parametrize("fmt", ("obj", "off", "ply"))
 @pytest.mark.parametrize("kind", FILE_KINDS)
-@settings(FUZZ, max_examples=FUZZ.max_examples if FULL else 1)
+@budget(1, 25)
 @given(data=st.data())
 def test_invalid_mesh_file_numbering(kind, fmt, data):
     """The culprit in the file's numbering (OBJ: vertices from 1)."""

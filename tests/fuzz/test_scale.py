@@ -3,7 +3,7 @@
 Scaling by a power of two is exact in floating point (as long as nothing over- or
 underflows, which a correct implementation arranges), so at s = 2**k the classes must be
 identical and the normals equal; at s = 10**k the results agree to rounding (classes
-except within 1e-9 of a chart boundary). The unscaled call is the reference.
+except within 5e-11 of a chart boundary). The unscaled call is the reference.
 """
 
 import numpy as np
@@ -52,7 +52,8 @@ def test_classify_any_scale(case, scale, scheme):
     same = np.asarray(got.code) == np.asarray(ref.code)
     if not label.startswith("2**"):
         decided = np.isin(ref.code, (HYPERBOLIC, HYBRID, ELLIPTIC))
-        same |= decided & ~(np.abs(np.asarray(ref.margin)) > 1e-9)  # rounding near a chart boundary
+        # rounding near a chart boundary: r moves by <= 5.7e-12 at 10**k (measured, |k| <= 60)
+        same |= decided & ~(np.abs(np.asarray(ref.margin)) > 5e-11)
         same |= np.asarray(ref.code) == FLAT  # h = 0 exactly only without rounding
     if not same.all():
         bad = np.flatnonzero(~same)
@@ -78,12 +79,12 @@ def test_limit_normals_any_scale(case, scale, scheme):
     if not np.array_equal(fin, gfin):
         defect("limit-normals-scale", f"{where}: NaN rows at {np.flatnonzero(fin != gfin)[:5].tolist()} differ "
                f"from the unscaled call ({int(fin.sum())} finite unscaled, {int(gfin.sum())} scaled)")
-    if fin.any() and not np.abs(length[fin] - 1).max() <= 1e-12:
+    if fin.any() and not np.abs(length[fin] - 1).max() <= 1e-15:  # measured unscaled: <= 2.2e-16
         worst = int(np.nanargmax(np.where(fin, np.abs(length - 1), -1)))
         defect("limit-normals-scale", f"{where}: normal of vertex {worst} has length {length[worst]!r} "
                f"(unscaled 1); wanted unit normals at every finite scale")
     err = np.abs(got[fin] - ref[fin]).max() if fin.any() else 0.0
-    if err > 1e-12:  # measured: 0 at 2**k, <= 2.3e-16 at 10**k
+    if err > 1e-10:  # measured: <= 1.2e-11 at 10**k, |k| <= 60 (cancellation on folded meshes)
         defect("limit-normals-scale", f"{where}: normals differ from the unscaled ones by {err:.3g}")
     record_correct()
 
@@ -106,7 +107,7 @@ def test_linear_maps_any_scale(case, scale, scheme):
         got = expect_ok(run_isolated(fn, case.V * s, case.F, scheme=scheme, **kw), where, key=f"{fn.__name__}-scale")
         ref, got = (ref[0], got[0]) if isinstance(ref, tuple) else (ref, got)
         err = _relative_error(got / s, ref)
-        if not err <= 1e-13:  # measured: 0 at 2**k (exact), <= 4e-16 at 10**k
+        if not err <= 2e-14:  # measured: 0 at 2**k (exact), <= 4.4e-15 at 10**k
             defect(f"{fn.__name__}-scale", f"{where}: f(sV)/s differs from f(V) by {err:.3g} (relative)")
         record_correct()
 
@@ -120,14 +121,24 @@ def test_gauss_curvature_scale(case, k):
     ref = run_isolated(gauss_curvature, case.V, case.F).value
     got = expect_ok(run_isolated(gauss_curvature, case.V * s, case.F), where, key="gauss-scale")
     fin = np.isfinite(ref)
-    if not np.array_equal(fin, np.isfinite(got)) or _relative_error(got[fin] * s * s, ref[fin]) > 1e-13:
-        defect("gauss-scale", f"{where}: K(sV) s^2 differs from K(V) (relative {_relative_error(got[fin] * s * s, ref[fin]):.3g})")
+    # measured: 0 (exact) over 150 full-size cases
+    if not np.array_equal(fin, np.isfinite(got)) or _relative_error(got[fin] * s * s, ref[fin]) > 1e-15:
+        defect("gauss-scale", f"{where}: K(sV) s^2 differs from K(V) "
+               f"(relative {_relative_error(got[fin] * s * s, ref[fin]):.3g})")
     record_correct()
 
 
+def _bunny():
+    from bclss_runtime.bundled import bundled_mesh
+
+    return MeshCase(*bundled_mesh(), "bunny", closed=True, generic=False)
+
+
 @FUZZ
-@given(case=valid_meshes(families=("icosphere", "torus", "bipyramid", "fan_disc"), allow_union=False),
+@given(case=valid_meshes(families=("icosphere", "torus", "bipyramid", "fan_disc", "bunny"), allow_union=False),
        scale=power_of_two_scales())
+@example(case=_bunny(), scale=(2.0**300, "2**300"))
+@example(case=_bunny(), scale=(2.0**-300, "2**-300"))
 def test_correct_symmetric_any_scale(case, scale):
     """The same vertices corrected, the corrected mesh scaled."""
     s, label = scale
@@ -140,7 +151,7 @@ def test_correct_symmetric_any_scale(case, scale):
         defect("correct-symmetric-scale", f"{where}: corrects vertices {got.vertex[:6].tolist()} "
                f"(uncorrectable {got.uncorrectable[:6].tolist()}); unscaled: {ref.vertex[:6].tolist()} "
                f"(uncorrectable {ref.uncorrectable[:6].tolist()})")
-    if _relative_error(got.V / s, ref.V) > 1e-12:
+    if _relative_error(got.V / s, ref.V) > 2e-15:  # measured: <= 2.3e-16
         defect("correct-symmetric-scale", f"{where}: corrected mesh / s differs from the unscaled result by "
                f"{_relative_error(got.V / s, ref.V):.3g}")
     record_correct()

@@ -16,7 +16,7 @@ import tempfile
 import h5py
 import numpy as np
 import pytest
-from hypothesis import example, given, settings
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from bclss_runtime.classification import UNSUPPORTED, classify
@@ -27,7 +27,7 @@ from bclss_runtime.table_file import content_digest, default_table_path, load_ta
 from . import meshes as M
 from .invariants import defect, expect_typed_error, names_word, record_correct
 from .isolation import run_isolated, shipped_tables
-from .strategies import FULL, FUZZ
+from .strategies import FULL, budget
 
 pytestmark = pytest.mark.fuzz
 
@@ -101,7 +101,7 @@ def _use_tables(path, V, F):
 VALENCES = st.sampled_from((5, 7, 8, 9, 12, 16, 25) + ((33, 64) if FULL else ()))
 
 
-@FUZZ
+@budget(6, 300)
 @given(valence=VALENCES, scheme=st.sampled_from(("bclss", "loop")), dataset=st.sampled_from(DATASETS),
        how=st.sampled_from(MALFORMATIONS), seed=st.integers(0, 2**32 - 1))
 @example(valence=7, scheme="bclss", dataset="W", how="drop a row", seed=0)
@@ -147,7 +147,7 @@ BAD_FILES = ("missing", "empty", "garbage", "truncated", "directory", "fifo", "m
 
 
 @pytest.mark.parametrize("kind", BAD_FILES)
-@settings(FUZZ, max_examples=FUZZ.max_examples if FULL else 1)
+@budget(1, 20)
 @given(cut=st.floats(0.0, 0.99), seed=st.integers(0, 2**32 - 1))
 def test_bad_table_file(kind, cut, seed):
     rng = np.random.default_rng(seed)
@@ -175,7 +175,8 @@ def test_bad_table_file(kind, cut, seed):
         elif kind == "no format attribute":
             _h5(path, {k: v for k, v in attrs.items() if k != "format"}, small)
         elif kind.startswith("format_version"):
-            _h5(path, dict(attrs, format_version=np.int64(2) if kind.endswith("2") else "1", content_digest=content_digest(small)), small)
+            version = np.int64(2) if kind.endswith("2") else "1"
+            _h5(path, dict(attrs, format_version=version, content_digest=content_digest(small)), small)
         elif kind == "digest mismatch":
             _h5(path, dict(attrs, content_digest=content_digest(small)), {k: v + 1 for k, v in small.items()})
         elif kind == "no digest":
@@ -186,5 +187,6 @@ def test_bad_table_file(kind, cut, seed):
     where = f"load_tables({kind} file)"
     exists = kind != "missing"
     expect_typed_error(out, where, key="bad-table-file", error_names=("TableError",),
-                       culprit=lambda m: "tables.h5" in m and not (exists and ("does not exist" in m or "no such" in m.lower())),
+                       culprit=lambda m: "tables.h5" in m
+                       and not (exists and ("does not exist" in m or "no such" in m.lower())),
                        culprit_text="the file (and, for a path that exists, not 'does not exist')")

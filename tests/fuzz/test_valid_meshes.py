@@ -45,7 +45,8 @@ def _is_oriented_manifold_faces(F, n):
 
 
 @FUZZ
-@given(case=valid_meshes(), data=st.data(), levels=st.integers(0, 2), scheme=st.sampled_from(SCHEMES))
+@given(case=valid_meshes(allow_degenerate=True), data=st.data(), levels=st.integers(0, 2),
+       scheme=st.sampled_from(SCHEMES))
 def test_subdivide(case, data, levels, scheme):
     Vx, Fx, Vr, Fr, layout = data.draw(array_layouts(case.V, case.F))
     where = f"subdivide({layout}, levels={levels}, scheme={scheme!r}) on {case.name}"
@@ -68,8 +69,8 @@ def test_subdivide(case, data, levels, scheme):
             rows[len(Vr):] = ~rows[len(Vr):]
         scale = max(1.0, np.abs(Vr).max())
         err = np.abs(first[0][rows] - R1[rows]).max()
-        # measured: <= 4e-15 relative on these meshes (summation order)
-        if not np.array_equal(first[1], RF1) or err > 1e-13 * scale:
+        # measured: <= 1.5e-15 relative over 150 full-size cases (summation order)
+        if not np.array_equal(first[1], RF1) or err > 1e-14 * scale:
             defect("subdivide-rules", f"{where}: first level differs from Loop's rules (README) by {err:.3g} "
                    f"(faces equal: {np.array_equal(first[1], RF1)})")
         if levels == 1 and not (np.array_equal(V1, first[0]) and np.array_equal(F1, first[1])):
@@ -87,7 +88,7 @@ def test_subdivision_matrix(case, data, scheme):
     if S.shape != (n + E, n):
         defect("matrix-shape", f"{where}: S has shape {S.shape}, wanted ({n + E}, {n})")
     rowsum = np.asarray(S.sum(axis=1)).ravel()
-    if np.abs(rowsum - 1).max() > 1e-14:  # measured: <= 4.5e-16 (weights summing to 1 in float64)
+    if np.abs(rowsum - 1).max() > 2e-15:  # measured: <= 4.4e-16 (weights summing to 1 in float64)
         defect("matrix-rows", f"{where}: a row sums to {rowsum[np.argmax(np.abs(rowsum - 1))]!r}, wanted 1")
     V1, G1 = run_isolated(subdivide, Vr, Fr, levels=1, scheme=scheme).value
     if not (np.array_equal(S @ Vr, V1) and np.array_equal(F1, G1)):
@@ -115,7 +116,7 @@ def test_limit_positions(case, scheme):
     where, L0, L1, rows = _limit_invariance(limit_positions, case, scheme, interior_only=False)
     scale = max(1.0, np.abs(case.V).max())
     err = np.abs(L0 - L1).max()
-    if not err <= 1e-12 * scale:  # measured: <= 2e-15 relative
+    if not err <= 1e-14 * scale:  # measured: <= 1.8e-15 relative
         defect("limit-positions-invariance", f"{where}: limit points move by {err:.3g} after one subdivision step "
                "(a vertex's limit point is that of its subdivided mesh)")
     if scheme == "loop":  # the documented stencils, written out
@@ -133,20 +134,21 @@ def test_limit_positions(case, scheme):
                 k = len(nb[v])
                 kappa = 1 / (3 / (8 * M.loop_beta(k)) + k)
                 ref[v] = (1 - k * kappa) * case.V[v] + kappa * case.V[sorted(nb[v])].sum(axis=0)
-        if np.abs(ref - L0).max() > 1e-12 * scale:
-            defect("limit-positions-stencil", f"{where}: differs from the documented stencil by {np.abs(ref - L0).max():.3g}")
+        if np.abs(ref - L0).max() > 1e-14 * scale:  # measured: <= 1.0e-15 relative
+            defect("limit-positions-stencil",
+                   f"{where}: differs from the documented stencil by {np.abs(ref - L0).max():.3g}")
     record_correct()
 
 
 @FUZZ
-@given(case=valid_meshes(), scheme=st.sampled_from(SCHEMES))
+@given(case=valid_meshes(allow_degenerate=True), scheme=st.sampled_from(SCHEMES))
 def test_limit_normals(case, scheme):
     where, N0, N1, interior = _limit_invariance(limit_normals, case, scheme, interior_only=True)
     finite = np.isfinite(N0).all(axis=1)
     if (np.isnan(N0).any(axis=1) != ~finite).any() or np.isinf(N0).any():
         defect("limit-normals-values", f"{where}: a row is partly NaN or infinite (rows are unit vectors or NaN)")
     length = np.linalg.norm(N0[finite], axis=1)
-    if finite.any() and np.abs(length - 1).max() > 1e-12:  # measured: <= 3.4e-16
+    if finite.any() and np.abs(length - 1).max() > 1e-15:  # measured: <= 2.2e-16
         defect("limit-normals-unit", f"{where}: |N| - 1 up to {np.abs(length - 1).max():.3g}")
     if case.generic and not finite.all():
         defect("limit-normals-nan", f"{where}: NaN at vertices {np.flatnonzero(~finite)[:5].tolist()} of a mesh "
@@ -159,13 +161,13 @@ def test_limit_normals(case, scheme):
                    f"{np.flatnonzero(finite & ~(out > 0))[:5].tolist()}")
     both = finite & np.isfinite(N1).all(axis=1) & interior
     err = np.abs(N0[both] - N1[both]).max() if both.any() else 0.0
-    if err > 1e-9:  # measured: <= 2e-13 (cancellation in the tangent stencils on noisy rings)
+    if err > 1e-11:  # measured: <= 1.2e-12 (cancellation in the tangent stencils on folded rings)
         defect("limit-normals-invariance", f"{where}: interior limit normals change by {err:.3g} after one step")
     record_correct()
 
 
 @FUZZ
-@given(case=valid_meshes())
+@given(case=valid_meshes(allow_degenerate=True))
 def test_gauss_curvature(case):
     where = f"gauss_curvature(V, F) on {case.name}"
     K = expect_ok(run_isolated(gauss_curvature, case.V, case.F), where, key="gauss-valid")
@@ -200,7 +202,7 @@ def _check_classification(cls, V, F, where):
     if not ok.all() or sum(cls.counts().values()) != len(cls):
         defect("classify-codes", f"{where}: codes outside the classes, or counts() do not add up")
     fin = np.isfinite(cls.normal).all(axis=1)
-    if fin.any() and np.abs(np.linalg.norm(cls.normal[fin], axis=1) - 1).max() > 1e-12:
+    if fin.any() and np.abs(np.linalg.norm(cls.normal[fin], axis=1) - 1).max() > 1e-15:  # measured: <= 2.2e-16
         defect("classify-normal", f"{where}: normals not of unit length")
     needs_note = np.isin(code, (FLAT, DEGENERATE, UNSUPPORTED))
     if any(not str(t) for t in cls.note[needs_note]):
@@ -220,12 +222,14 @@ def test_classify(case, data):
     inv = np.argsort(perm)
     F2 = inv[Fr][rng.permutation(len(Fr))]
     F2 = np.take_along_axis(F2, (np.arange(3)[None] + rng.integers(0, 3, (len(F2), 1))) % 3, axis=1)
-    c2 = expect_ok(run_isolated(classify, Vr[perm], F2, tables=shipped_tables()), where + " relabelled", key="classify-valid")
+    c2 = expect_ok(run_isolated(classify, Vr[perm], F2, tables=shipped_tables()), where + " relabelled",
+                   key="classify-valid")
     old = perm[c2.vertex]
     order = np.argsort(old)
     same = np.asarray(c2.code)[order] == np.asarray(cls.code)
-    # rounding differs with the ring's start: exempt decisions within 1e-9 of a boundary
-    close = ~(np.abs(np.asarray(cls.margin)) > 1e-9) & np.isin(cls.code, (HYPERBOLIC, HYBRID, ELLIPTIC))
+    # rounding differs with the ring's start (r moves by <= 8.2e-12, measured over 150 full-size
+    # cases): exempt decisions within 5e-11 of a chart boundary
+    close = ~(np.abs(np.asarray(cls.margin)) > 5e-11) & np.isin(cls.code, (HYPERBOLIC, HYBRID, ELLIPTIC))
     if not np.array_equal(old[order], cls.vertex) or not (same | close).all():
         bad = cls.vertex[~(same | close)][:5].tolist()
         defect("classify-relabel", f"{where}: classes change when vertices are renumbered and faces reordered "
