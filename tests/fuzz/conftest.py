@@ -2,8 +2,10 @@
 
 ``fuzz-ci`` (default): few examples per test, derandomized (the same cases every run,
 no flaky CI), no shrinking, no example database (nothing written into the repository).
-``fuzz-full`` (``BCLSS_FUZZ=full``): hundreds of examples per test, random; its example
-database lives in the system temp folder, never in the repository.
+``fuzz-full`` (``BCLSS_FUZZ=full``): hundreds of examples per test (``BCLSS_FUZZ_EXAMPLES``,
+default 150), random; its example database lives in the system temp folder, never in the
+repository. Shrinking (up to minutes per failing test, every step a child process) only
+with ``BCLSS_FUZZ_SHRINK=1``: the defect messages say what is wrong without it.
 
 The profiles are applied by decorating the tests with ``strategies.FUZZ``, not loaded
 globally, so the other test modules keep their own hypothesis settings.
@@ -26,10 +28,12 @@ else:
     settings.register_profile("fuzz-ci", max_examples=6, deadline=None, derandomize=True, database=None,
                               phases=(Phase.explicit, Phase.generate), suppress_health_check=_checks,
                               print_blob=True)
+    _phases = tuple(Phase) if os.environ.get("BCLSS_FUZZ_SHRINK") else (Phase.explicit, Phase.reuse,
+                                                                        Phase.generate, Phase.target)
     settings.register_profile(
         "fuzz-full", max_examples=int(os.environ.get("BCLSS_FUZZ_EXAMPLES", "150")), deadline=None,
         database=DirectoryBasedExampleDatabase(os.path.join(tempfile.gettempdir(), "bclss-fuzz-hypothesis")),
-        suppress_health_check=_checks, print_blob=True)
+        phases=_phases, suppress_health_check=_checks, print_blob=True)
 
 
 def pytest_terminal_summary(terminalreporter):

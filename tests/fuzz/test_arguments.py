@@ -201,7 +201,8 @@ def test_argument(func, param, rule, case, value):
         return
     got = expect_ok(out, where, key=f"argument-{func}-{param}")
     if canonical is not None or kind == "valid":
-        want = run_isolated(fn, case.V, case.F, reduce=fingerprint, **base, **{param: canonical}).value
+        want = expect_ok(run_isolated(fn, case.V, case.F, reduce=fingerprint, **base, **{param: canonical}),
+                         f"{func}(V, F, {param}={canonical!r}) on {case.name}", key=f"{func}-valid")
         if not _equal(got, want):
             defect(f"argument-{func}-{param}", f"{where}: result differs from {param}={canonical!r}")
     record_correct()
@@ -215,7 +216,8 @@ def test_tables_given_as_a_path(func, form):
     where = f"{func}(V, F, tables={form}({str(path)!r})) on bipyramid(7)"
     got = expect_ok(run_isolated(FUNCS[func], V, F, tables=path, reduce=fingerprint), where,
                     key="tables-path")
-    want = run_isolated(FUNCS[func], V, F, tables=shipped_tables(), reduce=fingerprint).value
+    want = expect_ok(run_isolated(FUNCS[func], V, F, tables=shipped_tables(), reduce=fingerprint),
+                     f"{func}(V, F) on bipyramid(7)", key=f"{func}-valid")
     if not _equal(got, want):
         defect("tables-path", f"{where}: result differs from tables=load_tables()")
     record_correct()

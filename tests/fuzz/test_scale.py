@@ -103,7 +103,8 @@ def test_linear_maps_any_scale(case, scale, scheme):
     s, label = scale
     for fn, kw in ((subdivide, {"levels": 1}), (limit_positions, {})):
         where = f"{fn.__name__}(V * {label}, F, scheme={scheme!r}) on {case.name}"
-        ref = run_isolated(fn, case.V, case.F, scheme=scheme, **kw).value
+        ref = expect_ok(run_isolated(fn, case.V, case.F, scheme=scheme, **kw), where + " (unscaled)",
+                        key=f"{fn.__name__}-valid")
         got = expect_ok(run_isolated(fn, case.V * s, case.F, scheme=scheme, **kw), where, key=f"{fn.__name__}-scale")
         ref, got = (ref[0], got[0]) if isinstance(ref, tuple) else (ref, got)
         err = _relative_error(got / s, ref)
@@ -118,7 +119,7 @@ def test_gauss_curvature_scale(case, k):
     """K(s V) = K(V) / s**2 exactly for s = 2**k, while s**2 and 1/s**2 are representable."""
     s = 2.0**k
     where = f"gauss_curvature(V * 2**{k}, F) on {case.name}"
-    ref = run_isolated(gauss_curvature, case.V, case.F).value
+    ref = expect_ok(run_isolated(gauss_curvature, case.V, case.F), where + " (unscaled)", key="gauss-valid")
     got = expect_ok(run_isolated(gauss_curvature, case.V * s, case.F), where, key="gauss-scale")
     fin = np.isfinite(ref)
     # measured: 0 (exact) over 150 full-size cases

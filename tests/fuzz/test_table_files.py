@@ -25,7 +25,7 @@ from bclss_runtime.symmetric_correction import correct_symmetric
 from bclss_runtime.table_file import content_digest, default_table_path, load_tables, valence_group
 
 from . import meshes as M
-from .invariants import defect, expect_typed_error, names_word, record_correct
+from .invariants import defect, expect_ok, expect_typed_error, names_word, record_correct
 from .isolation import run_isolated, shipped_tables
 from .strategies import FULL, budget
 
@@ -119,7 +119,8 @@ def test_forged_table_file(valence, scheme, dataset, how, seed):
     finally:
         shutil.rmtree(folder)
     if out.kind == "ok":
-        genuine = run_isolated(_use_tables, shipped_tables(), V, F).value
+        genuine = expect_ok(run_isolated(_use_tables, shipped_tables(), V, F), where + " (genuine tables)",
+                            key="tables-valid")
         for (name, vert, code, note, Vc), (_, gvert, gcode, _, gV) in zip(out.value, genuine):
             same = np.array_equal(vert, gvert) and np.array_equal(code, gcode) and np.array_equal(Vc, gV)
             chartless = how == "missing" and dataset.startswith(("chart", "r_lo", "r_hi", "theta")) and all(

@@ -61,7 +61,7 @@ def test_subdivide(case, data, levels, scheme):
         defect("subdivide-level0", f"{where}: levels=0 did not return the input values")
     if levels >= 1:
         R1, RF1, edges = M.reference_loop_step(Vr, Fr)
-        first = run_isolated(subdivide, Vr, Fr, levels=1, scheme=scheme).value
+        first = expect_ok(run_isolated(subdivide, Vr, Fr, levels=1, scheme=scheme), where, key="subdivide-valid")
         rows = np.ones(len(R1), bool)
         if scheme == "bclss":  # only the spoke edges of modified vertices differ from Loop
             mod = M.bclss_modified(Fr, len(Vr))
@@ -90,7 +90,7 @@ def test_subdivision_matrix(case, data, scheme):
     rowsum = np.asarray(S.sum(axis=1)).ravel()
     if np.abs(rowsum - 1).max() > 2e-15:  # measured: <= 4.4e-16 (weights summing to 1 in float64)
         defect("matrix-rows", f"{where}: a row sums to {rowsum[np.argmax(np.abs(rowsum - 1))]!r}, wanted 1")
-    V1, G1 = run_isolated(subdivide, Vr, Fr, levels=1, scheme=scheme).value
+    V1, G1 = expect_ok(run_isolated(subdivide, Vr, Fr, levels=1, scheme=scheme), where, key="subdivide-valid")
     if not (np.array_equal(S @ Vr, V1) and np.array_equal(F1, G1)):
         defect("matrix-vs-subdivide", f"{where}: S @ V differs from subdivide(V, F)[0] by "
                f"{np.abs(S @ Vr - V1).max():.3g} (documented: exactly equal); faces equal: {np.array_equal(F1, G1)}")
@@ -102,7 +102,7 @@ def _limit_invariance(fn, case, scheme, interior_only):
     V, F = case.V, case.F
     where = f"{fn.__name__}(V, F, scheme={scheme!r}) on {case.name}"
     L0 = expect_ok(run_isolated(fn, V, F, scheme=scheme), where, key=f"{fn.__name__}-valid")
-    V1, F1 = run_isolated(subdivide, V, F, levels=1, scheme=scheme).value
+    V1, F1 = expect_ok(run_isolated(subdivide, V, F, levels=1, scheme=scheme), where, key="subdivide-valid")
     L1 = expect_ok(run_isolated(fn, V1, F1, scheme=scheme), where + " after one step", key=f"{fn.__name__}-valid")
     if L0.shape != (len(V), 3) or L0.dtype != np.float64:
         defect(f"{fn.__name__}-shape", f"{where}: shape {L0.shape} {L0.dtype}, wanted ({len(V)}, 3) float64")
@@ -154,7 +154,7 @@ def test_limit_normals(case, scheme):
         defect("limit-normals-nan", f"{where}: NaN at vertices {np.flatnonzero(~finite)[:5].tolist()} of a mesh "
                "without folds or zero-area faces (documented: only where the limit surface is degenerate)")
     if case.convex:
-        L = run_isolated(limit_positions, case.V, case.F, scheme=scheme).value
+        L = expect_ok(run_isolated(limit_positions, case.V, case.F, scheme=scheme), where, key="limit_positions-valid")
         out = np.einsum("ij,ij->i", N0, L - case.centre)
         if not (out[finite] > 0).all():
             defect("limit-normals-orientation", f"{where}: normals point inward on a convex closed mesh at vertices "
