@@ -61,7 +61,7 @@ def bundled_mesh(name="bunny"):
     -----
     Read by :func:`~bclss_runtime.mesh_io.read_mesh`, which needs no optional package.
     """
-    if name not in BUNDLED_MESHES:
+    if not isinstance(name, str) or name not in BUNDLED_MESHES:
         raise MeshError(f"no bundled mesh {name!r} (have: {', '.join(BUNDLED_MESHES)})")
     from .mesh_io import read_mesh
 

@@ -255,7 +255,7 @@ def as_mesh(V, F=None):
             raise ParameterError("pass either a Mesh or the arrays V, F, not a Mesh and faces")
         return V
     if F is None:
-        raise ParameterError("faces F are missing (pass V, F or a Mesh)")
+        raise MeshError("F: the faces are missing (pass V, F or a Mesh)")
     return Mesh(V, F)
 
 

@@ -36,7 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .atomic_write import atomic_output, check_output_path
-from .errors import MeshError
+from .errors import MeshError, ParameterError
 from .mesh import Mesh, validate_mesh
 
 __all__ = ["MESH_FORMATS", "MeshFile", "read_mesh", "read_mesh_file", "write_mesh",
@@ -76,6 +76,20 @@ class MeshFile(NamedTuple):
     n_dropped: int
     n_triangulated: int
     mesh: Mesh
+
+
+def _fspath(path):
+    """``os.fspath(path)``, or a ParameterError saying what a path may be."""
+    try:
+        path = os.fspath(path)
+    except TypeError:
+        raise ParameterError(f"path must be a str or os.PathLike, got {type(path).__name__} {path!r}") from None
+    if isinstance(path, bytes):
+        try:
+            path = path.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ParameterError(f"path {path!r} is not a valid UTF-8 file name") from None
+    return path
 
 
 def _format_of(path, action):
@@ -152,7 +166,7 @@ def read_mesh_file(path, *, triangulate=False, drop_unreferenced=False):
         1-based, with line numbers). The ``vertex`` / ``face`` attributes hold 0-based
         positions in the file's vertex / face order (``edge``: a pair of file vertices).
     """
-    path = os.fspath(path)
+    path = _fspath(path)
     fmt = _format_of(path, "read")
     data = _file_bytes(path)
     try:
@@ -304,7 +318,7 @@ def write_mesh(path, V, F, *, validate=True):
         missing or read-only directory, write failure; names ``path``. On any failure,
         Ctrl-C or SIGTERM the target keeps its old contents and no temporary file is left.
     """
-    path = os.fspath(path)
+    path = _fspath(path)
     fmt = _format_of(path, "write")
     check_mesh_output(path)
     if validate:

@@ -15,6 +15,7 @@ beyond) and raise a ParameterError naming the estimate and the limit before
 allocating anything.
 """
 
+import math
 from numbers import Real
 
 import numpy as np
@@ -124,15 +125,20 @@ def check_output_size(n_faces, levels, max_faces=None, what="subdivision"):
         The estimate exceeds the limit (the message names both and how to raise it).
     """
     limit = MAX_FACES if max_faces is None else check_int(max_faces, "max_faces", 1)
-    n_out = int(n_faces) * 4 ** int(levels)
-    if n_out > limit:
+    levels = int(levels)
+    if levels > 200:  # 4**levels itself would be a huge integer: estimate in logarithms
+        exp10 = math.log10(max(int(n_faces), 1)) + levels * math.log10(4)
+        estimate = f"about 10^{exp10:.0f} faces"
+    else:
+        n_out = int(n_faces) * 4**levels
+        if n_out <= limit:
+            return n_out
         mem = n_out * 48 / 2**30  # faces (int64) + about one vertex per two faces, float64, x2 at the peak
-        raise ParameterError(
-            f"{what} to {levels} level{'s' if levels != 1 else ''} would make {n_out:,} faces "
-            f"(about {mem:.3g} GiB at the peak), above the limit of {limit:,} faces; "
-            f"use fewer levels or raise max_faces (CLI: --max-faces)"
-        )
-    return n_out
+        estimate = f"{n_out:,} faces (about {mem:.3g} GiB at the peak)"
+    raise ParameterError(
+        f"{what} to {levels} level{'s' if levels != 1 else ''} would make {estimate}, above the limit "
+        f"of {limit:,} faces; use fewer levels or raise max_faces (CLI: --max-faces)"
+    )
 
 
 def argparse_type(check, *args):
@@ -190,10 +196,16 @@ def resolve_tables(tables):
     """
     import os
 
+    from .errors import TableError
     from .table_file import Tables, load_tables
 
-    if tables is None or isinstance(tables, (str, os.PathLike)):
-        return load_tables(tables)
+    if tables is None:
+        return load_tables()
+    if isinstance(tables, (str, os.PathLike)):
+        try:
+            return load_tables(tables)
+        except TableError as exc:  # name the parameter as well as the file
+            raise type(exc)(f"tables: {exc}") from None
     if isinstance(tables, Tables):
         return tables
     raise ParameterError(f"tables must be a Tables object (load_tables()), a path or None, "

@@ -31,7 +31,7 @@ import numpy as np
 
 from .classification import ELLIPTIC, HYBRID, HYPERBOLIC, Classification, check_has_charts, classify_topology
 from .correction_report import uncorrectable_reasons
-from .errors import BclssError, MeshError
+from .errors import BclssError, MeshError, ParameterError
 from .mesh import as_mesh
 from .parameters import (
     BOUNDS,
@@ -181,7 +181,7 @@ def apply_correction_stencil(V, F, vertices, alpha):
     docs/corrections.md, paper Fig. 1. Vectorised per valence.
     """
     mesh = as_mesh(V, F)
-    vertices = np.asarray(vertices, dtype=np.int64).reshape(-1)
+    vertices, alpha = _stencil_arguments(vertices, alpha)
     out = (vertices < 0) | (vertices >= mesh.n_vertices)
     if out.any():
         v = int(vertices[out][0])
@@ -192,8 +192,25 @@ def apply_correction_stencil(V, F, vertices, alpha):
         raise MeshError(f"vertex {v} is a boundary vertex: the correction stencil needs interior vertices",
                         vertex=v)
     V = np.array(mesh.V)
-    delta = stencil_in_place(V, mesh.connectivity, vertices, np.asarray(alpha, dtype=np.float64))
+    delta = stencil_in_place(V, mesh.connectivity, vertices, alpha)
     return V, delta
+
+
+def _stencil_arguments(vertices, alpha):
+    """``vertices`` as a 1-D int64 array and ``alpha`` as finite float64 of the same length."""
+    try:
+        v = np.asarray(vertices)
+        a = np.asarray(alpha)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"vertices and alpha must be arrays: {exc}") from None
+    if v.ndim > 1 or (v.size and v.dtype.kind not in "iu"):
+        raise ParameterError(f"vertices must be a 1-D array of integer vertex ids, got {v.dtype} {v.shape}")
+    if a.ndim > 1 or a.dtype.kind not in "iuf" or a.size != v.size:
+        raise ParameterError(f"alpha must be {v.size} real numbers (one per vertex), got {a.dtype} {a.shape}")
+    a = np.asarray(a, dtype=np.float64).reshape(-1)
+    if not np.isfinite(a).all():
+        raise ParameterError(f"alpha must be finite, got {a[~np.isfinite(a)][0]}")
+    return np.asarray(v, dtype=np.int64).reshape(-1), a
 
 
 def ring_means(V, topo, vertices):
@@ -337,9 +354,11 @@ def correct_symmetric(V, F=None, a=None, b=1, eps=None, target="nearest", tables
     tables = resolve_tables(tables)
     check_has_charts(tables)
     if a is not None:  # refuse before the first step when the size is known already
-        check_output_size(mesh.n_faces, a + max(b, 1), max_faces, "the symmetric correction")
+        check_output_size(mesh.n_faces, a + max(b, 1), max_faces,
+                          f"the symmetric correction S_(a={a},b={b}) (1 + a + max(b, 1) - 1 steps)")
     else:
-        check_output_size(mesh.n_faces, max(b, 1), max_faces, "the symmetric correction")
+        check_output_size(mesh.n_faces, max(b, 1), max_faces,
+                          f"the symmetric correction with b = {b} (at least max(b, 1) steps)")
     ref = Refiner(mesh.connectivity, "bclss")
     V1 = ref.step(mesh.V)  # step (1)
     topo1 = ref.rings()
@@ -378,7 +397,8 @@ def correct_symmetric(V, F=None, a=None, b=1, eps=None, target="nearest", tables
     if eps is not None and bound.size and bound.max() >= eps:
         raise BclssError(f"a = {a} gives a limit displacement {bound.max():.3g} >= eps = {eps:g}")
     level = 1 + a + max(b, 1) - 1
-    check_output_size(mesh.n_faces, level, max_faces, "the symmetric correction")
+    check_output_size(mesh.n_faces, level, max_faces,
+                      f"the symmetric correction S_(a={a},b={b}) (1 + a + max(b, 1) - 1 steps)")
     Vc = V1
     for _ in range(a):  # step (3)
         Vc = ref.step(Vc, final=ref.level + 1 == level)

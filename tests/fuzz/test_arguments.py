@@ -271,7 +271,7 @@ def test_subdivide_size_guard(case, extra, scheme):
 @pytest.mark.parametrize("a,b", [(9, 1), (0, 12), (20, 1), (5, 5), (2**40, 1), (0, 2**40)])
 def test_correct_symmetric_size_guard(a, b):
     V, F = bundled_mesh()
-    where = f"correct_symmetric(bunny, a={a}, b={b}) ({len(F)} faces -> {len(F) * 4.0 ** (a + max(b, 1)):.3g})"
+    where = f"correct_symmetric(bunny, a={a}, b={b}) ({len(F)} faces x 4^{a + max(b, 1)})"
     out = run_isolated(correct_symmetric, V, F, a=a, b=b, tables=shipped_tables(), timeout=60)
     _expect_size_guard(out, where, "a" if a >= b else "b")
 

@@ -57,7 +57,9 @@ def test_correct_symmetric(case, a, b, target, bounds, margin):
     if got != hyb or set(res.vertex.tolist()) & set(res.uncorrectable.tolist()):
         defect("correct-symmetric-vertices", f"{where}: corrected {sorted(res.vertex.tolist())[:6]} + uncorrectable "
                f"{sorted(res.uncorrectable.tolist())[:6]}; the level-1 hybrid vertices are {sorted(hyb)[:6]}")
-    plain, Fp = (V1, F1) if a == 0 else subdivide(V1, F1, a)
+    # correct_symmetric numbers its output as subdivide(V, F, level) does (one refinement
+    # carried down all levels), so the plain BCLSS to the same level is the reference
+    plain, Fp = (V1, F1) if a == 0 else subdivide(case.V, case.F, 1 + a)
     if b <= 1:  # one application (or none): plain BCLSS except the stencil at the corrected vertices
         other = np.ones(len(plain), bool)
         other[res.vertex] = False

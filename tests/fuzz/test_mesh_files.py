@@ -67,8 +67,9 @@ def test_write_read_roundtrip(case, fmt):
         defect("write-mode", f"{where}: the file has mode {oct(mode)}, wanted {oct(0o666 & ~_umask())} "
                "(0o666 minus the umask, as open() would create it)")
     V, F = got
-    if fmt == "stl":
-        same = len(V) == len(case.V) and np.array_equal(_triangles(V, F), _triangles(case.V, case.F))
+    if fmt == "stl":  # binary STL holds float32: compare with the rounded corners
+        V32 = np.asarray(case.V, dtype=np.float32).astype(np.float64)
+        same = len(V) == len(np.unique(V32, axis=0)) and np.array_equal(_triangles(V, F), _triangles(V32, case.F))
     else:
         same = np.array_equal(V, case.V) and np.array_equal(F, case.F)
     if not same:

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from bclss_runtime.classification import UNSUPPORTED, classify
 from bclss_runtime.local_optimisation import correct_optimize
 from bclss_runtime.symmetric_correction import correct_symmetric
-from bclss_runtime.table_file import content_digest, default_table_path, load_tables, valence_group
+from bclss_runtime.table_file import CONTENTS, contents_index, default_table_path, load_tables, valence_group
 
 from . import meshes as M
 from .invariants import defect, expect_ok, expect_typed_error, names_word, record_correct
@@ -70,7 +70,7 @@ def forge(path, valence, scheme, dataset, how, rng):
     malformed, and a content digest that matches the malformed content."""
     t = shipped_tables()
     keep = (f"{valence_group(valence, 'bclss')}/", f"{valence_group(valence, 'loop')}/", "bclss/box_spline/")
-    data = {k: v for k, v in t.data.items() if k.startswith(keep)}
+    data = {k: v for k, v in t.read_all().items() if k.startswith(keep)}
     key = f"{valence_group(valence, scheme)}/{dataset}"
     if how == "missing":
         del data[key]
@@ -80,7 +80,9 @@ def forge(path, valence, scheme, dataset, how, rng):
         for k, v in t.attrs.items():
             f.attrs[k] = v
         f.attrs["valences"] = np.array([valence])
-        f.attrs["content_digest"] = content_digest(data)
+        contents, digest = contents_index(data)  # digests that match the malformed content
+        f.attrs["content_digest"] = digest
+        f.create_dataset(CONTENTS, data=contents, dtype=h5py.string_dtype("utf-8"))
         for k, v in data.items():
             f.create_dataset(k, data=v)
     return key
@@ -135,16 +137,26 @@ def test_forged_table_file(valence, scheme, dataset, how, seed):
                        culprit_text=f"the dataset {dataset!r} and the file")
 
 
-def _h5(path, attrs, data=None):
+def _h5(path, attrs, data=None, index_of=None):
+    """An HDF5 file with these root attributes and datasets; ``/contents`` (the group
+    index of format 2) lists the digests of ``index_of`` (default: of ``data``)."""
     with h5py.File(path, "w") as f:
         for k, v in attrs.items():
             f.attrs[k] = v
+        if data:
+            f.create_dataset(CONTENTS, data=contents_index(index_of or data)[0], dtype=h5py.string_dtype("utf-8"))
         for k, v in (data or {}).items():
             f.create_dataset(k, data=v)
 
 
+def _open_and_read(path):
+    """What a user's first use does: open the file and read its groups (format 2 checks a
+    group's digest when the group is first read)."""
+    return load_tables(path).read_all()
+
+
 BAD_FILES = ("missing", "empty", "garbage", "truncated", "directory", "fifo", "mesh file", "no format attribute",
-             "format_version 2", "format_version text", "digest mismatch", "no digest")
+             "format_version 99", "format_version text", "digest mismatch", "no digest")
 
 
 @pytest.mark.parametrize("kind", BAD_FILES)
@@ -157,7 +169,7 @@ def test_bad_table_file(kind, cut, seed):
         path = os.path.join(folder, "tables.h5")
         src = str(default_table_path())
         attrs = dict(shipped_tables().attrs)
-        small = {"bclss/box_spline/offsets": shipped_tables().data["bclss/box_spline/offsets"]}
+        small = {"bclss/box_spline/offsets": shipped_tables().dataset("bclss/box_spline/offsets")}
         if kind == "empty":
             open(path, "wb").close()
         elif kind == "garbage":
@@ -176,13 +188,14 @@ def test_bad_table_file(kind, cut, seed):
         elif kind == "no format attribute":
             _h5(path, {k: v for k, v in attrs.items() if k != "format"}, small)
         elif kind.startswith("format_version"):
-            version = np.int64(2) if kind.endswith("2") else "1"
-            _h5(path, dict(attrs, format_version=version, content_digest=content_digest(small)), small)
+            version = np.int64(99) if kind.endswith("99") else "1"
+            _h5(path, dict(attrs, format_version=version, content_digest=contents_index(small)[1]), small)
         elif kind == "digest mismatch":
-            _h5(path, dict(attrs, content_digest=content_digest(small)), {k: v + 1 for k, v in small.items()})
+            _h5(path, dict(attrs, content_digest=contents_index(small)[1]), {k: v + 1 for k, v in small.items()},
+                index_of=small)
         elif kind == "no digest":
             _h5(path, {k: v for k, v in attrs.items() if k != "content_digest"}, small)
-        out = run_isolated(load_tables, path, timeout=30)
+        out = run_isolated(_open_and_read, path, timeout=30)
     finally:
         shutil.rmtree(folder)
     where = f"load_tables({kind} file)"

@@ -82,9 +82,9 @@ def test_corrections_refuse_huge_outputs():
     from bclss_runtime.symmetric_correction import correct_symmetric
 
     V, F = bundled_mesh()
-    with pytest.raises(ParameterError, match="symmetric correction to 10 levels"):
+    with pytest.raises(ParameterError, match=r"S_\(a=9,b=1\) \(1 \+ a \+ max\(b, 1\) - 1 steps\) to 10 levels"):
         correct_symmetric(V, F, a=9)
-    with pytest.raises(ParameterError, match="symmetric correction to 12 levels"):
+    with pytest.raises(ParameterError, match="with b = 12 .* to 12 levels"):
         correct_symmetric(V, F, b=12)
     with pytest.raises(ParameterError, match="isolation to 2 levels"):
         correct_optimize(V, F, max_faces=1000)

@@ -77,7 +77,7 @@ def test_mesh_object(bunny):
         m.V = V
     with pytest.raises(ParameterError, match="either a Mesh or the arrays"):
         classify(m, F)
-    with pytest.raises(ParameterError, match="faces F are missing"):
+    with pytest.raises(MeshError, match="F: the faces are missing"):
         classify(V)
     np.testing.assert_array_equal(classify(m).code, classify(V, F).code)
     m2 = m.with_positions(V * 2)
