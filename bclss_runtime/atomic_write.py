@@ -169,6 +169,21 @@ def _sigterm_raises():
         signal.signal(signal.SIGTERM, old)
 
 
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT and SIGTERM back for a few statements (main thread, POSIX); a signal that
+    arrives meanwhile is delivered when the block ends."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _unlink_quietly(path):
     try:
         os.unlink(path)
@@ -233,8 +248,9 @@ def atomic_output(path, *, error=MeshError):
     with _sigterm_raises() as old_handler:
         try:
             try:
-                fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(target)}.", suffix=".tmp",
-                                           dir=directory)
+                with _signals_deferred():  # no Ctrl-C between creating the file and knowing its name
+                    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(target)}.", suffix=".tmp",
+                                               dir=directory)
             except OSError as exc:
                 if not os.path.isdir(directory):
                     raise error(f"{path}: cannot write: directory {directory} does not exist") from None
