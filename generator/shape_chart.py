@@ -19,6 +19,7 @@ from math import gcd
 import numpy as np
 from scipy.optimize import minimize
 
+from .boundary_search import BlockBounds, column_extremes
 from .eigenfunctions import ring_evaluator, sample_points
 
 __all__ = [
@@ -166,13 +167,6 @@ class ValenceChart:
     Q: np.ndarray = None
 
 
-def _both(D0, D1, D2):
-    """(first_nonpositive, last_nonnegative) sharing one root computation."""
-    D0, D1, D2 = np.broadcast_arrays(D0, D1, D2)
-    r1, r2 = _roots(D0, D1, D2)
-    return _first(D0, r1, r2), _last(D0 + D1 + D2, r1, r2)
-
-
 def _first(D0, r1, r2):
     cand = np.ones(D0.shape)
     for r in (r1, r2):
@@ -195,8 +189,8 @@ def ring_boundaries(n, Q, theta):
     ``theta`` must be a uniform grid of size T (a multiple of 2n') possibly offset,
     so that shifts by 4 pi j/n are whole steps.
     """
-    lo_s, hi_s = _both(*polar_coefficients(Q, theta))
-    return _shift_extreme(lo_s.min(axis=0), n, np.minimum), _shift_extreme(hi_s.max(axis=0), n, np.maximum)
+    lo, _, hi, _ = column_extremes(Q, theta)
+    return _shift_extreme(lo, n, np.minimum), _shift_extreme(hi, n, np.maximum)
 
 
 def brute_force_chart(n, scheme, k, chart_r, theta):
@@ -222,16 +216,17 @@ def brute_force_chart(n, scheme, k, chart_r, theta):
     return np.where(pos, ELLIPTIC, np.where(neg, HYPERBOLIC, HYBRID)).astype(np.uint8)
 
 
-def _refine(ev, tri, x1, x2, theta, lo0, hi0, lo_s, hi_s, k, rounds=2, m=7):
+def _refine(ev, theta, lo0, hi0, lo_idx, hi_idx, tri, x1, x2, k, rounds=2, m=7):
     """Tighten segment-0 boundaries around the samples that attain them.
 
     For every theta the minimum of r_lo (maximum of r_hi) over the samples is attained
-    at one sample; around each such sample a local m x m grid of half-width 1/k (then
-    1/(k (m-1)/2), ...) is evaluated and the boundaries updated. This removes most of
-    the sampling error of the grid at small cost (the attaining samples are few).
+    at one sample (``lo_idx`` / ``hi_idx``, per theta); around each such sample a local
+    m x m grid of half-width 1/k (then 1/(k (m-1)/2), ...) is evaluated and the
+    boundaries updated. This removes most of the sampling error of the grid at small
+    cost (the attaining samples are few). The per-theta extremes over the local grids
+    come from :func:`generator.boundary_search.column_extremes` (the values and
+    attaining points of the full (points, theta) arrays, without forming them).
     """
-    lo_idx = np.unique(lo_s.argmin(axis=0))
-    hi_idx = np.unique(hi_s.argmax(axis=0))
     centres = [(tri[i], x1[i], x2[i]) for i in np.union1d(lo_idx, hi_idx)]
     width = 1.0 / k
     best_lo, best_hi = (np.inf, None), (-np.inf, None)
@@ -249,56 +244,97 @@ def _refine(ev, tri, x1, x2, theta, lo0, hi0, lo_s, hi_s, k, rounds=2, m=7):
             B_.append(pb[inside])
         tr, a, b = np.concatenate(T_), np.concatenate(A_), np.concatenate(B_)
         Q, _ = curvature_form(ev.evaluate(tr, a, b))
-        D0, D1, D2 = polar_coefficients(Q, theta)
-        lo_r, hi_r = _both(D0, D1, D2)
-        lo0 = np.minimum(lo0, lo_r.min(axis=0))
-        hi0 = np.maximum(hi0, hi_r.max(axis=0))
-        i, t = np.unravel_index(lo_r.argmin(), lo_r.shape)
-        if lo_r[i, t] < best_lo[0]:
-            best_lo = (lo_r[i, t], (tr[i], a[i], b[i], theta[t]))
-        i, t = np.unravel_index(hi_r.argmax(), hi_r.shape)
-        if hi_r[i, t] > best_hi[0]:
-            best_hi = (hi_r[i, t], (tr[i], a[i], b[i], theta[t]))
-        best = np.union1d(np.unique(lo_r.argmin(axis=0)), np.unique(hi_r.argmax(axis=0)))
+        lo_min, lo_arg, hi_max, hi_arg = column_extremes(Q, theta)
+        lo0 = np.minimum(lo0, lo_min)
+        hi0 = np.maximum(hi0, hi_max)
+        i, t = _first_extreme(lo_min, lo_arg, np.min)
+        if lo_min[t] < best_lo[0]:
+            best_lo = (lo_min[t], (tr[i], a[i], b[i], theta[t]))
+        i, t = _first_extreme(hi_max, hi_arg, np.max)
+        if hi_max[t] > best_hi[0]:
+            best_hi = (hi_max[t], (tr[i], a[i], b[i], theta[t]))
+        best = np.union1d(np.unique(lo_arg), np.unique(hi_arg))
         extra_Q.append(Q[best])  # the points that attain a boundary somewhere
         centres = [(tr[i], a[i], b[i]) for i in best]
         width *= 2.0 / (m - 1)
     return lo0, hi0, best_lo, best_hi, np.concatenate(extra_Q)
 
 
-def _interval_counts(lo, hi, n_r):
-    """Per column, how many of the closed intervals [lo, hi] (S, T) cover each r cell centre.
+def _first_extreme(vals, arg, reduce):
+    """(sample, theta index) of the extreme of a (samples, theta) array in row-major order.
 
-    Returns (T, n_r) int counts, by a difference array (O(S T + T n_r)).
+    ``vals`` / ``arg`` are its per-theta extremes and attaining samples; the result is
+    what ``np.unravel_index(full.argmin(), full.shape)`` (or argmax) gives.
     """
-    S, T = lo.shape
-    lo_c, hi_c = np.clip(lo, -1, 2), np.clip(hi, -1, 2)  # infinities clipped, NaN (empty) kept
-    valid = ~(np.isnan(lo_c) | np.isnan(hi_c))
-    i0 = np.clip(np.where(valid, np.ceil(lo_c * n_r - 0.5), 0), 0, n_r).astype(np.int64)
-    i1 = np.clip(np.where(valid, np.floor(hi_c * n_r - 0.5), -1), -1, n_r - 1).astype(np.int64)
-    ok = valid & (i0 <= i1)
-    col = np.broadcast_to(np.arange(T), (S, T))
-    diff = np.zeros((T, n_r + 1), dtype=np.int64)
-    np.add.at(diff, (col[ok], i0[ok]), 1)
-    np.add.at(diff, (col[ok], i1[ok] + 1), -1)
-    return np.cumsum(diff[:, :n_r], axis=1)
+    cols = np.flatnonzero(vals == reduce(vals))
+    t = int(cols[np.argmin(arg[cols])])  # smallest sample first, then smallest theta
+    return int(arg[t]), t
 
 
-def _sign_set_counts(D0, D1, D2, n_r, positive_leading):
-    """Counts of samples with D <= 0 (positive_leading=True) or -D <= 0, per (theta, r cell)."""
+def _cell_range(x, n_r, first):
+    """Cell indices of an interval end: first cell with centre >= x (``first``) or last <= x.
+
+    ``x`` is clipped to [-1, 2] (infinities included); NaN gives NaN (an empty interval).
+    """
+    xc = np.clip(x, -1, 2)
+    xc *= n_r
+    xc -= 0.5
+    if first:
+        return np.clip(np.ceil(xc, out=xc), 0, n_r, out=xc)
+    return np.clip(np.floor(xc, out=xc), -1, n_r - 1, out=xc)
+
+
+def _sign_set_cover(D0, D1, D2, n_r, chunk=256):
+    """Which (theta, r cell) have a sample with D <= 0, and which one with D >= 0.
+
+    The sign sets of each quadratic are intervals bounded by its roots r1, r2 (shared by
+    D and -D): with a = min, b = max of the real roots, {D <= 0} is [a, b] where D2 >= 0
+    (empty without real roots) and (-inf, a] U [b, inf) where D2 < 0 (everything without
+    real roots); {D >= 0} likewise with D2 <= 0 / D2 > 0. A cell is covered when its
+    centre lies in one of them. Unions of the half-lines are running extremes, the
+    bounded intervals go through a difference array.
+
+    Returns
+    -------
+    nonpos, nonneg : (T, n_r) bool
+    """
     D0, D1, D2 = np.broadcast_arrays(D0, D1, D2)
-    if not positive_leading:
-        D0, D1, D2 = -D0, -D1, -D2
-    r1, r2 = _roots(D0, D1, D2)
-    real = np.isfinite(r1) | np.isfinite(r2)
-    a = np.where(real, np.fmin(r1, r2), np.nan)
-    b = np.where(real, np.fmax(r1, r2), np.nan)
-    up = D2 >= 0  # D <= 0 between the roots
-    inf = np.inf
-    # up: [a, b] (empty without real roots); down: (-inf, a] U [b, inf) (everything without)
-    c = _interval_counts(np.where(up, a, -inf), np.where(up, b, np.where(real, a, inf)), n_r)
-    c += _interval_counts(np.where(up, np.nan, np.where(real, b, np.nan)), np.where(up, np.nan, inf), n_r)
-    return c
+    S, T = D1.shape
+    width = n_r + 1
+    col = np.arange(T)
+    out = []
+    for sign in (1, -1):
+        every = np.zeros(T, bool)  # a sample with D <= 0 (or >= 0) for every r
+        below = np.full(T, -1.0)  # cells 0..below covered by half-lines (-inf, a]
+        above = np.full(T, float(n_r))  # cells above..n_r-1 covered by [b, inf)
+        diff = np.zeros(T * width, np.int64)
+        out.append((every, below, above, diff))
+    for i in range(0, S, chunk):
+        d0, d1, d2 = D0[i:i + chunk], D1[i:i + chunk], D2[i:i + chunk]
+        r1, r2 = _roots(d0, d1, d2)
+        real = np.isfinite(r1) | np.isfinite(r2)
+        lo_first = _cell_range(np.where(real, np.fmin(r1, r2), np.nan), n_r, True)
+        lo_last = _cell_range(np.where(real, np.fmin(r1, r2), np.nan), n_r, False)
+        hi_first = _cell_range(np.where(real, np.fmax(r1, r2), np.nan), n_r, True)
+        hi_last = _cell_range(np.where(real, np.fmax(r1, r2), np.nan), n_r, False)
+        cols = np.broadcast_to(col, d1.shape)
+        for (every, below, above, diff), up in zip(out, (d2 >= 0, d2 <= 0)):
+            down = ~up
+            every |= (down & ~real).any(axis=0)
+            half = down & real
+            np.maximum(below, np.where(half, lo_last, -1.0).max(axis=0), out=below)
+            np.minimum(above, np.where(half, hi_first, n_r).min(axis=0), out=above)
+            bump = up & real & (lo_first <= hi_last)
+            c = cols[bump] * width
+            diff += np.bincount(c + lo_first[bump].astype(np.int64), minlength=T * width)
+            diff -= np.bincount(c + hi_last[bump].astype(np.int64) + 1, minlength=T * width)
+    cells = np.arange(n_r)
+    result = []
+    for every, below, above, diff in out:
+        inside = np.cumsum(diff.reshape(T, width)[:, :n_r], axis=1) > 0
+        inside |= every[:, None] | (cells[None, :] <= below[:, None]) | (cells[None, :] >= above[:, None])
+        result.append(inside)
+    return result
 
 
 def _chart(n, chart_r, D0, D1, D2):
@@ -306,13 +342,11 @@ def _chart(n, chart_r, D0, D1, D2):
 
     A cell is elliptic when no sample of any segment has D <= 0 there, hyperbolic when
     none has D >= 0; segment j at theta is segment 0 at theta - 4 pi j/n. The sign sets
-    of each quadratic are intervals, counted on the r grid exactly.
+    of each quadratic are intervals, located on the r grid exactly.
     """
-    n_r = chart_r.size
-    nonpos = _sign_set_counts(D0, D1, D2, n_r, True)   # (T, n_r)
-    nonneg = _sign_set_counts(D0, D1, D2, n_r, False)
-    ring_pos = _shift_extreme((nonpos == 0).T, n, np.logical_and)
-    ring_neg = _shift_extreme((nonneg == 0).T, n, np.logical_and)
+    nonpos, nonneg = _sign_set_cover(D0, D1, D2, chart_r.size)  # (T, n_r)
+    ring_pos = _shift_extreme(~nonpos.T, n, np.logical_and)
+    ring_neg = _shift_extreme(~nonneg.T, n, np.logical_and)
     return np.where(ring_pos, ELLIPTIC, np.where(ring_neg, HYPERBOLIC, HYBRID)).astype(np.uint8)
 
 
@@ -384,17 +418,17 @@ def valence_chart(n, scheme="bclss", k=16, n_theta=1440, n_r=256, polish=True, c
     tri, x1, x2, d = ring_samples(n, scheme, k)
     Q, J = curvature_form(d)
     theta = theta_grid(n, n_theta)
-    D0, D1, D2 = polar_coefficients(Q, theta)
-    lo_s, hi_s = _both(D0, D1, D2)  # (S, T)
-    lo0, hi0, best_lo, best_hi = lo_s.min(axis=0), hi_s.max(axis=0), (np.inf, None), (-np.inf, None)
+    bounds = BlockBounds(Q, theta)  # the grid's extremes without the (samples, theta) arrays
+    lo0, lo_arg, hi0, hi_arg = bounds.columns()
+    best_lo, best_hi = (np.inf, None), (-np.inf, None)
     Q_all = Q
     if refine:
-        lo0, hi0, best_lo, best_hi, Q_ref = _refine(ev, tri, x1, x2, theta, lo0, hi0, lo_s, hi_s, k)
+        lo0, hi0, best_lo, best_hi, Q_ref = _refine(ev, theta, lo0, hi0, lo_arg, hi_arg, tri, x1, x2, k)
         Q_all = np.concatenate([Q, Q_ref])  # the chart uses the refined points too
     r_lo = _shift_extreme(lo0, n, np.minimum)
     r_hi = _shift_extreme(hi0, n, np.maximum)
-    simple = (D0 > 0) & (D0 + D1 + D2 < 0)  # exactly one sign change in (0, 1)
-    simple_theta = _shift_extreme(simple.all(axis=0), n, np.logical_and)
+    psi3_elliptic = bool(np.all(Q[:, 0, 0] > 0))  # D0 > 0 at every sample
+    psi45_hyperbolic = bounds.all_negative_at_one()  # D0 + D1 + D2 < 0 at every sample and theta
 
     chart_theta = theta[::2]
     chart_r = (np.arange(n_r) + 0.5) / n_r
@@ -402,20 +436,23 @@ def valence_chart(n, scheme="bclss", k=16, n_theta=1440, n_r=256, polish=True, c
 
     flags = {
         "characteristic_map_regular": int(np.all(J > 0) or np.all(J < 0)),
-        "psi3_elliptic": int(np.all(D0 > 0)),
-        "psi45_hyperbolic": int(np.all(D0 + D1 + D2 < 0)),
-        "rows_monotone": int(simple_theta.all()),
+        "psi3_elliptic": int(psi3_elliptic),
+        "psi45_hyperbolic": int(psi45_hyperbolic),
+        # one sign change in (0, 1) at every sample and theta (D0 > 0 and D(1) < 0), all segments
+        "rows_monotone": int(psi3_elliptic and psi45_hyperbolic),
         "elliptic_everywhere": int(np.all(r_lo > 0)),
         "hyperbolic_everywhere": int(np.all(r_hi < 1)),
     }
 
-    def extreme(vals, kind, refined):
+    def extreme(kind, refined):
         sign = 1.0 if kind == "lo" else -1.0
-        flat = sign * vals  # (S, T): minimise
-        per_sample = flat.min(axis=1)
-        s0 = int(per_sample.argmin())
-        t0 = int(flat[s0].argmin())
-        grid_val = sign * flat[s0, t0]
+        # per triangle: the extreme over its samples and theta, the first sample attaining it
+        # and that sample's first theta (what min / argmin over the full arrays give)
+        val_t, s_t, th_t = bounds.groups(tri, kind)
+        g = sign * val_t
+        s0 = int(s_t[g == g.min()].min())  # the first sample attaining the grid extreme
+        t0 = int(th_t[tri[s0]])
+        grid_val = float(val_t[tri[s0]])
         best_val, best_at = grid_val, (tri[s0], x1[s0], x2[s0], theta[t0])
         trivial = (kind == "lo" and grid_val <= 0) or (kind == "hi" and grid_val >= 1)
         if trivial:
@@ -426,9 +463,8 @@ def valence_chart(n, scheme="bclss", k=16, n_theta=1440, n_r=256, polish=True, c
             starts = [best_at]
             # the best sample of each other triangle, best first: distinct local optima
             for t in np.unique(tri):
-                idx = np.flatnonzero(tri == t)
-                s = idx[per_sample[idx].argmin()]
-                starts.append((tri[s], x1[s], x2[s], theta[int(flat[s].argmin())]))
+                s_ = s_t[t]
+                starts.append((tri[s_], x1[s_], x2[s_], theta[th_t[t]]))
             starts = [starts[0]] + sorted(starts[1:], key=lambda z: sign * _root_at(ev, z, kind))[: candidates - 1]
             for t_, a_, b_, th_ in starts:
                 val, z = _polish(ev, int(t_), a_, b_, th_, sign, kind)
@@ -441,7 +477,7 @@ def valence_chart(n, scheme="bclss", k=16, n_theta=1440, n_r=256, polish=True, c
         kind_, X, Y = ev.tris[int(t_)]
         return float(val), np.array([t_, a_, b_, th_ % (2 * np.pi), X + a_, Y + b_], dtype=np.float64), float(grid_val)
 
-    r_min, r_min_at, g_min = extreme(lo_s, "lo", best_lo)
-    r_max, r_max_at, g_max = extreme(hi_s, "hi", best_hi)
+    r_min, r_min_at, g_min = extreme("lo", best_lo)
+    r_max, r_max_at, g_max = extreme("hi", best_hi)
     return ValenceChart(n, scheme, theta, r_lo, r_hi, chart, chart_r, chart_theta, r_min, r_max,
                         r_min_at, r_max_at, flags, g_min, g_max, Q)
