@@ -64,6 +64,7 @@ import numpy as np
 import sympy as sp
 from sympy.polys.domains import QQ
 from sympy.polys.matrices import DomainMatrix
+from sympy.polys.matrices.sdm import SDM
 
 # The net layout is part of the serialised contract: one definition, in the runtime.
 from bclss_runtime.box_spline import MONOMIALS, OFFSETS, down_triangle_offsets
@@ -159,27 +160,51 @@ def _sub_triangles():
 
 @lru_cache(maxsize=1)
 def _solve():
-    C = sp.Matrix(12, 15, lambda i, j: sp.Symbol(f"c_{i}_{j}"))
-    equations = []
+    """The unique exact C, from the refinement equations and the corner stencils.
+
+    The equations are linear in the 180 entries of C (row-major unknowns c[i, m]) and are
+    assembled directly as rows of a rational matrix:
+    ``(C D_s - S_s^T C)[i, j] = sum_m c[i, m] D_s[m, j] - sum_l S_s[l, i] c[l, j] = 0``
+    and ``(C m(corner))[i] = target[i]``.
+    """
+    nb, nm = len(OFFSETS), len(MONOMIALS)
+    n = nb * nm
+    rows = []  # sparse rows {column: QQ value}, column n is the right-hand side
+
+    def add(row, col, value):
+        if value != 0:
+            row[col] = row.get(col, QQ(0)) + QQ.from_sympy(sp.Rational(value))
+            if row[col] == 0:
+                del row[col]
+
     for net1, mu, mv in _sub_triangles():
         S = _subdivision_block(net1)
         D = _composition_matrix(mu, mv)
-        equations.extend(C * D - S.T * C)
+        for i in range(nb):
+            for j in range(nm):
+                row = {}
+                for m in range(nm):
+                    add(row, i * nm + m, D[m, j])
+                for l in range(nb):
+                    add(row, l * nm + j, -S[l, i])
+                rows.append(row)
     # regular limit stencil at the corners: 1/2 vertex + 1/12 per neighbour
     index = {(int(a), int(b)): k for k, (a, b) in enumerate(OFFSETS)}
     for corner in [(0, 0), (1, 0), (0, 1)]:
-        target = sp.zeros(12, 1)
+        target = [sp.Integer(0)] * nb
         target[index[corner]] = sp.Rational(1, 2)
         for d in NEIGHBOURS:
             target[index[(corner[0] + int(d[0]), corner[1] + int(d[1]))]] = sp.Rational(1, 12)
-        values = C * _monomial_vector(sp.Integer(corner[0]), sp.Integer(corner[1]))
-        equations.extend(values - target)
-    unknowns = list(C)
-    A, rhs = sp.linear_eq_to_matrix(equations, unknowns)
+        mono = _monomial_vector(sp.Integer(corner[0]), sp.Integer(corner[1]))
+        for i in range(nb):
+            row = {}
+            for m in range(nm):
+                add(row, i * nm + m, mono[m])
+            add(row, n, target[i])
+            rows.append(row)
     # Exact sparse rational row reduction of [A | rhs] (DomainMatrix over QQ): the
     # solution exists and is unique iff the pivots are exactly the 180 unknown columns.
-    n = len(unknowns)
-    augmented = DomainMatrix.from_Matrix(A.row_join(rhs)).convert_to(QQ)
+    augmented = DomainMatrix.from_rep(SDM({r: row for r, row in enumerate(rows) if row}, (len(rows), n + 1), QQ))
     reduced, pivots = augmented.rref()
     if tuple(pivots) != tuple(range(n)):
         raise AssertionError(
@@ -187,7 +212,7 @@ def _solve():
             else "refinement system does not determine the basis uniquely"
         )
     x = reduced.to_Matrix()[:n, n]
-    return sp.ImmutableMatrix(12, 15, list(x))
+    return sp.ImmutableMatrix(nb, nm, list(x))
 
 
 def box_spline_coefficients():
