@@ -66,8 +66,8 @@ def _blocks(T, block):
     return starts, ends
 
 
-def _enclosures(Q, theta, starts, ends):
-    """Bounds of r_lo and r_hi per (sample, block).
+def _enclosures(Q, theta, starts, ends, chunk=256):
+    """Bounds of r_lo and r_hi per (sample, block), in chunks of samples (cache-sized).
 
     Returns
     -------
@@ -75,6 +75,14 @@ def _enclosures(Q, theta, starts, ends):
     one_upper : (P, nb) float64
         Upper bound of D(r = 1) on the block.
     """
+    out = [np.empty((len(Q), len(starts))) for _ in range(5)]
+    for i in range(0, len(Q), chunk):
+        for o, v in zip(out, _enclosures_chunk(Q[i:i + chunk], theta, starts, ends)):
+            o[i:i + chunk] = v
+    return tuple(out)
+
+
+def _enclosures_chunk(Q, theta, starts, ends):
     from .shape_chart import _first, _last, _roots, polar_coefficients
 
     h = theta[1] - theta[0]
@@ -82,16 +90,20 @@ def _enclosures(Q, theta, starts, ends):
     delta = h * 0.5 * (ends - starts - 1) * (1 + 1e-12) + 1e-15
     q00, q01, q02 = Q[:, 0, 0], Q[:, 0, 1], Q[:, 0, 2]
     q11, q12, q22 = Q[:, 1, 1], Q[:, 1, 2], Q[:, 2, 2]
-    A = np.hypot(q01, q02)
-    B = np.hypot(0.5 * (q11 - q22), q12)
-    sigma = _SLACK * (np.abs(q00) + 2 * A + 0.5 * np.abs(q11 + q22) + B)  # >= |D| on [0, 1] / 1e9
+    A = np.hypot(q01, q02)[:, None]
+    B = np.hypot(0.5 * (q11 - q22), q12)[:, None]
+    sigma = _SLACK * (np.abs(q00)[:, None] + 2 * A + 0.5 * np.abs(q11 + q22)[:, None] + B)  # |D| <= 1e9 sigma
     D0, D1, D2 = polar_coefficients(Q, centre)
-    e1 = 2 * A[:, None] * delta[None, :]
-    e2 = 2 * B[:, None] * delta[None, :]
+    # |g(theta) - g(theta_c)| <= min(L delta, |g'(theta_c)| delta + M delta^2 / 2) with L, M
+    # bounds of |g'|, |g''|: A, A for g1 and 2B, 4B for g2; e1 = 2 x that of g1, e2 that of g2
+    dg1 = np.abs(np.outer(q02, np.cos(centre)) - np.outer(q01, np.sin(centre)))
+    dg2 = np.abs(np.outer(2 * q12, np.cos(2 * centre)) - np.outer(q11 - q22, np.sin(2 * centre)))
+    e1 = 2 * np.minimum(A * delta, dg1 * delta + A * (0.5 * delta * delta))
+    e2 = np.minimum(2 * B * delta, dg2 * delta + B * (2 * delta * delta))
     out = []
-    for c0, c1, c2 in ((D0 - sigma[:, None], D1 - e1, D2 + e1 - e2), (D0 + sigma[:, None], D1 + e1, D2 - e1 + e2)):
+    for c0, c1, c2 in ((D0 - sigma, D1 - e1, D2 + e1 - e2), (D0 + sigma, D1 + e1, D2 - e1 + e2)):
         c0 = np.broadcast_to(c0, c1.shape)
-        one = c0 + c1 + c2  # D(1) -/+ (sigma + 2 B delta)
+        one = c0 + c1 + c2  # D(1) -/+ (sigma + e2)
         r1, r2 = _roots(c0, c1, c2)
         out.append((_first(c0, r1, r2), _last(one, r1, r2), one))
     (lo_lower, hi_lower, _), (lo_upper, hi_upper, one_upper) = out
@@ -111,7 +123,7 @@ class BlockBounds:
         Angles per block (the last block takes a lone remaining angle).
     """
 
-    def __init__(self, Q, theta, block=16):
+    def __init__(self, Q, theta, block=24):
         self.Q = Q
         self.theta = np.asarray(theta, dtype=np.float64)
         if self.theta.size < 2:
@@ -221,7 +233,7 @@ class BlockBounds:
         return True
 
 
-def column_extremes(Q, theta, block=16):
+def column_extremes(Q, theta, block=24):
     """Per-angle min / argmin of r_lo and max / argmax of r_hi over the samples.
 
     Parameters
