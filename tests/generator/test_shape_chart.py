@@ -159,3 +159,83 @@ def test_chart_equals_brute_force_on_all_segments(n):
     cols = np.arange(0, c.chart_theta.size, max(1, c.chart_theta.size // 40))
     want = brute_force_chart(n, "bclss", 6, c.chart_r, c.chart_theta[cols])
     assert np.array_equal(c.chart[:, cols], want)
+
+
+def _counted_cover(D0, D1, D2, n_r, positive_leading):
+    """Reference: the per-cell counts of the sign sets by one closed interval per root pair,
+    accumulated with np.add.at (the chart's former implementation); True where count > 0."""
+    from generator.shape_chart import _roots
+
+    D0, D1, D2 = np.broadcast_arrays(D0, D1, D2)
+    if not positive_leading:
+        D0, D1, D2 = -D0, -D1, -D2
+    r1, r2 = _roots(D0, D1, D2)
+    real = np.isfinite(r1) | np.isfinite(r2)
+    a = np.where(real, np.fmin(r1, r2), np.nan)
+    b = np.where(real, np.fmax(r1, r2), np.nan)
+    up = D2 >= 0
+    S, T = D1.shape
+    count = np.zeros((T, n_r + 1), dtype=np.int64)
+    for lo, hi in ((np.where(up, a, -np.inf), np.where(up, b, np.where(real, a, np.inf))),
+                   (np.where(up, np.nan, np.where(real, b, np.nan)), np.where(up, np.nan, np.inf))):
+        lo_c, hi_c = np.clip(lo, -1, 2), np.clip(hi, -1, 2)
+        valid = ~(np.isnan(lo_c) | np.isnan(hi_c))
+        i0 = np.clip(np.where(valid, np.ceil(lo_c * n_r - 0.5), 0), 0, n_r).astype(np.int64)
+        i1 = np.clip(np.where(valid, np.floor(hi_c * n_r - 0.5), -1), -1, n_r - 1).astype(np.int64)
+        ok = valid & (i0 <= i1)
+        col = np.broadcast_to(np.arange(T), (S, T))
+        np.add.at(count, (col[ok], i0[ok]), 1)
+        np.add.at(count, (col[ok], i1[ok] + 1), -1)
+    return np.cumsum(count[:, :n_r], axis=1) > 0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_sign_set_cover_against_counting_and_direct_signs(seed):
+    from generator.shape_chart import _sign_set_cover
+
+    rng = np.random.default_rng(seed)
+    S, T, n_r = 700, 40, 64
+    D0 = 0.3 * rng.normal(size=(S, 1))
+    D1, D2 = rng.normal(size=(S, T)), rng.normal(size=(S, T))
+    D2[rng.random((S, T)) < 0.05] = 0.0  # linear cases
+    D0[:20] = 0.0  # D vanishes at r = 0
+    r = (np.arange(n_r) + 0.5) / n_r
+    nonpos, nonneg = _sign_set_cover(D0, D1, D2, n_r, chunk=128)
+    assert np.array_equal(nonpos, _counted_cover(D0, D1, D2, n_r, True))
+    assert np.array_equal(nonneg, _counted_cover(D0, D1, D2, n_r, False))
+    # independent truth: the sign of D at the cell centres, wherever no sample is within
+    # rounding of a root there (measured: the smallest |D| at a centre is 7e-8 .. 9e-7 for
+    # these seeds, so every cell is compared)
+    D = D0[:, :, None] + D1[:, :, None] * r + D2[:, :, None] * r * r  # (S, T, n_r)
+    clear = np.abs(D).min(axis=0) > 1e-12
+    assert clear.mean() > 0.99
+    assert np.array_equal(nonpos[clear], (D <= 0).any(axis=0)[clear])
+    assert np.array_equal(nonneg[clear], (D >= 0).any(axis=0)[clear])
+
+
+def test_first_extreme_is_row_major_first_occurrence():
+    from generator.shape_chart import _first_extreme
+
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        full = rng.integers(0, 4, size=(rng.integers(1, 9), rng.integers(1, 9))).astype(float)
+        for reduce, arg, pick in ((np.min, np.argmin, full.argmin), (np.max, np.argmax, full.argmax)):
+            vals = reduce(full, axis=0)
+            got = _first_extreme(vals, arg(full, axis=0), reduce)
+            assert got == np.unravel_index(pick(), full.shape)
+
+
+@pytest.mark.parametrize("n", [7, 19])  # all flags 1 at n = 7; psi45_hyperbolic = 0 at n = 19
+def test_flags_and_polish_starts_equal_the_full_array_definitions(n):
+    """valence_chart's flags and unpolished bounds, from bounds instead of full arrays, equal
+    their definitions on the (samples, theta) arrays."""
+    c = valence_chart(n, "bclss", k=8, n_theta=360, polish=False, chart=False, refine=False)
+    _, _, _, d = ring_samples(n, "bclss", 8)
+    Q, _ = curvature_form(d)
+    D0, D1, D2 = polar_coefficients(Q, c.theta)
+    one = D0 + D1 + D2
+    assert c.flags["psi3_elliptic"] == int(np.all(D0 > 0))
+    assert c.flags["psi45_hyperbolic"] == int(np.all(one < 0))
+    assert c.flags["rows_monotone"] == int(np.all((D0 > 0) & (one < 0)))
+    assert c.grid_r_min == first_nonpositive(D0, D1, D2).min()
+    assert c.grid_r_max == last_nonnegative(D0, D1, D2).max()
