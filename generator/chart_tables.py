@@ -7,7 +7,7 @@ convergence evidence stored with the bounds.
 import numpy as np
 
 from .box_spline import MONOMIALS, OFFSETS, box_spline_coefficients_float
-from .shape_chart import ring_boundaries, valence_chart
+from .shape_chart import valence_chart
 
 __all__ = ["CHART_VALENCES", "K_MAIN", "K_CHECK", "chart_datasets", "box_spline_datasets"]
 
@@ -48,9 +48,12 @@ def chart_datasets(n, scheme):
     c = valence_chart(n, scheme, k=K_MAIN)
     f = valence_chart(n, scheme, k=K_CHECK, chart=False)
     h = c.theta[1] - c.theta[0]
-    lo_mid, hi_mid = ring_boundaries(n, c.Q, c.theta + h / 2)
-    interp_lo = np.abs(0.5 * (c.r_lo + np.roll(c.r_lo, -1)) - lo_mid).max()
-    interp_hi = np.abs(0.5 * (c.r_hi + np.roll(c.r_hi, -1)) - hi_mid).max()
+    # the boundaries at the mid-points, computed exactly as the stored ones (same samples,
+    # same refinement) on the grid shifted by half a step, against linear interpolation of
+    # the stored values there
+    mid = valence_chart(n, scheme, k=K_MAIN, chart=False, polish=False, theta_offset=h / 2)
+    interp_lo = np.abs(0.5 * (c.r_lo + np.roll(c.r_lo, -1)) - mid.r_lo).max()
+    interp_hi = np.abs(0.5 * (c.r_hi + np.roll(c.r_hi, -1)) - mid.r_hi).max()
     ev = {
         "r_min_convergence": abs(c.r_min - f.r_min),
         "r_max_convergence": abs(c.r_max - f.r_max),
