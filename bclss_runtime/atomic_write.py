@@ -24,7 +24,7 @@ import threading
 
 from .errors import MeshError
 
-__all__ = ["atomic_output", "check_output_path", "check_output_dir", "new_file_mode"]
+__all__ = ["atomic_output", "check_output_path", "check_output_dir", "file_kind", "new_file_mode"]
 
 
 def new_file_mode():
@@ -52,14 +52,14 @@ def new_file_mode():
     return 0o666 & ~mask
 
 
-def _kind(mode):
-    """Name of a non-regular file type, for messages."""
+def file_kind(mode):
+    """Name of a non-regular file type for messages, with its article (``"a FIFO (named pipe)"``)."""
     for test, name in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
                        (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
                        (stat.S_ISBLK, "a block device")):
         if test(mode):
             return name
-    return "not a regular file"
+    return "a special file"
 
 
 def _resolved(path):
@@ -107,7 +107,7 @@ def check_output_path(path, kinds=None, *, error=MeshError):
     except OSError as exc:
         raise error(f"{path}: cannot write: {exc.strerror}") from None
     if st is not None and not stat.S_ISREG(st.st_mode):
-        raise error(f"{path}: cannot write: it is {_kind(st.st_mode)}, not a regular file")
+        raise error(f"{path}: cannot write: it is {file_kind(st.st_mode)}, not a regular file")
     parent = os.path.dirname(target)
     if not os.path.exists(parent):
         raise error(f"{path}: cannot write: directory {parent} does not exist")

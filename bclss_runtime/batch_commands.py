@@ -21,6 +21,7 @@ from .parameters import (
     check_int,
     check_margin,
     check_positive,
+    isolation_steps_type,
 )
 
 __all__ = ["add_batch_command", "batch_options"]
@@ -28,17 +29,6 @@ __all__ = ["add_batch_command", "batch_options"]
 _SYMMETRIC_FLAGS = (("-a", "a"), ("-b", "b"), ("--eps", "eps"))
 _CORRECT_FLAGS = (("--method", "method"), ("--target", "target"), ("--bounds", "bounds"),
                   ("--margin", "margin"), *_SYMMETRIC_FLAGS, ("--isolation-steps", "isolation_steps"))
-
-
-def _isolation(text):
-    import argparse
-
-    if text == "auto":
-        return "auto"
-    try:
-        return check_int(int(text), "--isolation-steps", 0, 3)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be auto, 0, 1, 2 or 3, got {text!r}") from None
 
 
 def batch_options(args):
@@ -129,7 +119,7 @@ def add_batch_command(sub, common):
                    help="symmetric: applications of the correction stencil (default 1)")
     p.add_argument("--eps", type=argparse_type(check_positive, "--eps"), default=None,
                    help="symmetric: tolerance on the limit-point displacement; chooses a")
-    p.add_argument("--isolation-steps", type=_isolation, default=None,
+    p.add_argument("--isolation-steps", type=isolation_steps_type, default=None,
                    help="optimize: BCLSS steps before correcting: auto (default), 0, 1, 2 or 3")
     p.add_argument("--scheme", choices=SCHEMES, default=None, help="classify: table group (default bclss)")
     where = p.add_mutually_exclusive_group()

@@ -22,6 +22,7 @@ from .parameters import (
     check_int,
     check_margin,
     check_positive,
+    isolation_steps_type,
 )
 
 __all__ = ["add_correction_commands", "classification_rows"]
@@ -240,17 +241,6 @@ def _cmd_figure3(args):
     return 0
 
 
-def _isolation(text):
-    import argparse
-
-    if text == "auto":
-        return "auto"
-    try:
-        return check_int(int(text), "--isolation-steps", 0, 3)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be auto, 0, 1, 2 or 3, got {text!r}") from None
-
-
 def _view(text):
     import argparse
 
@@ -305,7 +295,7 @@ def add_correction_commands(sub, common):
                    help="symmetric: number of applications of the correction stencil (default 1)")
     p.add_argument("--eps", type=argparse_type(check_positive, "--eps"), default=None,
                    help="symmetric: tolerance on the limit-point displacement; chooses a (default: none)")
-    p.add_argument("--isolation-steps", type=_isolation, default=None,
+    p.add_argument("--isolation-steps", type=isolation_steps_type, default=None,
                    help="optimize: BCLSS steps before correcting: auto (the fewest that make every solve "
                         "exact, default), 0, 1, 2 or 3")
     p.add_argument("--json", action="store_true", help="print the report as JSON")

@@ -123,9 +123,9 @@ def _file_bytes(path):
     if stat.S_ISDIR(st.st_mode):
         raise MeshError(f"{path}: is a directory, not a mesh file")
     if not stat.S_ISREG(st.st_mode):
-        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else
-                "a socket" if stat.S_ISSOCK(st.st_mode) else
-                "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else "a special file")
+        from .atomic_write import file_kind
+
+        kind = file_kind(st.st_mode)
         raise MeshError(f"{path}: is {kind}, not a regular mesh file")
     try:
         with open(path, "rb") as fh:

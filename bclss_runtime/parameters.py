@@ -38,6 +38,7 @@ __all__ = [
     "check_output_size",
     "argparse_type",
     "resolve_tables",
+    "isolation_steps_type",
 ]
 
 SCHEMES = ("bclss", "loop")
@@ -173,6 +174,20 @@ def argparse_type(check, *args):
 
     convert.__name__ = getattr(check, "__name__", "value")
     return convert
+
+
+def isolation_steps_type(text):
+    """argparse ``type=`` of ``--isolation-steps``: ``auto`` or an integer 0..3."""
+    import argparse
+
+    if text == "auto":
+        return "auto"
+    try:
+        return check_int(int(text), "--isolation-steps", 0, 3)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be auto, 0, 1, 2 or 3, got {text!r}") from None
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def resolve_tables(tables):

@@ -16,10 +16,6 @@ from .table_schema import CONTENTS, FORMAT, FORMAT_VERSION
 
 __all__ = ["attr_value", "frozen", "read_group", "read_group_attrs", "read_header", "regular_file"]
 
-_KINDS = ((stat.S_ISFIFO, "FIFO (named pipe)"), (stat.S_ISSOCK, "socket"),
-          (stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"))
-
-
 def frozen(value):
     """``value`` itself, made read-only if it is a numpy array."""
     if isinstance(value, np.ndarray):
@@ -61,8 +57,9 @@ def regular_file(p):
     if stat.S_ISDIR(st.st_mode):
         raise TableError(f"table file {p} is a directory, not a file")
     if not stat.S_ISREG(st.st_mode):
-        kind = next((name for test, name in _KINDS if test(st.st_mode)), "special file")
-        raise TableError(f"table file {p} is a {kind}, not a regular file")
+        from .atomic_write import file_kind
+
+        raise TableError(f"table file {p} is {file_kind(st.st_mode)}, not a regular file")
     if not os.access(p, os.R_OK):
         raise TableError(f"table file {p} is not readable (permission denied)")
     return st.st_size, st.st_mtime_ns, st.st_ino

@@ -195,7 +195,7 @@ def test_directory_and_fifo_inputs(tmp_path):
     os.mkfifo(tmp_path / "p.ply")  # must not block waiting for a writer
     with pytest.raises(MeshError, match=r"p\.ply: is a FIFO \(named pipe\), not a regular mesh file"):
         read_mesh(tmp_path / "p.ply")
-    with pytest.raises(MeshError, match=r"null\.stl: is a device"):
+    with pytest.raises(MeshError, match=r"null\.stl: is a character device"):
         os.symlink("/dev/null", tmp_path / "null.stl")
         read_mesh(tmp_path / "null.stl")
 
