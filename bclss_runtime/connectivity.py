@@ -21,10 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .corner_fans import fan_connectivity
 from .errors import MeshError
 from .rings import RingTopology
 
-__all__ = ["MeshConnectivity", "build", "listing"]
+__all__ = ["MeshConnectivity", "build", "checked_build", "listing"]
 
 _MAX_LISTED = 5
 
@@ -58,7 +59,8 @@ class MeshConnectivity:
         Column 0: the half-edge running ``i -> j``, column 1: ``j -> i``; -1 if absent
         (boundary edge).
     edge_faces : (E,2) int64 array
-        The faces of those half-edges (-1 if absent).
+        The faces of those half-edges (-1 if absent). Computed on first use, like
+        ``edge_opposite`` and ``is_boundary_edge`` (subdivision does not need them).
     edge_opposite : (E,2) int64 array
         The vertex opposite the edge in those faces (-1 if absent).
     valence : (n,) int64 array
@@ -90,13 +92,10 @@ class MeshConnectivity:
     edges: np.ndarray
     face_edges: np.ndarray
     edge_halfedges: np.ndarray
-    edge_faces: np.ndarray
-    edge_opposite: np.ndarray
     valence: np.ndarray
     ring_offsets: np.ndarray
     ring: np.ndarray
     ring_edges: np.ndarray
-    is_boundary_edge: np.ndarray
     is_boundary_vertex: np.ndarray
     boundary_loops: tuple
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
@@ -107,6 +106,32 @@ class MeshConnectivity:
         if "n_components" not in self._cache:
             self._cache["n_components"] = int(_n_components(self.edges, self.n_vertices))
         return self._cache["n_components"]
+
+    def _derived(self, name, make):
+        if name not in self._cache:
+            a = make()
+            a.setflags(write=False)
+            self._cache[name] = a
+        return self._cache[name]
+
+    @property
+    def edge_faces(self):
+        """(E,2) int64: faces of the edge's half-edges, -1 if absent (computed on first use)."""
+        return self._derived("edge_faces", lambda: self.edge_halfedges // 3)  # -1 stays -1
+
+    @property
+    def edge_opposite(self):
+        """(E,2) int64: vertex opposite the edge in those faces, -1 if absent (first use)."""
+        def make():
+            third = self.faces[:, [2, 0, 1]].ravel()  # opposite each half-edge in its face
+            h = self.edge_halfedges
+            return np.where(h >= 0, np.take(third, np.maximum(h, 0)), -1)
+        return self._derived("edge_opposite", make)
+
+    @property
+    def is_boundary_edge(self):
+        """(E,) bool: the edge has one face (computed on first use)."""
+        return self._derived("is_boundary_edge", lambda: (self.edge_halfedges < 0).any(axis=1))
 
     @property
     def genus(self):
@@ -165,6 +190,39 @@ def build(F, n, rings_only=False):
     MeshError
         Non-manifold edge or vertex, inconsistent orientation, duplicated face,
         interior vertex of valence < 3.
+
+    Notes
+    -----
+    A valid mesh takes the fast path (:mod:`bclss_runtime.corner_fans`: each vertex's
+    fan from its own corners, no sort of the half-edges). Anything it does not accept
+    goes to :func:`checked_build`, which gives the same result on a valid mesh and
+    otherwise raises the MeshError naming the offending edge or vertex.
+    """
+    fans = fan_connectivity(F, n, rings_only)
+    if fans is None:
+        return checked_build(F, n, rings_only)
+    if rings_only:
+        return RingTopology(n_vertices=int(n), valence=fans["valence"],
+                            is_boundary_vertex=fans["is_boundary_vertex"],
+                            ring_offsets=fans["ring_offsets"], ring=fans["ring"])
+    bh = fans["boundary_half"]
+    if bh.size:
+        loops = _boundary_loops(bh, F.ravel(), F[:, [1, 2, 0]].ravel(), fans["start"])
+    else:
+        loops = []
+    F = F.copy()
+    conn = dict(fans)
+    del conn["boundary_half"], conn["start"]
+    _readonly(F, *conn.values(), *loops)
+    return MeshConnectivity(n_vertices=int(n), faces=F, boundary_loops=tuple(loops), **conn)
+
+
+def checked_build(F, n, rings_only=False):
+    """:func:`build` by a sort of the half-edges, with every check and its precise error.
+
+    The slow path: taken when :func:`~bclss_runtime.corner_fans.fan_connectivity`
+    declines the mesh (it is invalid, or has a vertex of more than
+    :data:`~bclss_runtime.corner_fans.MAX_CORNERS` faces); same parameters and result.
     """
     m = F.shape[0]
     nh = 3 * m
@@ -272,29 +330,20 @@ def build(F, n, rings_only=False):
         return RingTopology(n_vertices=int(n), valence=valence, is_boundary_vertex=is_bv,
                             ring_offsets=offsets, ring=ring)
 
-    is_be = (edge_half < 0).any(axis=1)
     loops = _boundary_loops(boundary_half, tail, head, start)
-
-    edge_faces = np.where(edge_half >= 0, edge_half // 3, -1)
-    third = F[:, [2, 0, 1]].ravel()  # the vertex opposite each half-edge in its face
-    edge_opp = np.where(edge_half >= 0, third[edge_half], -1)
     face_edges = face_edges.reshape(m, 3)
     F = F.copy()
-    _readonly(F, edges, face_edges, edge_half, edge_faces, edge_opp, valence, offsets,
-              ring, ring_edges, is_be, is_bv, *loops)
+    _readonly(F, edges, face_edges, edge_half, valence, offsets, ring, ring_edges, is_bv, *loops)
     return MeshConnectivity(
         n_vertices=int(n),
         faces=F,
         edges=edges,
         face_edges=face_edges,
         edge_halfedges=edge_half,
-        edge_faces=edge_faces,
-        edge_opposite=edge_opp,
         valence=valence,
         ring_offsets=offsets,
         ring=ring,
         ring_edges=ring_edges,
-        is_boundary_edge=is_be,
         is_boundary_vertex=is_bv,
         boundary_loops=tuple(loops),
     )

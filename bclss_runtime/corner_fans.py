@@ -1,0 +1,318 @@
+"""Connectivity of a valid mesh from each vertex's fan of corners, without sorting edges.
+
+The fast path of :func:`bclss_runtime.connectivity.build`. Corner ``c = 3 f + k`` of face
+``f`` sits at vertex ``v = F[f, k]`` and is half-edge ``c`` of the face, running from ``v``
+to its *head* ``F[f, k+1]``; the face's third vertex is the corner's *third*
+``F[f, k+2]``. Around ``v`` the faces are the triangles ``(v, head, third)``, and the next
+one counter-clockwise is the corner whose head is this corner's third. So the one-ring of
+``v`` (docs/local_net.md) is found among ``v``'s own corners alone: the corners are grouped
+by vertex (one counting sort), each vertex's heads are matched against its thirds, and the
+fan is walked from the first outgoing half-edge (interior vertex) or from the boundary one.
+The twin of ring slot ``s`` (half-edge ``v -> p_s``) is the half-edge ``p_s -> v`` before
+corner ``s - 1`` in its face, and the sorted edge list comes from ranking each vertex's
+larger neighbours, so no global sort of the 3 m half-edges is done.
+
+Vertices are processed in blocks of equal (or, to keep the number of numpy calls small on
+small meshes, padded) number of corners k, as ``(k, G)`` arrays, in chunks that bound the
+temporaries: first every fan is matched and walked (:func:`_walk`), then, once the
+valences and so the ring offsets are known, the walked fans are written out
+(:func:`_write`). Any irregularity (an edge used twice in one direction, an edge of more
+than two faces, a vertex whose corners form more than one fan, an interior vertex of
+valence < 3, a vertex without faces, a fan of more than :data:`MAX_CORNERS` faces) makes
+:func:`fan_connectivity` return None: the checked path of
+:mod:`bclss_runtime.connectivity` then names the offending edge or vertex. On a valid
+mesh both give the same arrays (``tests/runtime/test_corner_fans.py``).
+"""
+
+import sys
+
+import numpy as np
+
+__all__ = ["MAX_CORNERS", "fan_connectivity"]
+
+MAX_CORNERS = 255
+"""Vertices with more faces than this are left to the checked path (the matching costs k^2)."""
+
+_CHUNK = 1 << 20  # elements of a chunk's (k, k, G) matching temporaries
+# Corners are grouped by vertex with scipy's counting sort (3x faster than numpy's sort)
+# above _SCIPY_ABOVE corners if scipy.sparse is loaded anyway, else above _SORT_BELOW,
+# where the sort's extra time outweighs the 0.1-0.5 s of importing scipy.sparse.
+_SCIPY_ABOVE = 1 << 15
+_SORT_BELOW = 1 << 22
+_SMALL = 1 << 14  # padded work below which blocks of different k are merged
+_PAD = -1  # ring entry / corner of a padding slot; never a vertex, never "owned"
+_PAD_T = -2  # third of a padding corner: matches no head
+
+
+def fan_connectivity(F, n, rings_only=False):
+    """Connectivity of faces ``F`` from the vertex fans, or None if the mesh is irregular.
+
+    Parameters
+    ----------
+    F : (m,3) int64 array
+        Faces, indices in ``[0, n)``, no repeated index within a face.
+    n : int
+    rings_only : bool
+        Only valences, boundary flags and one-rings.
+
+    Returns
+    -------
+    arrays : dict or None
+        ``valence``, ``is_boundary_vertex``, ``ring_offsets``, ``ring`` and, unless
+        ``rings_only``, ``edges``, ``face_edges``, ``edge_halfedges`` and ``ring_edges``,
+        with the dtypes and meaning of
+        :class:`~bclss_runtime.connectivity.MeshConnectivity`, and
+        ``start`` (each vertex's first outgoing half-edge) and ``boundary_half`` (the
+        half-edges without twin, ascending). None whenever something is not a regular
+        fan (see the module docstring).
+    """
+    m = F.shape[0]
+    nh = 3 * m
+    if nh >= 2**31 - 2 or n >= 2**31 - 2 or m == 0:
+        return None
+    ht = np.empty((m, 3, 2), dtype=np.int32)  # per corner (head, third), packed in an int64
+    ht[:, :2, 0] = F[:, 1:]
+    ht[:, 2, 0] = F[:, 0]
+    ht[:, 1:, 1] = F[:, :2]
+    ht[:, 0, 1] = F[:, 2]
+    indptr, corner, ht = _corners_by_vertex(F, ht.view(np.int64).ravel(), n)
+    nfa = np.diff(indptr)
+    if int(nfa.max()) > MAX_CORNERS or int(nfa.min()) == 0:
+        return None
+    fans = []
+    bnd = np.zeros(n, dtype=bool)
+    n_owned = None if rings_only else np.zeros(n, dtype=np.int64)
+    for K, verts in _blocks(nfa):
+        G = max(1, _CHUNK // (K * K))
+        for s in range(0, verts.size, G):
+            fan = _walk(verts[s:s + G], K, nfa, indptr, ht, None if rings_only else corner)
+            if fan is None:
+                return None
+            bnd[fan.verts] = fan.boundary
+            if not rings_only:
+                n_owned[fan.verts] = fan.n_owned
+            fans.append(fan)
+    del ht, corner
+    valence = nfa.astype(np.int64)
+    valence += bnd
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(valence, out=offsets[1:])
+    R = int(offsets[-1])
+    out = _Out(R, n, nh, offsets, n_owned)
+    while fans:  # free each chunk once written
+        _write(fans.pop(), out)
+    arrays = dict(valence=valence, is_boundary_vertex=bnd, ring_offsets=offsets,
+                  ring=out.ring[:R])
+    if rings_only:
+        return arrays
+    arrays.update(
+        edges=out.edges,
+        face_edges=out.face_edges.astype(np.int64).reshape(m, 3),
+        edge_halfedges=out.edge_half,
+        ring_edges=np.take(out.face_edges, out.spoke[:R]).astype(np.int64),
+        start=out.start,
+        boundary_half=np.sort(out.start[bnd]),
+    )
+    return arrays
+
+
+def _corners_by_vertex(F, payload, n):
+    """Corners grouped by vertex, ascending within a vertex: (indptr, corner, payload)."""
+    tail = F.ravel()
+    nh = tail.size
+    if nh < _SCIPY_ABOVE or (nh < _SORT_BELOW and "scipy.sparse" not in sys.modules):
+        key = tail << 32
+        key |= np.arange(nh, dtype=np.int64)
+        key.sort()
+        corner = key.astype(np.int32)  # the low 32 bits
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(tail, minlength=n), out=indptr[1:])
+        return indptr, corner, np.take(payload, corner)
+    import scipy.sparse as sp
+
+    # one entry per corner, in row c and column tail[c]: CSR -> CSC is a counting sort
+    A = sp.csr_matrix((payload, tail.astype(np.int32), np.arange(nh + 1, dtype=np.int32)),
+                      shape=(nh, n)).tocsc()
+    if not A.has_sorted_indices:
+        A.sort_indices()
+    return A.indptr.astype(np.int64), A.indices, A.data
+
+
+def _blocks(nfa):
+    """(K, vertices) blocks: equal number of corners, merged with padding while that is cheap."""
+    count = np.bincount(nfa)
+    ks = np.flatnonzero(count)
+    blocks, lo = [], 0
+    while lo < ks.size:
+        hi, exact = lo, int(count[ks[lo]]) * int(ks[lo]) ** 2
+        while hi + 1 < ks.size:
+            k = int(ks[hi + 1])
+            more = exact + int(count[k]) * k * k
+            if int(count[ks[lo]:k + 1].sum()) * k * k > max(_SMALL, 1.25 * more):
+                break
+            hi, exact = hi + 1, more
+        k_lo, k_hi = int(ks[lo]), int(ks[hi])
+        sel = nfa == k_lo if k_lo == k_hi else (nfa >= k_lo) & (nfa <= k_hi)
+        blocks.append((k_hi, np.flatnonzero(sel)))
+        lo = hi + 1
+    return blocks
+
+
+class _Fan:
+    """The walked fans of a chunk of G vertices, in walk order, as (K+1, G) arrays."""
+
+    __slots__ = ("verts", "kv", "boundary", "ring", "corner", "rank", "owned", "n_owned")
+
+
+def _walk(verts, K, nfa, indptr, ht, corner):
+    """Match and walk the fans of ``verts`` (at most K corners each); None if irregular.
+
+    ``corner`` (the corner ids in vertex order) is given for the full connectivity, None
+    for rings only.
+    """
+    G = verts.size
+    kv = nfa[verts]
+    padded = bool((kv != K).any())
+    base = indptr[verts]
+    idx = base[:, None] + np.arange(K)[None, :]  # (G, K) positions in vertex order
+    if padded:
+        valid = np.arange(K)[:, None] < kv[None, :]  # (K, G)
+        np.copyto(idx, base[:, None], where=~valid.T)
+    X = np.ascontiguousarray(np.take(ht, idx).T).view(np.int32).reshape(K, G, 2)
+    H = np.ascontiguousarray(X[:, :, 0])
+    T = np.ascontiguousarray(X[:, :, 1])
+    del X
+    if padded:
+        H[~valid] = _PAD
+        T[~valid] = _PAD_T
+    dt = np.int8 if K < 127 else np.int16
+    eq = T[None, :, :] == H[:, None, :]  # eq[i, j]: head i is third j
+    n_heads = eq.sum(axis=0, dtype=dt)  # per third: heads equal to it (1; 0 at the fan's end)
+    if (n_heads > 1).any():
+        return None  # an edge used twice in the same direction
+    n_thirds = eq.sum(axis=1, dtype=dt)  # per head: thirds equal to it (0: boundary start)
+    succ = np.multiply(eq, np.arange(K, dtype=dt)[:, None, None], dtype=dt).sum(axis=0, dtype=dt)
+    del eq
+    end = n_heads == 0  # the corner's third is no head: the fan ends there
+    if padded:
+        end &= valid
+    boundary = end.any(axis=0)
+    if (~boundary & (kv < 3)).any():
+        return None
+    start = np.zeros(G, dtype=np.intp)  # interior: the first outgoing half-edge
+    if boundary.any():
+        first = n_thirds == 0
+        if padded:
+            first &= valid
+        start[boundary] = first.argmax(axis=0)[boundary]
+    col = np.arange(G, dtype=np.intp)
+    sink = K * G
+    # successor as a flat index into (K, G); the fan's end, padding and the corner before
+    # the start of a closed fan lead to the sink
+    nxt = np.empty(sink + 1, dtype=np.intp)
+    flat = nxt[:sink].reshape(K, G)
+    np.multiply(succ, G, out=flat, dtype=np.intp)
+    flat += col
+    np.copyto(flat, sink, where=(n_heads == 0) | (succ == start.astype(dt)[None, :]))
+    nxt[sink] = sink
+    walk = np.empty((K + 1, G), dtype=np.intp)
+    np.multiply(start, G, out=walk[0])
+    walk[0] += col
+    for s in range(1, K + 1):
+        np.take(nxt, walk[s - 1], out=walk[s])
+    if ((walk != sink).sum(axis=0) != kv).any():
+        return None  # the fan closes or ends early: more than one fan at the vertex
+    fan = _Fan()
+    fan.verts, fan.kv, fan.boundary = verts, kv, boundary
+    ring = np.empty((K + 1, G), dtype=np.int32)  # ring in walk order; a boundary vertex's
+    ring[:K] = np.take(_with_sink(H), walk[:K])  # last entry is no head but
+    ring[K] = _PAD  # the third of its last corner
+    last = np.take(walk.ravel(), (kv - 1) * G + col)
+    ring.ravel()[kv * G + col] = np.where(boundary, np.take(T.ravel(), last), _PAD)
+    fan.ring = ring
+    if corner is not None:
+        C = np.ascontiguousarray(np.take(corner, idx).T)
+        fan.corner = np.take(_with_sink(C), walk[:K])
+        # rank of each larger neighbour among the vertex's larger neighbours: its edge's
+        # place in the sorted edge list
+        owned = ring > verts.astype(np.int32)[None, :]  # padding is never owned
+        below = (ring[None, :, :] < ring[:, None, :]) & owned[None, :, :]
+        fan.rank = below.sum(axis=1, dtype=np.int16)
+        fan.owned = owned
+        fan.n_owned = owned.sum(axis=0)
+    return fan
+
+
+def _with_sink(a):
+    """``a`` flattened, with one padding entry appended (the walk's sink)."""
+    out = np.empty(a.size + 1, dtype=a.dtype)
+    out[:-1] = a.ravel()
+    out[-1] = _PAD
+    return out
+
+
+class _Out:
+    """The output arrays :func:`_write` fills (each with a sink slot where noted)."""
+
+    def __init__(self, R, n, nh, offsets, n_owned):
+        self.offsets = offsets
+        self.ring = np.empty(R + 1, dtype=np.int64)  # + sink
+        if n_owned is None:
+            return
+        self.edge_off = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(n_owned, out=self.edge_off[1:])
+        E = int(self.edge_off[-1])
+        self.edges = np.empty((E, 2), dtype=np.int64)
+        self.edge_half = np.empty((E, 2), dtype=np.int64)
+        self.face_edges = np.empty(nh, dtype=np.int32)
+        self.spoke = np.empty(R + 1, dtype=np.int32)  # a half-edge of each spoke (+ sink)
+        self.start = np.empty(n, dtype=np.int64)
+
+
+_PREV_STEP = np.array([2, -1, -1], dtype=np.int32)
+
+
+def _prev(c):
+    """The half-edge before half-edges ``c >= 0`` in their faces (ending at c's tail)."""
+    return c + np.take(_PREV_STEP, c % 3)
+
+
+def _write(fan, out):
+    """Write a chunk's walked fans into the outputs at their ring slots and edges."""
+    Kp, G = fan.ring.shape
+    val = fan.kv + fan.boundary
+    slots = np.arange(Kp)
+    spos = out.offsets[fan.verts][:, None] + slots[None, :]  # (G, K+1)
+    spos[slots[None, :] >= val[:, None]] = out.ring.size - 1  # the sink
+    out.ring[spos] = fan.ring.T
+    if not hasattr(out, "edges"):
+        return
+    K = Kp - 1
+    col = np.arange(G)
+    interior = ~fan.boundary
+    ring, cw = fan.ring, fan.corner  # (K+1, G), (K, G); entries beyond a fan are padding
+    last = (fan.kv - 1) * G + col  # flat index of each fan's last corner
+    half = np.empty((2, Kp, G), dtype=np.int32)  # slot s: half-edges v -> p_s, p_s -> v
+    half[0, :K] = cw
+    half[0, K] = -1
+    prev = _prev(cw)  # the half-edge p_{s+1} -> v before corner s (garbage at padding)
+    half[1, 1:] = prev
+    half[1, 0] = np.where(interior, np.take(prev.ravel(), last), -1)
+    # the slots of larger neighbours (each edge once), vertex by vertex, as flat (s, g)
+    own = np.flatnonzero(fan.owned.T)
+    g, s = np.divmod(own, Kp)
+    own = s * G + g
+    eid = np.repeat(out.edge_off[fan.verts], fan.n_owned) + np.take(fan.rank, own)
+    out.edges[eid, 0] = np.repeat(fan.verts, fan.n_owned)
+    out.edges[eid, 1] = np.take(ring, own)
+    h = np.take(half.reshape(2, -1), own, axis=1)
+    out.edge_half[eid] = h.T
+    if fan.boundary.any():
+        ok = h >= 0
+        out.face_edges[h[ok]] = np.broadcast_to(eid, h.shape)[ok]
+        out.spoke[spos] = np.where(half[0] >= 0, half[0], half[1]).T
+    else:  # closed fans: every spoke has both half-edges
+        out.face_edges[h[0]] = eid
+        out.face_edges[h[1]] = eid
+        out.spoke[spos] = half[0].T
+    out.start[fan.verts] = cw[0]
