@@ -14,7 +14,7 @@ period). :meth:`ChartBounds.reduce_theta` therefore maps theta to the fundamenta
 ``[0, P/2]`` first, which makes every lookup exactly invariant under relabelling.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -66,6 +66,7 @@ class ChartBounds:
     rows_monotone: bool = True
     elliptic_everywhere: bool = True
     hyperbolic_everywhere: bool = True
+    _extended: object = field(default=None, repr=False, compare=False)
 
     @property
     def period(self):
@@ -98,6 +99,63 @@ class ChartBounds:
     def r_hi_at(self, theta):
         """``r_hi(theta)``, linear periodic interpolation; (k,) float64."""
         return self._interp(self.r_hi, theta)
+
+    def boundaries_at(self, theta):
+        """``(r_lo_at(theta), r_hi_at(theta))``, bit for bit, reducing theta once.
+
+        ``np.interp(t, theta, values, period=2 pi)`` wraps t and the grid into
+        ``[0, 2 pi)``, extends the sorted grid by one point at each end and then, for
+        the interval ``x[j] <= t < x[j+1]`` it finds by bisection, returns ``y[j]`` if
+        ``t == x[j]`` and ``s_j (t - x[j]) + y[j]`` with ``s_j = (y[j+1] - y[j]) /
+        (x[j+1] - x[j])`` otherwise. The reduced t lies in ``[0, pi]``, inside the
+        extended grid, and the shipped grids are uniform, so the interval is found by
+        one division (corrected and checked against the grid) and shared by both
+        boundaries; anything else (NaN, a non-uniform grid) goes to ``np.interp``.
+        """
+        t = self.reduce_theta(theta)
+        xp, lo, hi, slope_lo, slope_hi, step = self._periodic_grid()
+        j = None
+        if step is not None and t.size and not np.isnan(t).any():
+            j = (t / step).astype(np.intp) + 1  # extended grid: x[1] = 0
+            np.clip(j, 0, xp.size - 2, out=j)
+            for _ in range(2):
+                j -= np.take(xp, j) > t
+                j += np.take(xp, j + 1) <= t
+            x0 = np.take(xp, j)
+            if not ((x0 <= t) & (t < np.take(xp, j + 1))).all():
+                j = None
+        if j is None:
+            return np.interp(t, xp, lo), np.interp(t, xp, hi)
+        on_grid = x0 == t
+        dt = t - x0
+        out = []
+        for y, slope in ((lo, slope_lo), (hi, slope_hi)):
+            y0 = np.take(y, j)
+            r = np.take(slope, j) * dt + y0
+            np.copyto(r, y0, where=on_grid)
+            out.append(r)
+        return tuple(out)
+
+    def _periodic_grid(self):
+        """(grid, r_lo, r_hi, their slopes, uniform step or None) on the extended grid."""
+        if self._extended is None:
+            xp = np.asarray(self.theta, dtype=np.float64) % _TWO_PI
+            order = np.argsort(xp)
+            xp = xp[order]
+            step = float(xp[1] - xp[0]) if xp.size > 1 else None
+            if step is None or xp[0] != 0.0 or np.ptp(np.diff(xp)) > 1e-9 * step:
+                step = None
+            xp = np.concatenate((xp[-1:] - _TWO_PI, xp, xp[0:1] + _TWO_PI))
+            ext = [xp]
+            for v in (self.r_lo, self.r_hi):
+                fp = np.asarray(v, dtype=np.float64)[order]
+                ext.append(np.concatenate((fp[-1:], fp, fp[0:1])))
+            with np.errstate(all="ignore"):
+                ext += [(f[1:] - f[:-1]) / (xp[1:] - xp[:-1]) for f in ext[1:]]
+            if not all(np.isfinite(a).all() for a in ext):
+                step = None
+            object.__setattr__(self, "_extended", (*ext, step))
+        return self._extended
 
     def chart_at(self, r, theta):
         """Sampled chart class (0, 1, 2) of the cell nearest to ``(r, theta)``.

@@ -28,15 +28,15 @@ import numpy as np
 
 from .chart_bounds import has_chart
 from .eigencoefficients import (
-    first_step_rings,
-    oriented_normal_components,
     polar_coordinates,
-    ring_coefficients,
+    ring_major_coefficients,
+    ring_major_first_step,
+    ring_major_normal_components,
 )
 from .errors import MeshError, ParameterError, TableError
 from .mesh import validated_rings
 from .parameters import check_scheme, resolve_tables
-from .rings import ring_groups
+from .rings import gather_rings, modified_vertices
 
 __all__ = [
     "HYPERBOLIC",
@@ -58,6 +58,7 @@ HYPERBOLIC, HYBRID, ELLIPTIC, FLAT, DEGENERATE, UNSUPPORTED = range(6)
 CLASS_NAMES = ("hyperbolic", "hybrid", "elliptic", "flat", "degenerate", "unsupported")
 """Class names by code; codes 0..2 are the chart values of docs/eigenfunctions_and_charts.md."""
 DECIDED_BY = ("none", "chart-free bounds", "chart boundaries", "sampled chart")
+_CHUNK = 8192  # vertices classified at once: bounds the temporaries (~100 bytes per ring entry)
 NEAR_BOUNDARY = 3e-4
 """Margins below this are within the accuracy of the stored chart boundaries: linear
 interpolation of r_lo / r_hi errs by up to 2.5e-4 at their kinks, sampling by < 4e-6
@@ -170,8 +171,7 @@ def classify_polar(r, theta, bounds, use_bounds=True):
     """
     r = np.asarray(r, dtype=np.float64)
     theta = np.asarray(theta, dtype=np.float64)
-    rlo = bounds.r_lo_at(theta)
-    rhi = bounds.r_hi_at(theta)
+    rlo, rhi = bounds.boundaries_at(theta)
     code = np.full(r.shape, HYBRID, dtype=np.int8)
     decided = np.full(r.shape, 2, dtype=np.int8)
     margin = np.minimum(r - rlo, rhi - r)
@@ -301,50 +301,31 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     note = np.full(k, "", dtype=object)
     note[lbnd] = "boundary vertex"
     done = np.zeros(k, bool)
+    out = dict(level=level, exact=exact_all, d=d, normal=normal, h=h, r=r, theta=theta,
+               code=code, margin=margin, decided=decided, note=note)
+    modified = np.zeros(val.size, bool) if scheme == "loop" else modified_vertices(topo)
     interior34 = ~lbnd & (lval < 5)
     for v in np.unique(lval[interior34]):
         note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
-    wanted = np.unique(lval[~lbnd & (lval >= 5) & (lval != 6)])
-    groups = ring_groups(topo, scheme, valences=wanted, subset=listed if vertices is not None else None)
-    for n, grp in groups.items():
-        rows = np.searchsorted(listed, grp.vertex)
+    inner = ~lbnd & (lval >= 5) & (lval != 6)
+    for n in np.unique(lval[inner]):
+        n = int(n)
+        sel = np.flatnonzero(inner & (lval == n))  # rows of the valence-n vertices
         if n not in have:
-            note[rows] = f"valence {n} not in the tables"
+            note[sel] = f"valence {n} not in the tables"
             continue
         if not has_chart(tables, n, scheme):
-            note[rows] = f"valence {n}: tables have no shape chart"
+            note[sel] = f"valence {n}: tables have no shape chart"
             continue
-        W = tables.get(n, scheme, "W")
+        W = np.asarray(tables.get(n, scheme, "W"), dtype=np.float64)
         bounds = tables.chart_bounds(n, scheme)
-        P = np.take(V, grp.closed_rings(), axis=0)
-        exact = grp.exact_at_level0
-        ne = np.flatnonzero(~exact)
-        if 2 * ne.size > exact.size:  # most rows: transform all, restore the exact ones
-            ex = np.flatnonzero(exact)
-            P1 = first_step_rings(P, grp.loop_spokes, scheme)
-            P1[ex] = P[ex]
-            P = P1
-        elif ne.size:
-            P[ne] = first_step_rings(P[ne], grp.loop_spokes[ne], scheme)
-        dg = ring_coefficients(P, W)
-        nrm, hg, degenerate, flat = oriented_normal_components(dg, P, W)
-        rg, thg = polar_coordinates(hg)
-        ok = ~degenerate & ~flat
-        cg = np.where(degenerate, DEGENERATE, FLAT).astype(np.int8)
-        mg = np.full(rg.shape, np.nan)
-        dec = np.zeros(rg.shape, np.int8)
-        if ok.all():
-            cg, mg, dec = classify_polar(rg, thg, bounds)
-        elif ok.any():
-            cg[ok], mg[ok], dec[ok] = classify_polar(rg[ok], thg[ok], bounds)
-        note[rows[degenerate]] = "degenerate tangent plane (d1 x d2 = 0)"
-        note[rows[flat]] = "flat: h = 0"
-        level[rows] = ~exact
-        exact_all[rows] = exact
-        d[rows], normal[rows], h[rows], r[rows], theta[rows] = dg, nrm, hg, rg, thg
-        code[rows], margin[rows], decided[rows] = cg, mg, dec
-        done[rows] = True
+        wscale = np.linalg.norm(W[3:6], 2)
+        for start in range(0, sel.size, _CHUNK):
+            rows = sel[start:start + _CHUNK]
+            _classify_rows(rows, listed[rows], n, V, topo, modified, (W, wscale), bounds, scheme,
+                           out)
+        done[sel] = True
     if not done.all():
         rest = ~done
         d[rest] = np.nan
@@ -368,6 +349,55 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         decided_by=decided,
         note=note,
     )
+
+
+def _classify_rows(rows, verts, n, V, topo, modified, W, bounds, scheme, out):
+    """Classify the valence-n vertices ``verts`` (rows ``rows`` of the result) in ``out``.
+
+    The rings are gathered ring-major (:mod:`bclss_runtime.eigencoefficients`); a vertex
+    with a spoke to another BCLSS-modified vertex is classified on its level-1 ring.
+    """
+    closed = np.empty((n + 1, verts.size), dtype=np.int64)  # ring-major [v, p_1..p_n]
+    closed[0] = verts
+    closed[1:] = gather_rings(topo, verts, n, ring_major=True)
+    loop_spokes = np.take(modified, closed[1:])  # (n, G)
+    exact = ~loop_spokes.any(axis=0)
+    X = np.take(V, closed, axis=0)  # (n+1, G, 3): X[i, g] = p_i of vertex g
+    del closed
+    ne = np.flatnonzero(~exact)
+    if 2 * ne.size > exact.size:  # most rings: transform all, restore the exact ones
+        ex = np.flatnonzero(exact)
+        X1 = ring_major_first_step(X, loop_spokes, scheme)
+        X1[:, ex] = X[:, ex]
+        X = X1
+    elif ne.size:
+        X[:, ne] = ring_major_first_step(X[:, ne], loop_spokes[:, ne], scheme)
+    W, wscale = W
+    dg = ring_major_coefficients(X, W)
+    nrm, hg, degenerate, flat = ring_major_normal_components(dg, X, W, wscale)
+    del X
+    rg, thg = polar_coordinates(hg)
+    ok = ~degenerate & ~flat
+    if ok.all():
+        cg, mg, dec = classify_polar(rg, thg, bounds)
+    else:
+        cg = np.where(degenerate, DEGENERATE, FLAT).astype(np.int8)
+        mg = np.full(rg.shape, np.nan)
+        dec = np.zeros(rg.shape, np.int8)
+        if ok.any():
+            cg[ok], mg[ok], dec[ok] = classify_polar(rg[ok], thg[ok], bounds)
+    out["note"][rows[degenerate]] = "degenerate tangent plane (d1 x d2 = 0)"
+    out["note"][rows[flat]] = "flat: h = 0"
+    out["level"][rows] = ~exact
+    out["exact"][rows] = exact
+    out["d"][rows] = dg
+    out["normal"][rows] = nrm
+    out["h"][rows] = hg
+    out["r"][rows] = rg
+    out["theta"][rows] = thg
+    out["code"][rows] = cg
+    out["margin"][rows] = mg
+    out["decided"][rows] = dec
 
 
 def _checked_subset(vertices, n_vertices):

@@ -148,7 +148,7 @@ def _blocks(nfa):
         while hi + 1 < ks.size:
             k = int(ks[hi + 1])
             more = exact + int(count[k]) * k * k
-            if int(count[ks[lo]:k + 1].sum()) * k * k > max(_SMALL, 1.25 * more):
+            if int(count[ks[lo]:k + 1].sum()) * k * k > max(_SMALL, 1.05 * more):
                 break
             hi, exact = hi + 1, more
         k_lo, k_hi = int(ks[lo]), int(ks[hi])
@@ -281,10 +281,11 @@ def _write(fan, out):
     """Write a chunk's walked fans into the outputs at their ring slots and edges."""
     Kp, G = fan.ring.shape
     val = fan.kv + fan.boundary
-    slots = np.arange(Kp)
-    spos = out.offsets[fan.verts][:, None] + slots[None, :]  # (G, K+1)
-    spos[slots[None, :] >= val[:, None]] = out.ring.size - 1  # the sink
-    out.ring[spos] = fan.ring.T
+    slots = np.arange(Kp)[:, None]
+    spos = np.take(out.offsets, fan.verts)[None, :] + slots  # (K+1, G) ring slots
+    np.copyto(spos, out.ring.size - 1, where=slots >= val[None, :])  # beyond the ring: sink
+    spos = np.ascontiguousarray(spos.T)  # vertex by vertex: the writes run along the ring
+    out.ring[spos] = np.ascontiguousarray(fan.ring.T, dtype=np.int64)
     if not hasattr(out, "edges"):
         return
     K = Kp - 1

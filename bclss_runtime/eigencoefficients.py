@@ -27,6 +27,8 @@ scale (1e-300 .. 1e300): the cross product ``d1 x d2`` and the squared ring radi
 otherwise overflow above about 1e77 or underflow below 1e-77.
 """
 
+from functools import lru_cache
+
 import numpy as np
 
 from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta
@@ -47,8 +49,9 @@ FLAT_RTOL = 1e-10
 """Flat if ``|h| <= FLAT_RTOL * s * |W[3:6]|_2``, s the ring radius ``max |p_i - p0|``."""
 
 
+@lru_cache(maxsize=None)
 def _first_step_matrices(n):
-    """(B_bclss, B_loop): (n+1) x (n+1) one-step maps of a closed 1-ring."""
+    """(B_bclss, B_loop): (n+1) x (n+1) one-step maps of a closed 1-ring (read-only, cached)."""
     beta = float(loop_beta(n))
     Bb = np.zeros((n + 1, n + 1))
     Bb[0, 0] = 1.0 - n * beta
@@ -65,6 +68,8 @@ def _first_step_matrices(n):
     Bl[1 + j, 1 + (j + 1) % n] += 0.125
     if not is_bclss_modified(n):
         Bb[1:] = Bl[1:]
+    Bb.setflags(write=False)
+    Bl.setflags(write=False)
     return Bb, Bl
 
 
@@ -169,9 +174,24 @@ def oriented_normal_components(d, P, W):
     diff = P[:, 1:] - P[:, :1]
     with np.errstate(invalid="ignore"):
         big = np.abs(diff).max(axis=(1, 2))
-    _, e = np.frexp(np.where(np.isfinite(big) & (big > 0), big, 1.0))
-    d = np.ldexp(d, -e[:, None, None])
+    e = _exponent(big)
     diff = np.ldexp(diff, -e[:, None, None])
+    s = np.sqrt(np.einsum("gic,gic->gi", diff, diff).max(axis=1))
+    return _oriented(d, e, s, W)
+
+
+def _exponent(big):
+    """Per vertex the power of two e with ``big / 2**e`` in [0.5, 1) (1 for 0, inf, NaN)."""
+    _, e = np.frexp(np.where(np.isfinite(big) & (big > 0), big, 1.0))
+    return e
+
+
+def _oriented(d, e, s, W, wscale=None):
+    """:func:`oriented_normal_components` given the scale exponents e and scaled radii s.
+
+    ``wscale`` is ``|W[3:6]|_2`` (computed if not given).
+    """
+    d = np.ldexp(d, -e[:, None, None])
     c = np.cross(d[:, 1], d[:, 2])
     cn = np.sqrt(np.einsum("gc,gc->g", c, c))
     scale = np.einsum("gic,gic->g", d[:, 1:3], d[:, 1:3])
@@ -184,8 +204,8 @@ def oriented_normal_components(d, P, W):
     sign = np.where(h[:, 0] < 0, -1.0, 1.0)[:, None]
     nrm *= sign
     h *= sign
-    s = np.sqrt(np.einsum("gic,gic->gi", diff, diff).max(axis=1))
-    wscale = np.linalg.norm(np.asarray(W)[3:6], 2)
+    if wscale is None:
+        wscale = np.linalg.norm(np.asarray(W)[3:6], 2)
     flat = ~degenerate & ~(np.sqrt(np.einsum("gi,gi->g", h, h)) > FLAT_RTOL * s * wscale)
     h = np.ldexp(h, e[:, None])
     return nrm, h, degenerate, flat
@@ -217,3 +237,117 @@ def polar_coordinates(h):
         r = rho / (rho + h[:, 0])
     theta = np.mod(np.arctan2(h[:, 2], h[:, 1]), 2.0 * np.pi)
     return r, theta
+
+
+# -- ring-major layout ------------------------------------------------------------------
+# The same computations on rings stored ring-major, X[i, g] = p_i of vertex g, (n+1, G, 3):
+# a group's rings are gathered in this layout directly, and one matrix product then
+# serves a whole block of vertices. Every result is bit-identical to the functions
+# above on P = X.transpose(1, 0, 2) (tests/runtime/test_eigencoefficients.py).
+
+_PRODUCT_SIZE = 1 << 19  # multiply-adds per merged product: BLAS stays single-threaded
+_MERGED_AGREES = {}
+
+
+def block_size(A):
+    """Rings per merged product of ``A`` (:func:`ring_major_matmul`)."""
+    r, K = A.shape
+    return max(64, min(4096, _PRODUCT_SIZE // (3 * r * K)))
+
+
+def _merged_agrees(A):
+    """Does one product over a block of rings give np.matmul's per-ring bits?
+
+    np.matmul(A, P) multiplies ring by ring (one small BLAS call each); ``A @ X`` over a
+    block of :func:`block_size` rings is one larger call, whose kernel may sum in another
+    order. Decided once per matrix by comparing both on random rings of mixed magnitudes,
+    at the block size that will be used (BLAS picks its kernels by size).
+    """
+    key = (A.shape, A.tobytes())
+    ok = _MERGED_AGREES.get(key)
+    if ok is None:
+        B = block_size(A)
+        rng = np.random.default_rng(1)
+        P = rng.standard_normal((2 * B, A.shape[1], 3)) * np.exp2(rng.integers(-30, 31, (2 * B, 1, 1)))
+        X = np.ascontiguousarray(P.transpose(1, 0, 2)).reshape(A.shape[1], -1)
+        Y = np.empty((A.shape[0], 6 * B))
+        np.matmul(A, X[:, :3 * B], out=Y[:, :3 * B])  # strided, as ring_major_matmul calls it
+        merged = Y[:, :3 * B].reshape(A.shape[0], B, 3).transpose(1, 0, 2)
+        ok = bool(np.array_equal(np.matmul(A, P[:B]), merged))
+        _MERGED_AGREES[key] = ok
+    return ok
+
+
+def ring_major_matmul(A, X):
+    """``A`` applied to every ring of a ring-major batch.
+
+    Parameters
+    ----------
+    A : (r, K) float64 array
+    X : (K, G, 3) float64 array
+
+    Returns
+    -------
+    Y : (r, G, 3) float64 array
+        Bit-identical to ``np.matmul(A, X.transpose(1, 0, 2)).transpose(1, 0, 2)``: whole
+        blocks of :func:`block_size` rings in one product where :func:`_merged_agrees`,
+        the rest ring by ring.
+    """
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    K, G, _ = X.shape
+    Y = np.empty((A.shape[0], G, 3))
+    B = block_size(A)
+    full = G - G % B if G >= B and _merged_agrees(A) else 0
+    if full:
+        X2 = np.ascontiguousarray(X).reshape(K, 3 * G)
+        Y2 = Y.reshape(A.shape[0], 3 * G)
+        for s in range(0, 3 * full, 3 * B):
+            np.matmul(A, X2[:, s:s + 3 * B], out=Y2[:, s:s + 3 * B])
+    if full < G:
+        P = np.ascontiguousarray(X[:, full:].transpose(1, 0, 2))
+        Y[:, full:] = np.matmul(A, P).transpose(1, 0, 2)
+    return Y
+
+
+def ring_major_first_step(X, loop_spokes, scheme="bclss"):
+    """:func:`first_step_rings` of ring-major rings: X (n+1, G, 3) -> (n+1, G, 3).
+
+    ``loop_spokes`` is ring-major too, (n, G): ``loop_spokes[j, g]`` for spoke j of
+    vertex g.
+    """
+    n = X.shape[0] - 1
+    Bb, Bl = _first_step_matrices(n)
+    if scheme == "loop":
+        Bb = Bl
+    out = ring_major_matmul(Bb, X)
+    ls = np.asarray(loop_spokes, dtype=bool)
+    if scheme != "loop" and ls.any():
+        rows = np.flatnonzero(ls.any(axis=0))
+        if 2 * rows.size > ls.shape[1]:
+            alt = ring_major_matmul(Bl[1:], X)
+            np.copyto(out[1:], alt, where=np.repeat(ls[:, :, None], 3, axis=2))
+        else:
+            alt = ring_major_matmul(Bl[1:], X[:, rows])
+            sel = ls[:, rows][:, :, None]
+            out[1:, rows] = np.where(sel, alt, out[1:, rows])
+    return out
+
+
+def ring_major_coefficients(X, W):
+    """:func:`ring_coefficients` of ring-major rings: (G, m, 3) float64, as there."""
+    return np.ascontiguousarray(ring_major_matmul(W, X).transpose(1, 0, 2))
+
+
+def ring_major_normal_components(d, X, W, wscale=None):
+    """:func:`oriented_normal_components` with the rings X ring-major (n+1, G, 3).
+
+    ``wscale``: ``np.linalg.norm(W[3:6], 2)``, if the caller has it (one SVD per valence).
+    """
+    diff = X[1:] - X[0]
+    with np.errstate(invalid="ignore"):
+        m = np.maximum(diff.max(axis=0), -diff.min(axis=0))  # max |diff| over the ring
+        big = np.maximum(np.maximum(m[:, 0], m[:, 1]), m[:, 2])
+    e = _exponent(big)
+    np.ldexp(diff, -e[None, :, None], out=diff)
+    s = np.sqrt(np.einsum("igc,igc->ig", diff, diff).max(axis=0))
+    return _oriented(d, e, s, W, wscale)

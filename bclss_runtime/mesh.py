@@ -85,8 +85,8 @@ def coerce_mesh(V, F):
         raise MeshError("mesh has no vertices")
     if m == 0:
         raise MeshError("mesh has no faces")
-    bad = (F >= n) | (F < 0) if F.dtype.kind == "i" else (F >= n)
-    if bad.any():
+    if (F.dtype.kind == "i" and F.min() < 0) or F.max() >= n:  # the details only on failure
+        bad = (F >= n) | (F < 0) if F.dtype.kind == "i" else (F >= n)
         faces = np.flatnonzero(bad.any(axis=1))
         f = int(faces[0])
         raise MeshError(
@@ -95,14 +95,16 @@ def coerce_mesh(V, F):
         )
     V = np.array(V, dtype=np.float64, order="C", copy=True)
     F = np.array(F, dtype=np.int64, order="C", copy=True)
-    finite = np.isfinite(V).all(axis=1)
-    if not finite.all():
-        verts = np.flatnonzero(~finite)
+    if not np.isfinite(V).all():
+        verts = np.flatnonzero(~np.isfinite(V).all(axis=1))
         raise MeshError(
             f"vertex {int(verts[0])} has a NaN or infinite coordinate "
             f"(vertices {listing(verts)})", vertex=verts[0]
         )
-    degenerate = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    degenerate = a == b
+    degenerate |= b == c
+    degenerate |= c == a
     if degenerate.any():
         faces = np.flatnonzero(degenerate)
         f = int(faces[0])
@@ -110,9 +112,10 @@ def coerce_mesh(V, F):
             f"face {f} is degenerate (repeated vertex index: {F[f].tolist()}) "
             f"(faces {listing(faces)})", face=f
         )
-    used = np.bincount(F.ravel(), minlength=n)
-    if (used == 0).any():
-        verts = np.flatnonzero(used == 0)
+    used = np.zeros(n, dtype=bool)
+    used[F.ravel()] = True
+    if not used.all():
+        verts = np.flatnonzero(~used)
         raise MeshError(
             f"vertex {int(verts[0])} is not used by any face (unreferenced vertices "
             f"{listing(verts)}); drop them with remove_unreferenced_vertices(V, F)", vertex=verts[0]

@@ -51,7 +51,7 @@ class RingTopology:
     ring: np.ndarray
 
 
-def gather_rings(topo, verts, n):
+def gather_rings(topo, verts, n, ring_major=False):
     """1-rings of vertices of one valence.
 
     Parameters
@@ -60,13 +60,17 @@ def gather_rings(topo, verts, n):
     verts : (G,) int64 array
         Vertices whose stored ring has length ``n``.
     n : int
+    ring_major : bool
+        Return the transpose, ``ring[j, g]`` = neighbour j of vertex g.
 
     Returns
     -------
-    ring : (G, n) int64 array
+    ring : (G, n) int64 array, or (n, G) if ``ring_major``
     """
-    off = np.asarray(topo.ring_offsets)
-    return np.take(np.asarray(topo.ring), off[verts][:, None] + np.arange(int(n))[None, :])
+    off = np.take(np.asarray(topo.ring_offsets), verts)
+    j = np.arange(int(n))
+    idx = off[None, :] + j[:, None] if ring_major else off[:, None] + j[None, :]
+    return np.take(np.asarray(topo.ring), idx)
 
 
 def closed_rings(topo, verts, n):
