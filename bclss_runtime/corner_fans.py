@@ -39,7 +39,7 @@ _CHUNK = 1 << 20  # elements of a chunk's (k, k, G) matching temporaries
 # where the sort's extra time outweighs the 0.1-0.5 s of importing scipy.sparse.
 _SCIPY_ABOVE = 1 << 15
 _SORT_BELOW = 1 << 22
-_SMALL = 1 << 14  # padded work below which blocks of different k are merged
+_SMALL = 1 << 16  # extra (padded) work up to which blocks of different k are merged
 _PAD = -1  # ring entry / corner of a padding slot; never a vertex, never "owned"
 _PAD_T = -2  # third of a padding corner: matches no head
 
@@ -106,9 +106,9 @@ def fan_connectivity(F, n, rings_only=False):
     if rings_only:
         return arrays
     arrays.update(
-        edges=out.edges,
+        edges=out.edges.T,  # (E, 2) views of (2, E) arrays: the layout refinement uses
         face_edges=out.face_edges.astype(np.int64).reshape(m, 3),
-        edge_halfedges=out.edge_half,
+        edge_halfedges=out.edge_half.T,
         ring_edges=np.take(out.face_edges, out.spoke[:R]).astype(np.int64),
         start=out.start,
         boundary_half=np.sort(out.start[bnd]),
@@ -148,7 +148,7 @@ def _blocks(nfa):
         while hi + 1 < ks.size:
             k = int(ks[hi + 1])
             more = exact + int(count[k]) * k * k
-            if int(count[ks[lo]:k + 1].sum()) * k * k > max(_SMALL, 1.05 * more):
+            if int(count[ks[lo]:k + 1].sum()) * k * k > more + _SMALL:  # padding costs
                 break
             hi, exact = hi + 1, more
         k_lo, k_hi = int(ks[lo]), int(ks[hi])
@@ -171,84 +171,83 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     for rings only.
     """
     G = verts.size
-    kv = nfa[verts]
-    padded = bool((kv != K).any())
-    base = indptr[verts]
-    idx = base[:, None] + np.arange(K)[None, :]  # (G, K) positions in vertex order
+    sink = K * G
+    kv = nfa.take(verts)
+    base = indptr.take(verts)
+    idx = base[:, None] + np.arange(K)  # (G, K) positions in vertex order
+    padded = bool(kv.min() < K)
     if padded:
-        valid = np.arange(K)[:, None] < kv[None, :]  # (K, G)
-        np.copyto(idx, base[:, None], where=~valid.T)
-    X = np.ascontiguousarray(np.take(ht, idx).T).view(np.int32).reshape(K, G, 2)
-    H = np.ascontiguousarray(X[:, :, 0])
-    T = np.ascontiguousarray(X[:, :, 1])
-    del X
+        pad = np.arange(K)[:, None] >= kv  # (K, G)
+        np.minimum(idx, ht.size - 1, out=idx)  # stay in bounds; padding is overwritten
+    HT = np.ascontiguousarray(ht.take(idx).T).view(np.int32).reshape(K, G, 2)
+    Hs = np.empty(sink + 1, dtype=np.int32)  # heads, with the walk's sink appended
+    H = Hs[:sink].reshape(K, G)
+    H[...] = HT[:, :, 0]
+    Hs[sink] = _PAD
+    T = np.ascontiguousarray(HT[:, :, 1])
     if padded:
-        H[~valid] = _PAD
-        T[~valid] = _PAD_T
+        H[pad] = _PAD
+        T[pad] = _PAD_T
     dt = np.int8 if K < 127 else np.int16
     eq = T[None, :, :] == H[:, None, :]  # eq[i, j]: head i is third j
     n_heads = eq.sum(axis=0, dtype=dt)  # per third: heads equal to it (1; 0 at the fan's end)
-    if (n_heads > 1).any():
+    if n_heads.max() > 1:
         return None  # an edge used twice in the same direction
-    n_thirds = eq.sum(axis=1, dtype=dt)  # per head: thirds equal to it (0: boundary start)
     succ = np.multiply(eq, np.arange(K, dtype=dt)[:, None, None], dtype=dt).sum(axis=0, dtype=dt)
-    del eq
-    end = n_heads == 0  # the corner's third is no head: the fan ends there
-    if padded:
-        end &= valid
+    ends = n_heads == 0  # the corner's third is no head: the fan ends there (or padding)
+    end = ends & ~pad if padded else ends
     boundary = end.any(axis=0)
-    if (~boundary & (kv < 3)).any():
+    if kv.min() < 3 and (~boundary & (kv < 3)).any():
         return None
-    start = np.zeros(G, dtype=np.intp)  # interior: the first outgoing half-edge
+    col = np.arange(G)
     if boundary.any():
-        first = n_thirds == 0
+        first = eq.sum(axis=1, dtype=dt) == 0  # per head: no third equals it (the start)
         if padded:
-            first &= valid
-        start[boundary] = first.argmax(axis=0)[boundary]
-    col = np.arange(G, dtype=np.intp)
-    sink = K * G
+            first &= ~pad
+        start = np.where(boundary, first.argmax(axis=0), 0)
+    else:
+        start = np.zeros(G, dtype=np.intp)  # interior: the first outgoing half-edge
+    del eq
     # successor as a flat index into (K, G); the fan's end, padding and the corner before
     # the start of a closed fan lead to the sink
     nxt = np.empty(sink + 1, dtype=np.intp)
     flat = nxt[:sink].reshape(K, G)
     np.multiply(succ, G, out=flat, dtype=np.intp)
     flat += col
-    np.copyto(flat, sink, where=(n_heads == 0) | (succ == start.astype(dt)[None, :]))
+    ends |= succ == start.astype(dt)
+    flat[ends] = sink
     nxt[sink] = sink
     walk = np.empty((K + 1, G), dtype=np.intp)
     np.multiply(start, G, out=walk[0])
     walk[0] += col
     for s in range(1, K + 1):
-        np.take(nxt, walk[s - 1], out=walk[s])
+        nxt.take(walk[s - 1], out=walk[s])
     if ((walk != sink).sum(axis=0) != kv).any():
         return None  # the fan closes or ends early: more than one fan at the vertex
     fan = _Fan()
     fan.verts, fan.kv, fan.boundary = verts, kv, boundary
-    ring = np.empty((K + 1, G), dtype=np.int32)  # ring in walk order; a boundary vertex's
-    ring[:K] = np.take(_with_sink(H), walk[:K])  # last entry is no head but
-    ring[K] = _PAD  # the third of its last corner
-    last = np.take(walk.ravel(), (kv - 1) * G + col)
-    ring.ravel()[kv * G + col] = np.where(boundary, np.take(T.ravel(), last), _PAD)
+    ring = np.empty((K + 1, G), dtype=np.int32)  # the ring in walk order (padding beyond)
+    Hs.take(walk[:K], out=ring[:K])
+    ring[K] = _PAD
+    if boundary.any():  # a boundary vertex's last ring entry: the third of its last corner
+        b = np.flatnonzero(boundary)
+        last = walk.ravel().take((kv[b] - 1) * G + b)
+        ring.ravel()[kv[b] * G + b] = T.ravel().take(last)
     fan.ring = ring
     if corner is not None:
-        C = np.ascontiguousarray(np.take(corner, idx).T)
-        fan.corner = np.take(_with_sink(C), walk[:K])
+        Cs = np.empty(sink + 1, dtype=np.int32)
+        Cs[:sink].reshape(K, G)[...] = corner.take(idx).T
+        Cs[sink] = _PAD
+        fan.corner = Cs.take(walk[:K])
         # rank of each larger neighbour among the vertex's larger neighbours: its edge's
         # place in the sorted edge list
-        owned = ring > verts.astype(np.int32)[None, :]  # padding is never owned
-        below = (ring[None, :, :] < ring[:, None, :]) & owned[None, :, :]
+        owned = ring > verts.astype(np.int32)  # padding is never owned
+        below = ring[None, :, :] < ring[:, None, :]
+        below &= owned[None, :, :]
         fan.rank = below.sum(axis=1, dtype=np.int16)
         fan.owned = owned
         fan.n_owned = owned.sum(axis=0)
     return fan
-
-
-def _with_sink(a):
-    """``a`` flattened, with one padding entry appended (the walk's sink)."""
-    out = np.empty(a.size + 1, dtype=a.dtype)
-    out[:-1] = a.ravel()
-    out[-1] = _PAD
-    return out
 
 
 class _Out:
@@ -257,63 +256,70 @@ class _Out:
     def __init__(self, R, n, nh, offsets, n_owned):
         self.offsets = offsets
         self.ring = np.empty(R + 1, dtype=np.int64)  # + sink
-        if n_owned is None:
+        self.full = n_owned is not None
+        if not self.full:
             return
         self.edge_off = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(n_owned, out=self.edge_off[1:])
         E = int(self.edge_off[-1])
-        self.edges = np.empty((E, 2), dtype=np.int64)
-        self.edge_half = np.empty((E, 2), dtype=np.int64)
+        self.edges = np.empty((2, E), dtype=np.int64)
+        self.edge_half = np.empty((2, E), dtype=np.int64)
         self.face_edges = np.empty(nh, dtype=np.int32)
         self.spoke = np.empty(R + 1, dtype=np.int32)  # a half-edge of each spoke (+ sink)
         self.start = np.empty(n, dtype=np.int64)
 
 
-_PREV_STEP = np.array([2, -1, -1], dtype=np.int32)
-
-
 def _prev(c):
     """The half-edge before half-edges ``c >= 0`` in their faces (ending at c's tail)."""
-    return c + np.take(_PREV_STEP, c % 3)
+    q = c // 3
+    q *= 3
+    p = c - 1
+    np.add(p, 3, out=p, where=c == q)  # c = 3 f: the face's last half-edge 3 f + 2
+    return p
 
 
 def _write(fan, out):
     """Write a chunk's walked fans into the outputs at their ring slots and edges."""
     Kp, G = fan.ring.shape
-    val = fan.kv + fan.boundary
-    slots = np.arange(Kp)[:, None]
-    spos = np.take(out.offsets, fan.verts)[None, :] + slots  # (K+1, G) ring slots
-    np.copyto(spos, out.ring.size - 1, where=slots >= val[None, :])  # beyond the ring: sink
-    spos = np.ascontiguousarray(spos.T)  # vertex by vertex: the writes run along the ring
-    out.ring[spos] = np.ascontiguousarray(fan.ring.T, dtype=np.int64)
-    if not hasattr(out, "edges"):
-        return
     K = Kp - 1
-    col = np.arange(G)
-    interior = ~fan.boundary
-    ring, cw = fan.ring, fan.corner  # (K+1, G), (K, G); entries beyond a fan are padding
-    last = (fan.kv - 1) * G + col  # flat index of each fan's last corner
+    ring = fan.ring
+    closed = not fan.boundary.any()
+    offv = out.offsets.take(fan.verts)
+    if closed and fan.kv.min() == K:  # every ring fills rows 0..K-1
+        spos = (offv[None, :] + np.arange(K)[:, None]).T.copy()
+        out.ring[spos] = ring[:K].T.astype(np.int64)
+    else:
+        val = fan.kv + fan.boundary
+        slots = np.arange(Kp)[:, None]
+        spos = offv[None, :] + slots  # (K+1, G) ring slots; beyond a ring: the sink
+        spos[slots >= val] = out.ring.size - 1
+        spos = spos.T.copy()  # vertex by vertex: the writes run along the ring
+        out.ring[spos] = ring.T.astype(np.int64)
+    if not out.full:
+        return
+    cw = fan.corner  # (K, G); entries beyond a fan are padding
     half = np.empty((2, Kp, G), dtype=np.int32)  # slot s: half-edges v -> p_s, p_s -> v
     half[0, :K] = cw
     half[0, K] = -1
     prev = _prev(cw)  # the half-edge p_{s+1} -> v before corner s (garbage at padding)
     half[1, 1:] = prev
-    half[1, 0] = np.where(interior, np.take(prev.ravel(), last), -1)
+    last = prev.ravel().take((fan.kv - 1) * G + np.arange(G))
+    half[1, 0] = last if closed else np.where(fan.boundary, -1, last)
     # the slots of larger neighbours (each edge once), vertex by vertex, as flat (s, g)
     own = np.flatnonzero(fan.owned.T)
     g, s = np.divmod(own, Kp)
     own = s * G + g
-    eid = np.repeat(out.edge_off[fan.verts], fan.n_owned) + np.take(fan.rank, own)
-    out.edges[eid, 0] = np.repeat(fan.verts, fan.n_owned)
-    out.edges[eid, 1] = np.take(ring, own)
-    h = np.take(half.reshape(2, -1), own, axis=1)
-    out.edge_half[eid] = h.T
-    if fan.boundary.any():
+    eid = np.repeat(out.edge_off.take(fan.verts), fan.n_owned) + fan.rank.ravel().take(own)
+    out.edges[0, eid] = np.repeat(fan.verts, fan.n_owned)
+    out.edges[1, eid] = ring.ravel().take(own)
+    h = half.reshape(2, -1).take(own, axis=1)
+    out.edge_half[:, eid] = h
+    if closed:  # every spoke has both half-edges
+        out.face_edges[h[0]] = eid
+        out.face_edges[h[1]] = eid
+        out.spoke[spos] = half[0, :spos.shape[1]].T
+    else:
         ok = h >= 0
         out.face_edges[h[ok]] = np.broadcast_to(eid, h.shape)[ok]
         out.spoke[spos] = np.where(half[0] >= 0, half[0], half[1]).T
-    else:  # closed fans: every spoke has both half-edges
-        out.face_edges[h[0]] = eid
-        out.face_edges[h[1]] = eid
-        out.spoke[spos] = half[0].T
     out.start[fan.verts] = cw[0]

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RefinementLevel", "level_from_connectivity", "child_faces", "refine"]
+__all__ = ["RefinementLevel", "level_from_connectivity", "child_faces", "refine", "opposite_corners"]
 
 
 @dataclass
@@ -65,13 +65,20 @@ class RefinementLevel:
 def level_from_connectivity(conn):
     """The :class:`RefinementLevel` of a validated mesh's connectivity."""
     groups = {}
-    off = conn.ring_offsets
+    off, ring, ring_edges = conn.ring_offsets, conn.ring, conn.ring_edges
     keys = conn.valence * 2 + conn.is_boundary_vertex
-    for key in np.unique(keys):
-        k, b = int(key // 2), bool(key % 2)
-        verts = np.flatnonzero(keys == key)
-        idx = off[verts][None, :] + np.arange(k)[:, None]
-        groups[(k, b)] = (verts, conn.ring[idx], conn.ring_edges[idx])
+    count = np.bincount(keys)
+    present = np.flatnonzero(count)
+    if keys.size <= 1 << 16:  # small: one stable sort instead of a pass per group
+        order = np.argsort(keys, kind="stable")
+        ends = np.cumsum(count[present]).tolist()
+        by_key = (order[a:b] for a, b in zip([0] + ends[:-1], ends))
+    else:
+        by_key = (np.flatnonzero(keys == key) for key in present)
+    for key, verts in zip(present.tolist(), by_key):
+        k, b = key // 2, bool(key % 2)
+        idx = off.take(verts) + np.arange(k)[:, None]
+        groups[(k, b)] = (verts, ring.take(idx), ring_edges.take(idx))
     return RefinementLevel(
         n=conn.n_vertices,
         faces=np.asarray(conn.faces),
@@ -84,8 +91,15 @@ def level_from_connectivity(conn):
 
 def opposite_vertex(faces, half):
     """Vertex opposite half-edges ``half`` (all >= 0) in their faces."""
-    k = half % 3
-    return faces.ravel()[half - k + np.where(k == 0, 2, k - 1)]
+    return np.take(opposite_corners(faces), half)
+
+
+def opposite_corners(faces):
+    """(3m,) array: the vertex opposite half-edge ``3 f + k`` in face f, ``faces[f, (k+2) % 3]``."""
+    third = np.empty_like(faces)
+    third[:, 1:] = faces[:, :2]
+    third[:, 0] = faces[:, 2]
+    return third.ravel()
 
 
 # column maps of the (m,12) child arrays into a per-face source array
