@@ -106,9 +106,9 @@ def fan_connectivity(F, n, rings_only=False):
     if rings_only:
         return arrays
     arrays.update(
-        edges=out.edges.T,  # (E, 2) views of (2, E) arrays: the layout refinement uses
+        edges=out.edges.astype(np.int64).T,  # (E, 2) views of (2, E): refinement's layout
         face_edges=out.face_edges.astype(np.int64).reshape(m, 3),
-        edge_halfedges=out.edge_half.T,
+        edge_halfedges=out.edge_half.astype(np.int64).T,
         ring_edges=np.take(out.face_edges, out.spoke[:R]).astype(np.int64),
         start=out.start,
         boundary_half=np.sort(out.start[bnd]),
@@ -242,9 +242,8 @@ def _walk(verts, K, nfa, indptr, ht, corner):
         # rank of each larger neighbour among the vertex's larger neighbours: its edge's
         # place in the sorted edge list
         owned = ring > verts.astype(np.int32)  # padding is never owned
-        below = ring[None, :, :] < ring[:, None, :]
-        below &= owned[None, :, :]
-        fan.rank = below.sum(axis=1, dtype=np.int16)
+        key = np.where(owned, ring, np.iinfo(np.int32).max)  # the others sort last
+        fan.rank = (key[None, :, :] < key[:, None, :]).sum(axis=1, dtype=np.int16)
         fan.owned = owned
         fan.n_owned = owned.sum(axis=0)
     return fan
@@ -262,8 +261,8 @@ class _Out:
         self.edge_off = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(n_owned, out=self.edge_off[1:])
         E = int(self.edge_off[-1])
-        self.edges = np.empty((2, E), dtype=np.int64)
-        self.edge_half = np.empty((2, E), dtype=np.int64)
+        self.edges = np.empty((2, E), dtype=np.int32)  # int64 when handed out
+        self.edge_half = np.empty((2, E), dtype=np.int32)
         self.face_edges = np.empty(nh, dtype=np.int32)
         self.spoke = np.empty(R + 1, dtype=np.int32)  # a half-edge of each spoke (+ sink)
         self.start = np.empty(n, dtype=np.int64)
@@ -298,13 +297,7 @@ def _write(fan, out):
     if not out.full:
         return
     cw = fan.corner  # (K, G); entries beyond a fan are padding
-    half = np.empty((2, Kp, G), dtype=np.int32)  # slot s: half-edges v -> p_s, p_s -> v
-    half[0, :K] = cw
-    half[0, K] = -1
-    prev = _prev(cw)  # the half-edge p_{s+1} -> v before corner s (garbage at padding)
-    half[1, 1:] = prev
-    last = prev.ravel().take((fan.kv - 1) * G + np.arange(G))
-    half[1, 0] = last if closed else np.where(fan.boundary, -1, last)
+    col = np.arange(G)
     # the slots of larger neighbours (each edge once), vertex by vertex, as flat (s, g)
     own = np.flatnonzero(fan.owned.T)
     g, s = np.divmod(own, Kp)
@@ -312,14 +305,31 @@ def _write(fan, out):
     eid = np.repeat(out.edge_off.take(fan.verts), fan.n_owned) + fan.rank.ravel().take(own)
     out.edges[0, eid] = np.repeat(fan.verts, fan.n_owned)
     out.edges[1, eid] = ring.ravel().take(own)
-    h = half.reshape(2, -1).take(own, axis=1)
-    out.edge_half[:, eid] = h
+    # slot s: half-edge v -> p_s is corner s (none for a boundary fan's last slot), and
+    # p_s -> v the half-edge before corner s - 1 (cyclically; none at a boundary start)
+    out_h = np.where(s < K, cw.ravel().take(np.minimum(own, K * G - 1)), -1)
+    before = own - G
+    first = s == 0
+    before[first] = ((fan.kv - 1) * G + col).take(g[first])
+    in_h = _prev(cw.ravel().take(before))
+    if not closed:
+        in_h[first & fan.boundary.take(g)] = -1
+    out.edge_half[0, eid] = out_h
+    out.edge_half[1, eid] = in_h
     if closed:  # every spoke has both half-edges
-        out.face_edges[h[0]] = eid
-        out.face_edges[h[1]] = eid
-        out.spoke[spos] = half[0, :spos.shape[1]].T
+        out.face_edges[out_h] = eid
+        out.face_edges[in_h] = eid
+        if spos.shape[1] == K:
+            out.spoke[spos] = cw.T
+        else:  # padded: slot K lies beyond every closed ring (the sink)
+            out.spoke[spos[:, :K]] = cw.T
     else:
-        ok = h >= 0
-        out.face_edges[h[ok]] = np.broadcast_to(eid, h.shape)[ok]
-        out.spoke[spos] = np.where(half[0] >= 0, half[0], half[1]).T
+        for h in (out_h, in_h):
+            ok = h >= 0
+            out.face_edges[h[ok]] = eid[ok]
+        spoke = np.empty((Kp, G), dtype=np.int32)
+        spoke[:K] = cw
+        last = (fan.kv - 1) * G + col  # a boundary fan's last slot: p_K -> v only
+        spoke.ravel()[last + G] = _prev(cw.ravel().take(last))
+        out.spoke[spos] = spoke.T
     out.start[fan.verts] = cw[0]
