@@ -227,7 +227,8 @@ def classify(V, F=None, tables=None, scheme="bclss", require_charts=True):
     Notes
     -----
     docs/classification.md (d = W p, normal, h, r, theta, exactness) and section 5 (chart).
-    One batched matmul per valence group.
+    Per valence, in chunks of vertices: the rings gathered ring-major and multiplied
+    block by block (bit-identical to one product per ring; :mod:`bclss_runtime.eigencoefficients`).
 
     Examples
     --------
@@ -323,7 +324,7 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         wscale = np.linalg.norm(W[3:6], 2)
         for start in range(0, sel.size, _CHUNK):
             rows = sel[start:start + _CHUNK]
-            _classify_rows(rows, listed[rows], n, V, topo, modified, (W, wscale), bounds, scheme,
+            _classify_rows(rows, listed[rows], n, V, topo, modified, W, wscale, bounds, scheme,
                            out)
         done[sel] = True
     if not done.all():
@@ -351,11 +352,13 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     )
 
 
-def _classify_rows(rows, verts, n, V, topo, modified, W, bounds, scheme, out):
+def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme, out):
     """Classify the valence-n vertices ``verts`` (rows ``rows`` of the result) in ``out``.
 
     The rings are gathered ring-major (:mod:`bclss_runtime.eigencoefficients`); a vertex
     with a spoke to another BCLSS-modified vertex is classified on its level-1 ring.
+    ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
+    (first_step_rings, ring_coefficients, oriented_normal_components) give.
     """
     closed = np.empty((n + 1, verts.size), dtype=np.int64)  # ring-major [v, p_1..p_n]
     closed[0] = verts
@@ -372,7 +375,6 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, bounds, scheme, out):
         X = X1
     elif ne.size:
         X[:, ne] = ring_major_first_step(X[:, ne], loop_spokes[:, ne], scheme)
-    W, wscale = W
     dg = ring_major_coefficients(X, W)
     nrm, hg, degenerate, flat = ring_major_normal_components(dg, X, W, wscale)
     del X

@@ -10,11 +10,13 @@ every later level of refinement derives its own by index arithmetic
 (:mod:`bclss_runtime.refinement`), and :class:`bclss_runtime.mesh.Mesh` carries the
 result between stages, so a mesh is validated once.
 
-Everything is vectorised with numpy and scipy: the half-edges are put in edge order by a
-counting sort (scipy's COO -> CSR conversion, O(m + n)) rather than an O(m log m)
-argsort, which is kept only as the slow path that names the offending edge of an invalid
-mesh; the only Python loops run over ring positions (at most the maximal valence) and
-over boundary-list doubling steps.
+Two paths give the same arrays. A valid mesh takes the fast one,
+:mod:`bclss_runtime.corner_fans`: corners grouped by vertex with one counting sort, each
+vertex's fan matched and walked among its own corners, no sort of the half-edges. Any
+mesh that path declines goes to :func:`checked_build`: the half-edges sorted by
+``(lo, hi, direction)`` (a counting sort by ``lo``, scipy's COO -> CSR conversion; an
+argsort when a triple repeats), twins as neighbours in edge order, the fans walked
+through the twins, and every check with its precise error.
 """
 
 from dataclasses import dataclass, field

@@ -18,7 +18,9 @@ after that step every such vertex has only regular spokes: ``W (B p)`` classifie
 exactly without subdividing the mesh.
 
 Everything is vectorised per valence: rings (:mod:`bclss_runtime.rings`) are gathered
-into ``(G, n+1, 3)`` arrays and transformed with one einsum per group. The mathematics:
+into ``(G, n+1, 3)`` arrays and transformed with one batched product per group; the
+ring-major variants at the end of this module take ``(n+1, G, 3)`` arrays and give the
+same bits with one product per block of rings. The mathematics:
 docs/classification.md.
 
 Scale. The normal and the flatness test are computed on rings rescaled by a power of two

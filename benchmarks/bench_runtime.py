@@ -14,8 +14,8 @@ Each tree runs in its own fresh subprocess, every case ``--repeat`` times after 
 the table prints medians of CPU time (``time.process_time``, all threads of the process)
 and of wall time, since the machine is shared. The ratio uses CPU time. Peak memory is
 ``tracemalloc``'s peak traced during one call (numpy's buffers are traced; libigl's C++
-heap is not, so the peer's memory is the growth of the peak RSS, ``VmHWM`` after
-resetting it through ``/proc/self/clear_refs``, printed for both).
+heap is not), and, for ours and the peer alike, the growth of the peak resident set
+(``VmHWM``) during one call in a fresh process that has only loaded the mesh.
 
     python benchmarks/bench_runtime.py [--baseline DIR] [--repeat 5] [--cases classify,...]
 
@@ -116,6 +116,7 @@ def traced_peak(fn):
 data = dict(np.load(sys.argv[1]))
 repeat = int(sys.argv[2])
 cases = sys.argv[3].split(",")
+mode, who = (sys.argv[4].split(":") + [""])[:2] if len(sys.argv) > 4 else ("time", "")
 import igl
 from bclss_runtime.classification import classify
 from bclss_runtime.subdivision import subdivide
@@ -136,6 +137,11 @@ for case in cases:
         ours = lambda: subdivide(V, F, k)
         peer = lambda: igl.loop(V, F, k)
         size_of = lambda out: out[0].nbytes + out[1].nbytes
+    if mode == "rss":  # warm up (lazy imports, caches) on the bunny, then one call
+        B, FB = data["bunny_V"], data["bunny_F"]
+        classify(B, FB, tables), subdivide(B, FB, 1), igl.loop(B, FB, 1), igl.gaussian_curvature(B, FB)
+        res[case] = dict(rss=rss_growth(ours if who == "ours" else peer))
+        continue
     r = repeat * (20 if "bunny" in case else 1)
     c_ours, w_ours = timed(ours, r)
     c_peer, w_peer = timed(peer, r)
@@ -143,18 +149,28 @@ for case in cases:
     size = size_of(out)
     del out
     res[case] = dict(cpu=c_ours, wall=w_ours, peer_cpu=c_peer, peer_wall=w_peer, peak=peak,
-                     size=size, rss=rss_growth(ours), peer_rss=rss_growth(peer))
+                     size=size)
 print(json.dumps(res))
 '''
 
 
-def run_tree(tree, meshes, repeat, cases):
+def _worker(tree, args):
     env = dict(os.environ, PYTHONPATH=str(tree))
-    out = subprocess.run([sys.executable, "-c", _WORKER, str(meshes), str(repeat), ",".join(cases)],
-                         capture_output=True, text=True, env=env, cwd=str(tree))
+    out = subprocess.run([sys.executable, "-c", _WORKER, *args], capture_output=True, text=True,
+                         env=env, cwd=str(tree))
     if out.returncode:
         raise RuntimeError(f"worker in {tree} failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def run_tree(tree, meshes, repeat, cases):
+    """Timings and traced peaks in one process; peak-RSS growth in a fresh one per call."""
+    res = _worker(tree, [str(meshes), str(repeat), ",".join(cases)])
+    for case in cases:
+        for who in ("ours", "peer"):
+            rss = _worker(tree, [str(meshes), "1", case, f"rss:{who}"])[case]["rss"]
+            res[case]["rss" if who == "ours" else "peer_rss"] = rss
+    return res
 
 
 def main(argv=None):
@@ -171,8 +187,8 @@ def main(argv=None):
     trees = [("ours", ROOT)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     results = {label: run_tree(tree, meshes, args.repeat, cases) for label, tree in trees}
     print(f"medians of {args.repeat} runs (bunny: {20 * args.repeat}); CPU s (wall s); "
-          f"ratio = peer CPU / ours CPU; peak = tracemalloc peak of one call; "
-          f"rss = growth of peak RSS")
+          f"ratio = peer CPU / ours CPU; peak = tracemalloc peak of one call (x its input "
+          f"(i) or output (o) arrays); rss = growth of the peak RSS during one call, fresh process")
     print(f"{'case':22s} {'tree':8s} {'ours cpu (wall)':>18s} {'peer cpu (wall)':>18s} {'ratio':>6s} "
           f"{'goal':>5s} {'peak MB':>8s} {'x size':>7s} {'bound':>6s} {'rss MB':>7s} {'peer rss':>8s}")
     for case in cases:
