@@ -26,11 +26,9 @@ branch point: ``git worktree add --detach /tmp/rtperf-base main``.
 import argparse
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
