@@ -31,7 +31,10 @@ def drawn(monkeypatch):
         seen.append((tuple(int(round(x)) for x in fig.get_size_inches() * fig.dpi), tight, fig.get_size_inches()))
         return real(fig, path)
 
+    import bclss_runtime.overlap_figure as of
+
     monkeypatch.setattr(cf, "save_png", spy)
+    monkeypatch.setattr(of, "save_png", spy)  # imported by name there
     return seen
 
 
