@@ -102,10 +102,9 @@ def _enclosures_chunk(Q, theta, starts, ends):
     e2 = np.minimum(2 * B * delta, dg2 * delta + B * (2 * delta * delta))
     out = []
     for c0, c1, c2 in ((D0 - sigma, D1 - e1, D2 + e1 - e2), (D0 + sigma, D1 + e1, D2 - e1 + e2)):
-        c0 = np.broadcast_to(c0, c1.shape)
         one = c0 + c1 + c2  # D(1) -/+ (sigma + e2)
-        r1, r2 = _roots(c0, c1, c2)
-        out.append((_first(c0, r1, r2), _last(one, r1, r2), one))
+        r1, r2 = _roots(c0, c1, c2)  # the (P, 1) column broadcasts
+        out.append((_first(np.broadcast_to(c0, c1.shape), r1, r2), _last(one, r1, r2), one))
     (lo_lower, hi_lower, _), (lo_upper, hi_upper, one_upper) = out
     return lo_lower, lo_upper, hi_lower, hi_upper, one_upper
 
@@ -148,11 +147,11 @@ class BlockBounds:
         r = rows if rows.size >= 2 else np.repeat(rows, 2)  # one row would be a matrix-vector product
         D1 = A1[r] @ B1[:, cols]
         D2 = A2[r] @ B2[:, cols]
-        D0 = np.broadcast_to(self.Q[r, 0, 0][:, None], D1.shape)
+        D0 = self.Q[r, 0, 0][:, None]  # broadcasts like the (P, T) arrays' D0: same values
         if kind == "one":
             return (D0 + D1 + D2)[: rows.size]
         r1, r2 = _roots(D0, D1, D2)
-        out = _first(D0, r1, r2) if kind == "lo" else _last(D0 + D1 + D2, r1, r2)
+        out = _first(np.broadcast_to(D0, D1.shape), r1, r2) if kind == "lo" else _last(D0 + D1 + D2, r1, r2)
         return out[: rows.size]
 
     def columns(self):

@@ -313,10 +313,10 @@ def _sign_set_cover(D0, D1, D2, n_r, chunk=256):
         d0, d1, d2 = D0[i:i + chunk], D1[i:i + chunk], D2[i:i + chunk]
         r1, r2 = _roots(d0, d1, d2)
         real = np.isfinite(r1) | np.isfinite(r2)
-        lo_first = _cell_range(np.where(real, np.fmin(r1, r2), np.nan), n_r, True)
-        lo_last = _cell_range(np.where(real, np.fmin(r1, r2), np.nan), n_r, False)
-        hi_first = _cell_range(np.where(real, np.fmax(r1, r2), np.nan), n_r, True)
-        hi_last = _cell_range(np.where(real, np.fmax(r1, r2), np.nan), n_r, False)
+        a = np.where(real, np.fmin(r1, r2), np.nan)
+        b = np.where(real, np.fmax(r1, r2), np.nan)
+        lo_first, lo_last = _cell_range(a, n_r, True), _cell_range(a, n_r, False)
+        hi_first, hi_last = _cell_range(b, n_r, True), _cell_range(b, n_r, False)
         cols = np.broadcast_to(col, d1.shape)
         for (every, below, above, diff), up in zip(out, (d2 >= 0, d2 <= 0)):
             down = ~up
