@@ -13,21 +13,28 @@ c = (1 - r, r cos theta, r sin theta),
     g1 = q01 cos + q02 sin,  g2 = q11 cos^2 + 2 q12 cos sin + q22 sin^2,
 
 g1 is a first harmonic of amplitude A = |(q01, q02)| and g2 - mean a second harmonic of
-amplitude B = |((q11 - q22)/2, q12)|, so on a block |theta - theta_c| <= delta and for
-r in [0, 1]
+amplitude B = |((q11 - q22)/2, q12)|. On a block |theta - theta_c| <= delta, for r in
+[0, 1],
 
-    |D(r, theta) - D(r, theta_c)| <= delta (2 A r (1 - r) + 2 B r^2).
+    |D(r, theta) - D(r, theta_c)| <= 2 r (1 - r) E1 + r^2 E2,
+    E1 = min(A delta, |g1'(theta_c)| delta + A delta^2 / 2),
+    E2 = min(2 B delta, |g2'(theta_c)| delta + 2 B delta^2)
 
-The quadratics L = D(., theta_c) - that bound and U = D(., theta_c) + that bound enclose
-D on the whole block, so first_nonpositive(L) <= r_lo <= first_nonpositive(U) and
-last_nonnegative(L) <= r_hi <= last_nonnegative(U) there. A sample whose lower bound
-of r_lo exceeds the smallest upper bound of any sample on the block can neither be the
-minimum nor attain it at any angle of the block (likewise for r_hi), and is skipped.
-The remaining (sample, block) pairs are evaluated exactly, with the same arithmetic
-as :func:`generator.shape_chart.polar_coefficients` and the root routines (one matrix
-product per block over at least two rows and two columns), so the values are the
-ones the full arrays hold. A relative slack of 1e-9 of the form's size on [0, 1] in
-the enclosures and a margin of 1e-9 in r keep every decision clear of rounding.
+(Lipschitz bound, or first-order Taylor term plus the remainder: |g1''| <= A,
+|g2''| <= 4 B). The quadratics L = D(., theta_c) - that bound and U = D(., theta_c) +
+that bound enclose D on the whole block, so first_nonpositive(L) <= r_lo <=
+first_nonpositive(U) and last_nonnegative(L) <= r_hi <= last_nonnegative(U) there. A
+sample whose lower bound of r_lo exceeds the smallest upper bound of any sample on the
+block can neither be the minimum nor attain it at any angle of the block (likewise for
+r_hi), and is skipped. The remaining (sample, block) pairs (3-15 % on the ring) are
+evaluated exactly, with the arithmetic of :func:`generator.shape_chart.polar_coefficients`
+and the root routines (one matrix product per block over at least two rows and two
+columns), so the values are those of the full arrays. One exception (measured with
+OpenBLAS' Haswell kernels): the last T mod 8 columns of a full (P, 3) x (3, T) product
+come from another kernel, so there the full arrays may differ from the block products
+in the last bit. A relative slack of 1e-9
+of the form's size on [0, 1] in the enclosures and a margin of 1e-9 in r keep every
+decision clear of rounding.
 """
 
 import numpy as np
