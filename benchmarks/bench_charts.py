@@ -32,6 +32,15 @@ Where the time goes (cProfile / line_profiler, CPU seconds, valences 5, 7, 14, 1
       eigenstructure / ring nets / box spline          1.1
       mid-point boundaries                             0.3
 
+Table 1 from scratch (n = 5, 7..14, bclss, k = 16, no chart; CPU seconds, one process):
+
+    before  imports 0.7, box-spline solve 0.7, eigen set-up 0.4, grid 1.7,
+            refinement rounds 17-22, polish 0.5-1           about 21-25 s cpu
+    after   imports 0.7, box-spline solve 0.3, eigen set-up 0.35, grid 0.25,
+            refinement rounds 1.7, polish 0.5               about 3.8 s cpu
+
+(All figures measured while other jobs shared the 2 cores; CPU time, not wall time.)
+
 What changed: per-angle extremes over the samples come from enclosures of r_lo / r_hi on
 blocks of 24 angles (``generator.boundary_search``): only the (sample, block) pairs that can
 attain an extreme (3-15 %) are evaluated, exactly, so the values are those of the full
