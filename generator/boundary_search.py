@@ -13,21 +13,28 @@ c = (1 - r, r cos theta, r sin theta),
     g1 = q01 cos + q02 sin,  g2 = q11 cos^2 + 2 q12 cos sin + q22 sin^2,
 
 g1 is a first harmonic of amplitude A = |(q01, q02)| and g2 - mean a second harmonic of
-amplitude B = |((q11 - q22)/2, q12)|, so on a block |theta - theta_c| <= delta and for
-r in [0, 1]
+amplitude B = |((q11 - q22)/2, q12)|. On a block |theta - theta_c| <= delta, for r in
+[0, 1],
 
-    |D(r, theta) - D(r, theta_c)| <= delta (2 A r (1 - r) + 2 B r^2).
+    |D(r, theta) - D(r, theta_c)| <= 2 r (1 - r) E1 + r^2 E2,
+    E1 = min(A delta, |g1'(theta_c)| delta + A delta^2 / 2),
+    E2 = min(2 B delta, |g2'(theta_c)| delta + 2 B delta^2)
 
-The quadratics L = D(., theta_c) - that bound and U = D(., theta_c) + that bound enclose
-D on the whole block, so first_nonpositive(L) <= r_lo <= first_nonpositive(U) and
-last_nonnegative(L) <= r_hi <= last_nonnegative(U) there. A sample whose lower bound
-of r_lo exceeds the smallest upper bound of any sample on the block can neither be the
-minimum nor attain it at any angle of the block (likewise for r_hi), and is skipped.
-The remaining (sample, block) pairs are evaluated exactly, with the same arithmetic
-as :func:`generator.shape_chart.polar_coefficients` and the root routines (one matrix
-product per block over at least two rows and two columns), so the values are the
-ones the full arrays hold. A relative slack of 1e-9 of the form's size on [0, 1] in
-the enclosures and a margin of 1e-9 in r keep every decision clear of rounding.
+(Lipschitz bound, or first-order Taylor term plus the remainder: |g1''| <= A,
+|g2''| <= 4 B). The quadratics L = D(., theta_c) - that bound and U = D(., theta_c) +
+that bound enclose D on the whole block, so first_nonpositive(L) <= r_lo <=
+first_nonpositive(U) and last_nonnegative(L) <= r_hi <= last_nonnegative(U) there. A
+sample whose lower bound of r_lo exceeds the smallest upper bound of any sample on the
+block can neither be the minimum nor attain it at any angle of the block (likewise for
+r_hi), and is skipped. The remaining (sample, block) pairs (3-15 % on the ring) are
+evaluated exactly, with the arithmetic of :func:`generator.shape_chart.polar_coefficients`
+and the root routines (one matrix product per block over at least two rows and two
+columns), so the values are those of the full arrays. One exception (measured with
+OpenBLAS' Haswell kernels): the last T mod 8 columns of a full (P, 3) x (3, T) product
+come from another kernel, so there the full arrays may differ from the block products
+in the last bit. A relative slack of 1e-9
+of the form's size on [0, 1] in the enclosures and a margin of 1e-9 in r keep every
+decision clear of rounding.
 """
 
 import numpy as np
@@ -102,10 +109,9 @@ def _enclosures_chunk(Q, theta, starts, ends):
     e2 = np.minimum(2 * B * delta, dg2 * delta + B * (2 * delta * delta))
     out = []
     for c0, c1, c2 in ((D0 - sigma, D1 - e1, D2 + e1 - e2), (D0 + sigma, D1 + e1, D2 - e1 + e2)):
-        c0 = np.broadcast_to(c0, c1.shape)
         one = c0 + c1 + c2  # D(1) -/+ (sigma + e2)
-        r1, r2 = _roots(c0, c1, c2)
-        out.append((_first(c0, r1, r2), _last(one, r1, r2), one))
+        r1, r2 = _roots(c0, c1, c2)  # the (P, 1) column broadcasts
+        out.append((_first(np.broadcast_to(c0, c1.shape), r1, r2), _last(one, r1, r2), one))
     (lo_lower, hi_lower, _), (lo_upper, hi_upper, one_upper) = out
     return lo_lower, lo_upper, hi_lower, hi_upper, one_upper
 
@@ -148,11 +154,11 @@ class BlockBounds:
         r = rows if rows.size >= 2 else np.repeat(rows, 2)  # one row would be a matrix-vector product
         D1 = A1[r] @ B1[:, cols]
         D2 = A2[r] @ B2[:, cols]
-        D0 = np.broadcast_to(self.Q[r, 0, 0][:, None], D1.shape)
+        D0 = self.Q[r, 0, 0][:, None]  # broadcasts like the (P, T) arrays' D0: same values
         if kind == "one":
             return (D0 + D1 + D2)[: rows.size]
         r1, r2 = _roots(D0, D1, D2)
-        out = _first(D0, r1, r2) if kind == "lo" else _last(D0 + D1 + D2, r1, r2)
+        out = _first(np.broadcast_to(D0, D1.shape), r1, r2) if kind == "lo" else _last(D0 + D1 + D2, r1, r2)
         return out[: rows.size]
 
     def columns(self):
