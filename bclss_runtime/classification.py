@@ -13,7 +13,7 @@ between hybrid when the chart rows are monotone, else the sampled chart cell. ``
 is the distance in r to the boundary that decided (``r_lo - r`` for elliptic,
 ``r - r_hi`` for hyperbolic, ``min(r - r_lo, r_hi - r)`` for hybrid; NaN where the
 sampled chart decided); the interpolated boundaries of the shipped tables can misjudge a
-vertex within about 3e-5 of them (at their kinks; tables/SCHEMA.md, "Accuracy"), see
+vertex within about 4.5e-5 of them (at their kinks; tables/SCHEMA.md, "Accuracy"), see
 :attr:`Classification.near_boundary`.
 
 The coefficients are taken where they are exact: at level 0 when the vertex's own spoke
@@ -59,9 +59,9 @@ CLASS_NAMES = ("hyperbolic", "hybrid", "elliptic", "flat", "degenerate", "unsupp
 """Class names by code; codes 0..2 are the chart values of docs/eigenfunctions_and_charts.md."""
 DECIDED_BY = ("none", "chart-free bounds", "chart boundaries", "sampled chart")
 _CHUNK = 8192  # vertices classified at once: bounds the temporaries (~100 bytes per ring entry)
-NEAR_BOUNDARY = 4e-5
+NEAR_BOUNDARY = 5e-5
 """Margins below this are within the accuracy of the stored chart boundaries: linear
-interpolation of r_lo / r_hi errs by up to 2.8e-5 at their kinks, sampling by < 3.3e-6
+interpolation of r_lo / r_hi errs by up to 4.2e-5 at their kinks, sampling by < 3.3e-6
 (root attributes ``max_r_lo_interpolation_error`` etc. of the shipped tables)."""
 
 

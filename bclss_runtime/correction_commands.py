@@ -168,12 +168,11 @@ def _cmd_correct(args):
 
 
 def _cmd_figure(args):
+    from .curvature_figure import correction_figure
     from .errors import require
 
-    require("matplotlib", "figures", "drawing figures")  # before any work
-    from .curvature_figure import correction_figure
-
-    check_png_output(args.output)
+    check_png_output(args.output)  # before any work: the output path, then the package
+    require("matplotlib", "figures", "drawing figures")
     mesh = _read(args)
     corrected = _corrections(mesh, args)
     correction_figure(mesh, corrected, args.output, levels=args.levels, view=args.view, vertex=args.vertex)
@@ -199,17 +198,15 @@ def _hybrid_counts(result):
 
 
 def _cmd_demo(args):
-    from .errors import require
-
-    require("matplotlib", "figures", "drawing figures")  # before any work
+    from .atomic_write import check_output_dir
     from .bundled import bundled_mesh
     from .curvature_figure import correction_figure
+    from .errors import UsageError, require
     from .mesh import Mesh
-    from .atomic_write import check_output_dir
-    from .errors import UsageError
     from .mesh_io import write_mesh
 
-    check_output_dir(args.output, error=UsageError)
+    check_output_dir(args.output, error=UsageError)  # before any work: the path, then the package
+    require("matplotlib", "figures", "drawing figures")
     mesh = Mesh(*bundled_mesh("bunny"))
     print(f"bundled bunny: {mesh.n_vertices} vertices, {mesh.n_faces} faces")
     corrected = _corrections(mesh, args)
@@ -227,11 +224,10 @@ def _cmd_demo(args):
 
 def _cmd_figure3(args):
     from .errors import require
-
-    require("matplotlib", "figures", "drawing figures")  # before any work
     from .overlap_figure import PAIR, overlap_figure
 
-    check_png_output(args.output)
+    check_png_output(args.output)  # before any work: the path, then the package
+    require("matplotlib", "figures", "drawing figures")
     res = overlap_figure(args.output, levels=args.levels, tables=args.tables)
     before = dict(zip(res.before.vertex.tolist(), res.before.names.tolist()))
     after = dict(zip(res.after.vertex.tolist(), res.after.names.tolist()))

@@ -54,7 +54,7 @@ METHODS = ("optimize", "symmetric")
 DEFAULT_MARGIN = 0.02
 """Safety margin in r beyond the chart boundary a correction aims for (about 40 % of the
 narrowest hybrid band of the paper's Table 1, n = 7: 0.404..0.455, and far above the
-accuracy of the stored boundaries (linear interpolation errs by up to 2.8e-5 at their kinks))."""
+accuracy of the stored boundaries (linear interpolation errs by up to 4.2e-5 at their kinks))."""
 MAX_FACES = 2**26
 """Default limit on the faces a refinement may produce (67,108,864)."""
 

@@ -13,7 +13,7 @@ at ``r' = r_lo(theta) - margin`` (elliptic) or ``r' = r_hi(theta) + margin``
 ``bounds="chart_free"``; ``r' = rho/(rho + alpha_T h3)`` and theta is unchanged.
 The default ``margin = 0.02`` (absolute, in r) is about 40 % of the narrowest hybrid
 band of the paper's Table 1 (n = 7: 0.404..0.455) and far above the accuracy of the
-stored boundaries (sampling < 3.3e-6, linear interpolation up to 2.8e-5 at their kinks):
+stored boundaries (sampling < 3.3e-6, linear interpolation up to 4.2e-5 at their kinks):
 the paper (Fig. 2) notes that artifacts can remain at the exact
 bound. ``target="nearest"`` picks the reachable class needing the smaller
 ``|log alpha_T|``; a vertex where neither is reachable (e.g. ``h3 = 0``, or the margin

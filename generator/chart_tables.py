@@ -48,12 +48,16 @@ def chart_datasets(n, scheme):
     c = valence_chart(n, scheme, k=K_MAIN)
     f = valence_chart(n, scheme, k=K_CHECK, chart=False)
     h = c.theta[1] - c.theta[0]
-    # the boundaries at the mid-points, computed exactly as the stored ones (same samples,
-    # same refinement) on the grid shifted by half a step, against linear interpolation of
-    # the stored values there
-    mid = valence_chart(n, scheme, k=K_MAIN, chart=False, polish=False, theta_offset=h / 2)
-    interp_lo = np.abs(0.5 * (c.r_lo + np.roll(c.r_lo, -1)) - mid.r_lo).max()
-    interp_hi = np.abs(0.5 * (c.r_hi + np.roll(c.r_hi, -1)) - mid.r_hi).max()
+    # the boundaries between the grid angles (a quarter, half and three quarters of a step),
+    # computed exactly as the stored ones (same samples, same refinement) on the shifted
+    # grid, against linear interpolation of the stored values there; the worst of the three
+    interp_lo = interp_hi = 0.0
+    for frac in (0.25, 0.5, 0.75):
+        between = valence_chart(n, scheme, k=K_MAIN, chart=False, polish=False, theta_offset=frac * h)
+        lin_lo = (1 - frac) * c.r_lo + frac * np.roll(c.r_lo, -1)
+        lin_hi = (1 - frac) * c.r_hi + frac * np.roll(c.r_hi, -1)
+        interp_lo = max(interp_lo, np.abs(lin_lo - between.r_lo).max())
+        interp_hi = max(interp_hi, np.abs(lin_hi - between.r_hi).max())
     ev = {
         "r_min_convergence": abs(c.r_min - f.r_min),
         "r_max_convergence": abs(c.r_max - f.r_max),

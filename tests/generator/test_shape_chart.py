@@ -262,28 +262,28 @@ def test_stored_boundaries_interpolate_within_the_stated_error(shipped_tables, o
              for side in ("lo", "hi")}
     for side, err in worst.items():
         stated = shipped_tables.attributes(f"bclss/valence_{n:02d}/bclss/r_{side}")["interpolation_error"]
-        assert err <= stated, (n, side, err, stated)
-        assert err <= shipped_tables.attrs[f"max_r_{side}_interpolation_error"]
+        # the generator interpolates as (1 - f) a + f b, np.interp otherwise: the same error
+        # to rounding (measured 1.1e-16)
+        assert err <= stated + 5e-16, (n, side, err, stated)
+        assert err <= shipped_tables.attrs[f"max_r_{side}_interpolation_error"] + 5e-16
         assert err <= 4 * MEASURED_INTERPOLATION_ERROR[n, side], (n, side, err)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("n", [7, 14])
-def test_stated_interpolation_error_is_the_midpoint_error(shipped_tables, offset_boundaries, n):
-    """tables/SCHEMA.md: ``interpolation_error`` is "linear interpolation vs exact at
-    mid-points". Recomputed at the mid-points with the method that produced the stored
-    values, the error must equal the stated one to within the stated sampling error."""
-    mid = _interpolation_errors(shipped_tables, offset_boundaries, n, 0.5)
-    for side, err in mid.items():
+def test_stated_interpolation_error_is_the_worst_between_grid_angles(shipped_tables, offset_boundaries, n):
+    """tables/SCHEMA.md: ``interpolation_error`` is linear interpolation against the boundary
+    recomputed (same samples, same refinement) at a quarter, half and three quarters of a
+    grid step, the worst of the three. Recomputed here the same way, it must agree to within
+    the stated sampling error (the stored figure once measured the refinement instead)."""
+    worst = {side: max(_interpolation_errors(shipped_tables, offset_boundaries, n, f)[side] for f in OFFSETS[1:])
+             for side in ("lo", "hi")}
+    for side, err in worst.items():
         attrs = shipped_tables.attributes(f"bclss/valence_{n:02d}/bclss/r_{side}")
         stated, sampling = attrs["interpolation_error"], attrs["sampling_error"]
         assert abs(stated - err) <= sampling + 1e-9, (
             f"valence {n} r_{side}: stated interpolation_error {stated:.3g}, but linear interpolation "
-            f"of the stored values errs by {err:.3g} at the mid-points (recomputed with refinement; "
-            f"sampling error {sampling:.2g}). The stored figure compares the refined boundary with "
-            "the unrefined grid-sample boundary at the mid-points (generator/chart_tables.py passes "
-            "c.Q, the grid samples only, to ring_boundaries), i.e. it measures the refinement, "
-            "not the interpolation")
+            f"of the stored values errs by {err:.3g} between the grid angles (sampling error {sampling:.2g})")
 
 
 def _counted_cover(D0, D1, D2, n_r, positive_leading):

@@ -270,12 +270,12 @@ def test_polar_without_the_chart_free_bounds(tables):
         np.testing.assert_array_equal(code[use], ref[use], err_msg=f"valence {n}")
 
 
-@pytest.mark.parametrize("side,delta", [("lo", 1e-5), ("lo", -1e-5), ("lo", 3.9e-5), ("lo", 4.1e-5), ("lo", 0.05),
-                                        ("hi", 1e-5), ("hi", -2e-5), ("hi", 4.1e-5)])
+@pytest.mark.parametrize("side,delta", [("lo", 1e-5), ("lo", -1e-5), ("lo", 4.9e-5), ("lo", 5.1e-5), ("lo", 0.05),
+                                        ("hi", 1e-5), ("hi", -2e-5), ("hi", 5.1e-5)])
 def test_near_boundary(tables, side, delta):
     """A valence-7 vertex placed at r = r_lo(theta) - delta (or r_hi(theta) + delta) by
     moving it along its normal (only d0 and d3 change): margin |delta|, and near_boundary
-    exactly when |delta| < NEAR_BOUNDARY = 4e-5."""
+    exactly when |delta| < NEAR_BOUNDARY = 5e-5."""
     from bclss_runtime.classification import NEAR_BOUNDARY
 
     from .synthetic_meshes import sector_net
