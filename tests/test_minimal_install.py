@@ -79,6 +79,7 @@ def test_info_reads_the_bunny(tmp_path):
 @pytest.mark.parametrize("command", ["figure", "demo"])
 def test_figure_commands_exit_2_with_the_install_command(tmp_path, command):
     out = tmp_path / "out"
+    out.mkdir()  # a usable output path: the missing package is the only fault
     argv = [BCLSS, "figure", str(BUNNY_OBJ), "-o", str(out / "f.png")] if command == "figure" \
         else [BCLSS, "demo", "-o", str(out)]
     r = _run(argv + ["--levels", "0"], tmp_path)
