@@ -145,3 +145,33 @@ def test_version(capsys):
     with pytest.raises(SystemExit) as e:
         main(["--version"])
     assert e.value.code == 0 and capsys.readouterr().out.strip() == f"bclss {__version__}"
+
+
+def test_max_faces_isolation_steps_and_scheme_options(tmp_path, capsys):
+    out = tmp_path / "s.obj"
+    assert main(["subdivide", BUNNY, "-o", str(out), "--levels", "2", "--max-faces", "14431"]) == 2
+    assert "would make 14,432 faces" in capsys.readouterr().err and not out.exists()
+    assert main(["subdivide", BUNNY, "-o", str(out), "--levels", "2", "--max-faces", "14432"]) == 0
+    assert read_mesh(out)[1].shape == (14432, 3)
+    capsys.readouterr()
+    assert main(["correct", BUNNY, "-o", str(tmp_path / "c.obj"), "--isolation-steps", "1", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["level"] == 1 and read_mesh(tmp_path / "c.obj")[1].shape == (4 * 902, 3)
+    assert main(["classify", BUNNY, "--scheme", "loop", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["vertices"]
+    ref = classify(*bundled_mesh(), scheme="loop")
+    assert [r["class"] for r in rows] == [CLASS_NAMES[c] for c in ref.code]
+
+
+def test_figure_view_changes_the_whole_model_panel(tmp_path):
+    pytest.importorskip("matplotlib")
+    import matplotlib.image as mpimg
+
+    a, a2, b = tmp_path / "a.png", tmp_path / "a2.png", tmp_path / "b.png"
+    for path, view in ((a, []), (a2, ["--view", "0,0"]), (b, ["--view", "90,20"])):
+        assert main(["figure", BUNNY, "-o", str(path), "--levels", "1", "--vertex", "15", *view]) == 0
+    ia, ia2, ib = mpimg.imread(a), mpimg.imread(a2), mpimg.imread(b)
+    assert np.array_equal(ia, ia2)  # the default view is azimuth 0, elevation 0
+    top = slice(0, ia.shape[0] // 2)  # the whole-model row: another view, other pixels
+    changed = (np.abs(ia[top] - ib[top]) > 0.05).any(axis=2)
+    assert changed.sum() > 2000, changed.sum()
