@@ -12,16 +12,9 @@ import json
 import sys
 
 from .parameters import (
-    BOUNDS,
-    DEFAULT_MARGIN,
-    METHODS,
     SCHEMES,
-    TARGETS,
     argparse_type,
     check_int,
-    check_margin,
-    check_positive,
-    isolation_steps_type,
 )
 
 __all__ = ["add_batch_command", "batch_options"]
@@ -103,24 +96,9 @@ def add_batch_command(sub, common):
                         "bclss-batch.csv (one record per input)")
     p.add_argument("--task", choices=TASKS, default="correct",
                    help="correct (default): write corrected meshes; classify: records only")
-    p.add_argument("--method", choices=METHODS, default=None,
-                   help="optimize: local optimisation, keeps limit points and tangent planes (default); "
-                        "symmetric: the S_{a,b} tuning")
-    p.add_argument("--target", choices=TARGETS, default=None,
-                   help="class to aim for (default nearest: the reachable one needing the smaller change)")
-    p.add_argument("--bounds", choices=BOUNDS, default=None,
-                   help="chart (default): the boundaries r_lo(theta), r_hi(theta); chart_free: r_min, r_max")
-    p.add_argument("--margin", type=argparse_type(check_margin), default=None,
-                   help=f"safety margin in r beyond the boundary (default {DEFAULT_MARGIN})")
-    p.add_argument("-a", type=argparse_type(check_int, "-a", 0), default=None,
-                   help="symmetric: delay, BCLSS steps before the first correction (default 0, or the smallest "
-                        "meeting --eps)")
-    p.add_argument("-b", type=argparse_type(check_int, "-b", 0), default=None,
-                   help="symmetric: applications of the correction stencil (default 1)")
-    p.add_argument("--eps", type=argparse_type(check_positive, "--eps"), default=None,
-                   help="symmetric: tolerance on the limit-point displacement; chooses a")
-    p.add_argument("--isolation-steps", type=isolation_steps_type, default=None,
-                   help="optimize: BCLSS steps before correcting: auto (default), 0, 1, 2 or 3")
+    from .correction_commands import add_correction_options
+
+    add_correction_options(p, unset=True)  # None: tells which were given (batch_options)
     p.add_argument("--scheme", choices=SCHEMES, default=None, help="classify: table group (default bclss)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=argparse_type(check_int, "--workers", 1), default=None, metavar="N",

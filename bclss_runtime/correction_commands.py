@@ -25,7 +25,7 @@ from .parameters import (
     isolation_steps_type,
 )
 
-__all__ = ["add_correction_commands", "classification_rows"]
+__all__ = ["add_correction_commands", "add_correction_options", "classification_rows"]
 
 _FIELDS = ("vertex", "valence", "boundary", "level", "exact_at_level0", "d", "normal", "h", "r", "theta",
            "code", "margin", "decided_by", "note")
@@ -256,6 +256,37 @@ def add_mesh_options(p):
                    help="drop vertices no face uses, renumbering the others (default: an error naming them)")
 
 
+def add_correction_options(p, unset=False):
+    """The options of ``bclss correct`` (also ``bclss batch``'s).
+
+    ``unset=True`` gives every option the default None, so that a caller can tell which
+    ones were given (the library's defaults then apply).
+    """
+    def default(value):
+        return None if unset else value
+
+    p.add_argument("--method", choices=METHODS, default=default("optimize"),
+                   help="optimize: local optimisation of the 1-rings, keeps limit points and tangent planes "
+                        "(default); symmetric: the S_{a,b} tuning of the centre")
+    p.add_argument("--target", choices=TARGETS, default=default("nearest"),
+                   help="class to aim for; nearest: the reachable one needing the smaller change (default)")
+    p.add_argument("--bounds", choices=BOUNDS, default=default("chart"),
+                   help="chart: the boundaries r_lo(theta), r_hi(theta) (smaller changes, default); "
+                        "chart_free: r_min, r_max")
+    p.add_argument("--margin", type=argparse_type(check_margin), default=default(DEFAULT_MARGIN),
+                   help=f"safety margin in r beyond the boundary (default {DEFAULT_MARGIN})")
+    p.add_argument("-a", type=argparse_type(check_int, "-a", 0), default=None,
+                   help="symmetric: delay, BCLSS steps before the first correction (default: 0, or the "
+                        "smallest meeting --eps)")
+    p.add_argument("-b", type=argparse_type(check_int, "-b", 0), default=None,
+                   help="symmetric: number of applications of the correction stencil (default 1)")
+    p.add_argument("--eps", type=argparse_type(check_positive, "--eps"), default=None,
+                   help="symmetric: tolerance on the limit-point displacement; chooses a (default: none)")
+    p.add_argument("--isolation-steps", type=isolation_steps_type, default=None,
+                   help="optimize: BCLSS steps before correcting: auto (the fewest that make every solve "
+                        "exact, default), 0, 1, 2 or 3")
+
+
 def add_correction_commands(sub, common):
     """Register classify, correct, figure and demo on an argparse subparsers object.
 
@@ -274,26 +305,7 @@ def add_correction_commands(sub, common):
                        help="correct hybrid vertices (local optimisation or symmetric S_{a,b})")
     add_mesh_options(p)
     p.add_argument("-o", "--output", required=True, help="output mesh file (format from its extension)")
-    p.add_argument("--method", choices=METHODS, default="optimize",
-                   help="optimize: local optimisation of the 1-rings, keeps limit points and tangent planes "
-                        "(default); symmetric: the S_{a,b} tuning of the centre")
-    p.add_argument("--target", choices=TARGETS, default="nearest",
-                   help="class to aim for; nearest: the reachable one needing the smaller change (default)")
-    p.add_argument("--bounds", choices=BOUNDS, default="chart",
-                   help="chart: the boundaries r_lo(theta), r_hi(theta) (smaller changes, default); "
-                        "chart_free: r_min, r_max")
-    p.add_argument("--margin", type=argparse_type(check_margin), default=DEFAULT_MARGIN,
-                   help=f"safety margin in r beyond the boundary (default {DEFAULT_MARGIN})")
-    p.add_argument("-a", type=argparse_type(check_int, "-a", 0), default=None,
-                   help="symmetric: delay, BCLSS steps before the first correction (default: 0, or the "
-                        "smallest meeting --eps)")
-    p.add_argument("-b", type=argparse_type(check_int, "-b", 0), default=None,
-                   help="symmetric: number of applications of the correction stencil (default 1)")
-    p.add_argument("--eps", type=argparse_type(check_positive, "--eps"), default=None,
-                   help="symmetric: tolerance on the limit-point displacement; chooses a (default: none)")
-    p.add_argument("--isolation-steps", type=isolation_steps_type, default=None,
-                   help="optimize: BCLSS steps before correcting: auto (the fewest that make every solve "
-                        "exact, default), 0, 1, 2 or 3")
+    add_correction_options(p)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_correct)
 
