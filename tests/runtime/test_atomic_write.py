@@ -189,11 +189,24 @@ def test_sigterm_handler_is_restored_and_signal_redelivered(tmp_path):
 
 _WRITER = textwrap.dedent(
     """
-    import sys
+    import sys, time
     import numpy as np
+    from bclss_runtime import mesh_io
     from bclss_runtime.mesh_io import write_mesh
 
-    n = 1_500_000
+    real_writer = mesh_io._writer
+
+    def slow_writer(fmt):  # the real writer, then a pause inside the write: the signal
+        write = real_writer(fmt)  # always lands while the temporary file exists
+
+        def slow(fh, V, F):
+            write(fh, V, F)
+            fh.flush()
+            time.sleep(30)
+        return slow
+
+    mesh_io._writer = slow_writer
+    n = 100_000
     rng = np.random.default_rng(0)
     V = rng.random((n, 3))
     F = rng.integers(0, n, (2 * n, 3))
