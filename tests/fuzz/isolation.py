@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Outcome", "run_isolated", "CliResult", "run_cli", "start_cli", "MEMORY_BUDGET", "cli_command",
-           "shipped_tables"]
+           "shipped_tables", "default_signals"]
 
 MEMORY_BUDGET = 1 << 30
 """Bytes of address space a library case may add to what the test process holds."""
@@ -263,10 +263,23 @@ def cli_command(name):
     return [sys.executable, "-m", module]
 
 
+def default_signals():
+    """Give SIGINT and SIGTERM their default actions (Python: KeyboardInterrupt / exit).
+
+    A process started in the background by a non-interactive shell inherits SIGINT
+    *ignored*; an interruption test run from such a session would then pass without
+    interrupting anything. Children of the tests reset them first.
+    """
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _limit_memory(memory):
     def preexec():
         resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
         os.setpgrp()  # its own process group: a timeout kills helpers too
+        default_signals()  # before exec: Python then installs its KeyboardInterrupt handler
 
     return preexec
 

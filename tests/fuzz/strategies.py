@@ -11,7 +11,7 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-from hypothesis import settings
+from hypothesis import assume, settings
 from hypothesis.errors import InvalidArgument
 from hypothesis import strategies as st
 
@@ -54,6 +54,9 @@ class MeshCase:
     convex : bool
         A perturbed convex sphere, centred at ``centre``: normals point away from it.
     centre : (3,) float64
+    plane_normal : (3,) float64 or None
+        Every vertex lies in the plane with this normal (flattened): so does the limit
+        surface, whose normals are this one (up to sign) or undefined.
     """
 
     V: np.ndarray
@@ -63,6 +66,7 @@ class MeshCase:
     generic: bool = True
     convex: bool = False
     centre: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    plane_normal: np.ndarray = None
 
     def __repr__(self):  # hypothesis prints this for a falsifying example
         return f"MeshCase({self.name}: {len(self.V)} vertices, {len(self.F)} faces)"
@@ -130,13 +134,14 @@ FAMILIES = ("icosphere", "torus", "grid", "tube", "bipyramid", "fan_disc", "tetr
 
 @st.composite
 def valid_meshes(draw, families=FAMILIES, allow_flips=True, allow_subsets=True, allow_union=True,
-                 allow_degenerate=False, noise=0.15):
+                 allow_degenerate=False, allow_planar=False, noise=0.15):
     """A random valid oriented manifold triangle mesh (:class:`MeshCase`).
 
     A base shape, then optionally: random edge flips (new valences, folds), a random
     face subset repaired into a manifold (open meshes, holes), a second component
     (possibly inside out: orientation is per component), zero-area faces (two vertices
-    moved onto each other), a noise of up to ``noise`` edge lengths, a rotation, a shift.
+    moved onto each other), flattening into a plane, a noise of up to ``noise`` edge
+    lengths, a rotation, a shift.
     """
     family = draw(st.sampled_from(families))
     V, F, closed, convex, label = _base(draw, family)
@@ -175,12 +180,18 @@ def valid_meshes(draw, families=FAMILIES, allow_flips=True, allow_subsets=True, 
         V[b] = V[a]  # every face on edge (a, b) has zero area
         generic = convex = False
         parts.append(f"zero-area faces at edge ({a}, {b})")
+    planar = allow_planar and draw(st.integers(0, 3)) == 0
+    if planar:
+        V = V.copy()
+        V[:, 2] = 0.0  # overlapping faces and coincident vertices are possible: still a valid mesh
+        generic = convex = False
+        parts.append("flattened")
     R = _rotation(draw)
     shift = np.array(draw(st.lists(st.floats(-10, 10), min_size=3, max_size=3)))
     centre = shift if convex else np.zeros(3)
     V = V @ R.T + shift
     return MeshCase(np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64),
-                    ", ".join(parts), closed, generic, convex, centre)
+                    ", ".join(parts), closed, generic, convex, centre, R[:, 2].copy() if planar else None)
 
 
 # ---------------------------------------------------------------- layouts
@@ -362,7 +373,8 @@ def invalid_meshes(draw, kinds=INVALID_KINDS):
     if kind == "flipped face":
         bnd = M.boundary_edges(F)
         interior = [g for g in range(m) if any((int(F[g][i]), int(F[g][(i + 1) % 3])) not in bnd for i in range(3))]
-        g = interior[f % len(interior)] if interior else f
+        assume(interior)  # a lone triangle flipped is still a valid mesh
+        g = interior[f % len(interior)]
         F[g] = F[g][::-1]
         faces_g = {g}
         return out(V, F, {"face": faces_g, "edge": _edges_of_face(F[g]), "vertex": set(F[g].tolist())}, True)

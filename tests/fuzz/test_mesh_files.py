@@ -24,7 +24,7 @@ from bclss_runtime.mesh_io import read_mesh, write_mesh
 
 from . import meshes as M
 from .invariants import defect, expect_ok, expect_typed_error, names_culprit, record_correct
-from .isolation import run_isolated
+from .isolation import default_signals, run_isolated
 from .strategies import FUZZ, budget, invalid_meshes, valid_meshes
 
 pytestmark = pytest.mark.fuzz
@@ -212,6 +212,9 @@ def _write_raw(path, fmt, V, F):
 def test_invalid_mesh_file_numbering(kind, fmt, data):
     """The culprit in the file's numbering (OBJ: vertices from 1)."""
     case = data.draw(invalid_meshes(kinds=(kind,)), label="case")
+    if fmt == "ply":  # a PLY file declares 32-bit indices: an index that does not fit is another error
+        F = np.asarray(case.F)
+        case.F = np.where(F >= 2**31 - 1, len(case.V) + F % 1000, F)
     folder = tempfile.mkdtemp()
     try:
         path = os.path.join(folder, f"bad.{fmt}")
@@ -232,10 +235,6 @@ def test_invalid_mesh_file_numbering(kind, fmt, data):
                        culprit_text=f"the file and {in_file} ({'1-based' if shift else '0-based'} as in the file)")
 
 
-def _write_and_report(path, V, F):
-    write_mesh(path, V, F)
-
-
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_interrupted_write_leaves_nothing(fmt):
     """Ctrl-C (SIGINT) while write_mesh writes: no temporary file stays behind."""
@@ -249,6 +248,8 @@ def test_interrupted_write_leaves_nothing(fmt):
         pid = os.fork()
         if pid == 0:  # pragma: no cover - child
             try:
+                default_signals()
+                signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C: KeyboardInterrupt
                 write_mesh(path, V, F)
             finally:
                 os._exit(0)

@@ -9,7 +9,7 @@ the geometry of convex shapes, set-based topology for classification.
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from bclss_runtime.classification import DEGENERATE, ELLIPTIC, FLAT, HYBRID, HYPERBOLIC, UNSUPPORTED, classify
@@ -20,7 +20,7 @@ from bclss_runtime.subdivision import subdivide, subdivision_matrix
 from . import meshes as M
 from .invariants import defect, expect_ok, record_correct
 from .isolation import run_isolated, shipped_tables
-from .strategies import FUZZ, array_layouts, valid_meshes
+from .strategies import FUZZ, MeshCase, array_layouts, valid_meshes
 
 pytestmark = pytest.mark.fuzz
 
@@ -140,8 +140,17 @@ def test_limit_positions(case, scheme):
     record_correct()
 
 
+def _collapsed_tetrahedron():
+    V, F = M.tetrahedron()
+    V[3] = V[1]  # a planar net: the limit surface lies in the plane of vertices 0, 1, 2
+    n = np.cross(V[1] - V[0], V[2] - V[0])
+    return MeshCase(V, F, "tetrahedron with vertex 3 moved onto vertex 1", True, generic=False,
+                    plane_normal=n / np.linalg.norm(n))
+
+
 @FUZZ
-@given(case=valid_meshes(allow_degenerate=True), scheme=st.sampled_from(SCHEMES))
+@given(case=valid_meshes(allow_degenerate=True, allow_planar=True), scheme=st.sampled_from(SCHEMES))
+@example(case=_collapsed_tetrahedron(), scheme="loop")
 def test_limit_normals(case, scheme):
     where, N0, N1, interior = _limit_invariance(limit_normals, case, scheme, interior_only=True)
     finite = np.isfinite(N0).all(axis=1)
@@ -153,6 +162,15 @@ def test_limit_normals(case, scheme):
     if case.generic and not finite.all():
         defect("limit-normals-nan", f"{where}: NaN at vertices {np.flatnonzero(~finite)[:5].tolist()} of a mesh "
                "without folds or zero-area faces (documented: only where the limit surface is degenerate)")
+    if case.plane_normal is not None and finite.any():
+        off = np.abs(np.abs(N0[finite] @ case.plane_normal) - 1)
+        # measured: <= 3e-16 where the tangents do not vanish; a tangent that vanishes up to
+        # rounding gives an arbitrary direction (O(1) off), which must be NaN instead
+        if off.max() > 1e-9:
+            v = int(np.flatnonzero(finite)[np.argmax(off)])
+            defect("limit-normals-planar", f"{where}: the control net is planar, but the normal of vertex {v} "
+                   f"is {N0[v].round(4).tolist()}, {np.degrees(np.arccos(1 - off.max())):.3g} degrees off the "
+                   "plane's normal; wanted +-the plane normal or NaN (documented: NaN where the tangents vanish)")
     if case.convex:
         L = expect_ok(run_isolated(limit_positions, case.V, case.F, scheme=scheme), where, key="limit_positions-valid")
         out = np.einsum("ij,ij->i", N0, L - case.centre)
@@ -210,12 +228,15 @@ def _check_classification(cls, V, F, where):
 
 
 @FUZZ
-@given(case=valid_meshes(allow_degenerate=True), data=st.data())
+@given(case=valid_meshes(allow_degenerate=True, allow_planar=True), data=st.data())
 def test_classify(case, data):
     Vx, Fx, Vr, Fr, layout = data.draw(array_layouts(case.V, case.F))
     where = f"classify({layout}) on {case.name}"
     cls = expect_ok(run_isolated(classify, Vx, Fx, tables=shipped_tables()), where, key="classify-valid")
     _check_classification(cls, Vr, Fr, where)
+    if case.plane_normal is not None and np.isin(cls.code, (HYPERBOLIC, HYBRID, ELLIPTIC)).any():
+        bad = cls.vertex[np.isin(cls.code, (HYPERBOLIC, HYBRID, ELLIPTIC))][:5].tolist()
+        defect("classify-planar", f"{where}: a planar net classified curved at vertices {bad}; wanted flat / degenerate")
     # relabel vertices, shuffle faces, rotate their corners: the same class per vertex
     rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
     perm = rng.permutation(len(Vr))
