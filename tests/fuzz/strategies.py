@@ -85,9 +85,11 @@ def _rotation(draw):
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-def _edge_length(V, F):
+def _edge_lengths(V, F):
+    """(median, shortest) edge length."""
     e = M.unique_edges(F)
-    return float(np.median(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)))
+    lengths = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
+    return float(np.median(lengths)), float(lengths.min())
 
 
 def _base(draw, family):
@@ -161,11 +163,11 @@ def valid_meshes(draw, families=FAMILIES, allow_flips=True, allow_subsets=True, 
             closed = not M.boundary_edges(F)
             convex = convex and closed
             parts.append(f"subset of {len(F)} faces")
-    h = _edge_length(V, F)
+    h, h_min = _edge_lengths(V, F)
     amp = draw(st.floats(0, noise)) * h
     V = V + amp * rng.uniform(-1, 1, V.shape)
-    if amp > 0.3 * h:
-        convex = False
+    if amp > 0.25 * h_min:  # the noise may fold the shortest edges over
+        generic = convex = False
     if allow_union and draw(st.integers(0, 4)) == 0:
         V2, F2, closed2, _, label2 = _base(draw, draw(st.sampled_from(("tetrahedron", "octahedron", "grid", "torus"))))
         inside_out = draw(st.booleans())

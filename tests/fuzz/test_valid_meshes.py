@@ -234,7 +234,8 @@ def test_classify(case, data):
     where = f"classify({layout}) on {case.name}"
     cls = expect_ok(run_isolated(classify, Vx, Fx, tables=shipped_tables()), where, key="classify-valid")
     _check_classification(cls, Vr, Fr, where)
-    if case.plane_normal is not None and np.isin(cls.code, (HYPERBOLIC, HYBRID, ELLIPTIC)).any():
+    planar = case.plane_normal is not None and np.array_equal(Vr, case.V)  # float16 / int V leave the plane
+    if planar and np.isin(cls.code, (HYPERBOLIC, HYBRID, ELLIPTIC)).any():
         bad = cls.vertex[np.isin(cls.code, (HYPERBOLIC, HYBRID, ELLIPTIC))][:5].tolist()
         defect("classify-planar", f"{where}: a planar net classified curved at vertices {bad}; wanted flat / degenerate")
     # relabel vertices, shuffle faces, rotate their corners: the same class per vertex
