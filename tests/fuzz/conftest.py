@@ -8,7 +8,11 @@ repository. Shrinking (up to minutes per failing test, every step a child proces
 with ``BCLSS_FUZZ_SHRINK=1``: the defect messages say what is wrong without it.
 
 The profiles are applied by decorating the tests with ``strategies.FUZZ``, not loaded
-globally, so the other test modules keep their own hypothesis settings.
+globally, so the other test modules keep their own hypothesis settings. Hypothesis also
+writes a cache (``.hypothesis/constants``) whatever the database: its storage folder is
+moved to the system temp folder (for the whole session, unless
+``HYPOTHESIS_STORAGE_DIRECTORY`` says otherwise), so that no run leaves files in the
+repository.
 """
 
 import json
@@ -17,10 +21,13 @@ import tempfile
 
 try:
     from hypothesis import HealthCheck, Phase, settings
+    from hypothesis.configuration import set_hypothesis_home_dir
     from hypothesis.database import DirectoryBasedExampleDatabase
 except ImportError:  # minimal install: the fuzz suite needs hypothesis (the test extra)
     collect_ignore_glob = ["test_*.py"]
 else:
+    if not os.environ.get("HYPOTHESIS_STORAGE_DIRECTORY"):
+        set_hypothesis_home_dir(os.path.join(tempfile.gettempdir(), "bclss-hypothesis"))
     _checks = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much,
                HealthCheck.large_base_example]
     # no shrinking in CI: a failing case is reported as drawn (the message says what is wrong),
