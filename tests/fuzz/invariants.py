@@ -16,7 +16,7 @@ to ``$BCLSS_FUZZ_REPORT`` if that is set.
 
 import re
 
-__all__ = ["TALLY", "defect", "record_correct", "expect_typed_error", "expect_ok", "names_culprit",
+__all__ = ["TALLY", "defect", "record_correct", "record_typed", "expect_typed_error", "expect_ok", "names_culprit",
            "names_word", "check_unmodified"]
 
 TALLY = {"cases": 0, "typed_errors": 0, "correct_results": 0, "defects": {}}
@@ -37,7 +37,7 @@ def record_correct():
     TALLY["correct_results"] += 1
 
 
-def _record_typed():
+def record_typed():
     TALLY["cases"] += 1
     TALLY["typed_errors"] += 1
 
@@ -112,7 +112,7 @@ def expect_typed_error(out, where, *, key, culprit=None, culprit_text="", error_
         defect(f"{key}:culprit", f"{where}: {out.exc_type.rsplit('.', 1)[-1]} {out.message!r} does not name "
                f"{culprit_text or 'the culprit'}")
     if record:
-        _record_typed()
+        record_typed()
 
 
 def expect_ok(out, where, *, key):

@@ -26,8 +26,7 @@ from bclss_runtime.classification import classify
 from bclss_runtime.mesh_io import read_mesh, write_mesh
 
 from . import meshes as M
-from .invariants import defect, record_correct
-from .invariants import TALLY
+from .invariants import defect, record_correct, record_typed
 from .isolation import run_cli, shipped_tables, start_cli
 from .strategies import FULL, budget
 
@@ -62,8 +61,7 @@ def _typed_failure(res, where, key, names=()):
                + (f"\n{err[-1200:]}" if "Traceback" in err else ""))
     if names and not any(str(n) in err for n in names):
         defect(f"{key}:culprit", f"{where}: the error {err.strip()[-300:]!r} does not name {' or '.join(map(str, names))}")
-    TALLY["cases"] += 1
-    TALLY["typed_errors"] += 1
+    record_typed()
 
 
 def _only(folder, expected, where, key):
@@ -319,7 +317,6 @@ def test_random_command_line(program, data):
     if res.timed_out or res.returncode not in (0, 2) or "Traceback" in res.stderr:
         defect("cli-random", f"{where}: {res.describe()}" + (f"\n{res.stderr[-1200:]}" if "Traceback" in res.stderr else ""))
     if res.returncode == 2:
-        TALLY["cases"] += 1
-        TALLY["typed_errors"] += 1
+        record_typed()
     else:
         record_correct()

@@ -1,4 +1,5 @@
-"""Every finite scale gives the unscaled answer (coordinates times 1e-300 .. 1e300).
+"""Every finite scale gives the unscaled answer (coordinates times 1e-300 .. 1e300),
+and a translation the untranslated one.
 
 Scaling by a power of two is exact in floating point (as long as nothing over- or
 underflows, which a correct implementation arranges), so at s = 2**k the classes must be
@@ -155,4 +156,36 @@ def test_correct_symmetric_any_scale(case, scale):
     if _relative_error(got.V / s, ref.V) > 2e-15:  # measured: <= 2.3e-16
         defect("correct-symmetric-scale", f"{where}: corrected mesh / s differs from the unscaled result by "
                f"{_relative_error(got.V / s, ref.V):.3g}")
+    record_correct()
+
+
+def _collapsed_ring(offset):
+    """icosphere(0) x 100 with vertex 0 and its whole 1-ring moved onto one point."""
+    V, F = M.icosphere(0)
+    V = V * 100
+    V[[0] + sorted(M.neighbours(F)[0])] = offset
+    return MeshCase(V, F, f"icosphere(0) x 100, vertex 0 and its 1-ring moved onto {offset}", True, generic=False)
+
+
+@FUZZ
+@given(case=valid_meshes(allow_planar=True), shift=st.lists(st.floats(-100, 100), min_size=3, max_size=3),
+       scheme=st.sampled_from(("bclss", "loop")))
+@example(case=_collapsed_ring([1.0, 2.0, 3.0]), shift=[65.0, 32.0, 76.0], scheme="bclss")
+def test_classify_translation(case, shift, scheme):
+    """Moving the mesh does not change its shape: the same classes (except within 1e-10 of a
+    chart boundary: r moves by <= 2.1e-11 at shifts up to 100, measured over 400 cases)."""
+    t = np.array(shift)
+    where = f"classify(V + {t.tolist()}, F, scheme={scheme!r}) on {case.name}"
+    ref = expect_ok(run_isolated(classify, case.V, case.F, tables=shipped_tables(), scheme=scheme),
+                    where + " (unmoved)", key="classify-valid")
+    got = expect_ok(run_isolated(classify, case.V + t, case.F, tables=shipped_tables(), scheme=scheme),
+                    where, key="classify-translation:error")
+    same = np.asarray(got.code) == np.asarray(ref.code)
+    decided = np.isin(ref.code, (HYPERBOLIC, HYBRID, ELLIPTIC)) & np.isin(got.code, (HYPERBOLIC, HYBRID, ELLIPTIC))
+    close = decided & ~(np.minimum(np.abs(ref.margin), np.abs(got.margin)) > 1e-10)
+    if not (same | close).all():
+        bad = np.flatnonzero(~(same | close))
+        v = int(ref.vertex[bad[0]])
+        defect("classify-translation", f"{where}: {bad.size} classes change when the mesh is moved: vertex {v} is "
+               f"{ref.names[bad[0]]} (h = {ref.h[bad[0]]}) unmoved, {got.names[bad[0]]} (h = {got.h[bad[0]]}) moved")
     record_correct()
