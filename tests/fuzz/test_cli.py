@@ -159,9 +159,9 @@ def _bad_outputs(folder):
             "subdivide-directory": ("subdivide", d), "correct-missing-dir": ("correct", os.path.join(missing, "x.obj"))}
 
 
-BAD_OUTPUTS = ["figure-missing-dir", "figure-bad-suffix", "demo-existing-file", "subdivide-directory"]
+BAD_OUTPUTS = ["figure-missing-dir", "figure-directory", "demo-existing-file", "subdivide-directory"]
 if FULL:
-    BAD_OUTPUTS += ["figure-directory", "figure-under-a-file", "demo-under-a-file", "correct-missing-dir"]
+    BAD_OUTPUTS += ["figure-bad-suffix", "figure-under-a-file", "demo-under-a-file", "correct-missing-dir"]
 
 
 @pytest.mark.parametrize("case", BAD_OUTPUTS)
