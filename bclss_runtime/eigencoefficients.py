@@ -42,13 +42,23 @@ __all__ = [
     "polar_coordinates",
     "DEGENERATE_RTOL",
     "FLAT_RTOL",
+    "ROUNDING",
 ]
 
 DEGENERATE_RTOL = 1e-10
-"""Tangent plane degenerate if ``|d1 x d2| <= DEGENERATE_RTOL (|d1|^2 + |d2|^2)``."""
+"""Tangent plane degenerate if ``|d1 x d2| <= DEGENERATE_RTOL (|d1|^2 + |d2|^2)`` (or
+within the rounding floor, :data:`ROUNDING`)."""
 
 FLAT_RTOL = 1e-10
-"""Flat if ``|h| <= FLAT_RTOL * s * |W[3:6]|_2``, s the ring radius ``max |p_i - p0|``."""
+"""Flat if ``|h| <= FLAT_RTOL * s * |W[3:6]|_2``, s the ring radius ``max |p_i - p0|`` (or
+within the rounding floor, :data:`ROUNDING`)."""
+
+ROUNDING = 2.0**-50
+"""Rounding floor per term: ``d_i = W_i p`` is taken to err by up to
+``nu_i = ROUNDING (n+1) |W_i|_1 R``, R the ring's size ``|p0|_inf + max |p_i - p0|_inf``
+(8 unit roundoffs per term: the stored W's own rounding, the product's, and for level-1
+rings that of ``B p``). A cross product or an h not above the error these bounds allow is
+zero: a 1-ring collapsed onto one point is degenerate wherever it lies."""
 
 
 @lru_cache(maxsize=None)
@@ -162,10 +172,13 @@ def oriented_normal_components(d, P, W):
     h : (G,3) float64 array
         ``<d_i, nrm>``, i = 3, 4, 5 (NaN where degenerate).
     degenerate : (G,) bool array
-        ``|d1 x d2| <= DEGENERATE_RTOL (|d1|^2 + |d2|^2)`` (tangents parallel or
-        vanishing).
+        ``|d1 x d2| <= DEGENERATE_RTOL (|d1|^2 + |d2|^2) + c_nu`` (tangents parallel or
+        vanishing), ``c_nu = 2 (nu_1 |d2| + nu_2 |d1| + nu_1 nu_2)`` the rounding error
+        the cross product may carry (:data:`ROUNDING`).
     flat : (G,) bool array
-        ``|h| <= FLAT_RTOL s |W[3:6]|_2`` with s the ring radius (no class).
+        ``|h| <= FLAT_RTOL s |W[3:6]|_2 + 2 (|nu_3..5| + |d3..5| c_nu / |d1 x d2|)`` with s
+        the ring radius (no class): beyond the ring's size, h must exceed the rounding
+        error of d3..5 and of the normal.
 
     Notes
     -----
@@ -179,7 +192,7 @@ def oriented_normal_components(d, P, W):
     e = _exponent(big)
     diff = np.ldexp(diff, -e[:, None, None])
     s = np.sqrt(np.einsum("gic,gic->gi", diff, diff).max(axis=1))
-    return _oriented(d, e, s, W)
+    return _oriented(d, e, s, W, size=np.abs(P[:, 0]).max(axis=1) + big)
 
 
 def _exponent(big):
@@ -188,16 +201,21 @@ def _exponent(big):
     return e
 
 
-def _oriented(d, e, s, W, wscale=None):
+def _oriented(d, e, s, W, wscale=None, size=None):
     """:func:`oriented_normal_components` given the scale exponents e and scaled radii s.
 
-    ``wscale`` is ``|W[3:6]|_2`` (computed if not given).
+    ``wscale`` is ``|W[3:6]|_2`` (computed if not given); ``size`` (G,) the rings' sizes R
+    unscaled (:data:`ROUNDING`).
     """
     d = np.ldexp(d, -e[:, None, None])
     c = np.cross(d[:, 1], d[:, 2])
     cn = np.sqrt(np.einsum("gc,gc->g", c, c))
+    dn = np.sqrt(np.einsum("gic,gic->gi", d[:, 1:6], d[:, 1:6]))  # |d1| .. |d5|
+    Wa = np.asarray(W)
+    nu = (ROUNDING * Wa.shape[1] * np.abs(Wa[1:6]).sum(axis=1)) * np.ldexp(size, -e)[:, None]
+    c_nu = 2.0 * (nu[:, 0] * dn[:, 1] + nu[:, 1] * dn[:, 0] + nu[:, 0] * nu[:, 1])
     scale = np.einsum("gic,gic->g", d[:, 1:3], d[:, 1:3])
-    degenerate = ~(cn > DEGENERATE_RTOL * scale)
+    degenerate = ~(cn > DEGENERATE_RTOL * scale + c_nu)
     with np.errstate(invalid="ignore", divide="ignore"):
         nrm = c / cn[:, None]
     if degenerate.any():
@@ -208,7 +226,9 @@ def _oriented(d, e, s, W, wscale=None):
     h *= sign
     if wscale is None:
         wscale = np.linalg.norm(np.asarray(W)[3:6], 2)
-    flat = ~degenerate & ~(np.sqrt(np.einsum("gi,gi->g", h, h)) > FLAT_RTOL * s * wscale)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h_nu = 2.0 * (np.linalg.norm(nu[:, 2:], axis=1) + np.linalg.norm(dn[:, 2:], axis=1) * c_nu / cn)
+    flat = ~degenerate & ~(np.sqrt(np.einsum("gi,gi->g", h, h)) > FLAT_RTOL * s * wscale + h_nu)
     h = np.ldexp(h, e[:, None])
     return nrm, h, degenerate, flat
 
@@ -352,4 +372,4 @@ def ring_major_normal_components(d, X, W, wscale=None):
     e = _exponent(big)
     np.ldexp(diff, -e[None, :, None], out=diff)
     s = np.sqrt(np.einsum("igc,igc->ig", diff, diff).max(axis=0))
-    return _oriented(d, e, s, W, wscale)
+    return _oriented(d, e, s, W, wscale, size=np.abs(X[0]).max(axis=1) + big)

@@ -12,12 +12,14 @@ equal Loop's, so the same stencils are exact there. Boundary vertices follow the
 rules (their limit is that of a uniform cubic B-spline boundary curve).
 
 Scale. Tangents are rescaled by powers of two before their cross product (exact in
-floating point), so normals are right at every finite scale (1e-300 .. 1e300), not only
-where the products neither overflow nor underflow.
+floating point), and so are the positions before the face normals that orient boundary
+normals, so normals are right at every finite scale (1e-300 .. 1e300), not only where the
+products neither overflow nor underflow.
 """
 
 import numpy as np
 
+from .eigencoefficients import ROUNDING
 from .mesh import as_mesh
 from .parameters import check_scheme
 from .refinement import RefinementLevel, child_faces, level_from_connectivity, refine
@@ -135,7 +137,12 @@ def limit_normals(V, F=None, scheme="bclss"):
     N : (n,3) float64 array
         Unit normal of the limit surface at each vertex's limit point, oriented like the
         faces (outward for a counter-clockwise closed mesh). A row is NaN where the
-        tangents are parallel or vanish (degenerate limit surface there).
+        tangents are parallel or vanish (degenerate limit surface there): where
+        ``|t1 x t2| <= 1e-12 |t1| |t2| + 2 (nu_1 |t2| + nu_2 |t1| + nu_1 nu_2)``, with
+        ``nu_i = ROUNDING (k+1) |w_i|_1 R`` the rounding error tangent i may carry
+        (k+1 terms of weights w_i on a ring of size R = max |p|_inf;
+        :data:`bclss_runtime.eigencoefficients.ROUNDING`), so a tangent that is only
+        rounding noise gives NaN, not an arbitrary direction.
 
     Raises
     ------
@@ -156,6 +163,8 @@ def limit_normals(V, F=None, scheme="bclss"):
     lev, Vl, n = _exact_level(V, F, scheme)
     t1 = np.full((n, 3), np.nan)
     t2 = np.full((n, 3), np.nan)
+    terms = np.zeros((n, 2))  # per tangent (k+1) |w|_1; with the ring's size R: nu = ROUNDING terms R
+    size = np.zeros(n)
     boundary = []
     for (k, b), (verts, ring, _) in lev.groups.items():
         if b:
@@ -171,14 +180,20 @@ def limit_normals(V, F=None, scheme="bclss"):
         for s in range(0, verts.size, step):
             v, r = verts[s : s + step], ring[:, s : s + step]
             P = Vl[r]  # (k,G,3)
-            for out, (w, wc) in zip((t1, t2), cw):
+            size[v] = np.maximum(np.abs(P).max(axis=(0, 2)), np.abs(Vl[v]).max(axis=1))
+            for i, (out, (w, wc)) in enumerate(zip((t1, t2), cw)):
                 out[v] = np.tensordot(w, P, axes=(0, 0)) + wc * Vl[v]
-    t1, t2 = _binary_normalised(t1), _binary_normalised(t2)
+                terms[v, i] = (k + 1) * (np.abs(w).sum() + abs(wc))
+    (t1, e1), (t2, e2) = _binary_normalised(t1), _binary_normalised(t2)
+    # in t1's and t2's units (R scaled first: exact, so the same bits at every scale)
+    nu1 = ROUNDING * terms[:, 0] * np.ldexp(size, -e1)
+    nu2 = ROUNDING * terms[:, 1] * np.ldexp(size, -e2)
     N = np.cross(t1, t2)
     if boundary:
         bv = np.concatenate(boundary)
         FL = lev.faces
-        fn = np.cross(Vl[FL[:, 1]] - Vl[FL[:, 0]], Vl[FL[:, 2]] - Vl[FL[:, 0]])
+        Vs = _binary_normalised(Vl.reshape(1, -1))[0].reshape(Vl.shape)  # no under/overflow below
+        fn = np.cross(Vs[FL[:, 1]] - Vs[FL[:, 0]], Vs[FL[:, 2]] - Vs[FL[:, 0]])
         area_n = np.stack(
             [np.bincount(FL.ravel(), np.repeat(fn[:, c], 3), minlength=lev.n)[:n] for c in range(3)],
             axis=1,
@@ -186,20 +201,22 @@ def limit_normals(V, F=None, scheme="bclss"):
         flip = np.einsum("ij,ij->i", N[bv], area_n[bv]) < 0
         N[bv[flip]] *= -1.0
     norm = np.linalg.norm(N, axis=1)
-    scale = np.sqrt(np.linalg.norm(t1, axis=1) * np.linalg.norm(t2, axis=1))
+    a1, a2 = np.linalg.norm(t1, axis=1), np.linalg.norm(t2, axis=1)
+    scale = np.sqrt(a1 * a2)
     with np.errstate(invalid="ignore", divide="ignore"):
-        degenerate = ~(norm > 1e-12 * scale**2)
+        # beyond the relative test: |t1 x t2| above the rounding error the tangents carry
+        degenerate = ~(norm > 1e-12 * scale**2 + 2.0 * (nu1 * a2 + nu2 * a1 + nu1 * nu2))
         N = N / norm[:, None]
     N[degenerate] = np.nan
     return N
 
 
 def _binary_normalised(t):
-    """Rows of ``t`` scaled by powers of two to a largest entry in [0.5, 1) (exact)."""
+    """(rows of ``t`` scaled by 2**-e to a largest entry in [0.5, 1) (exact), e per row)."""
     with np.errstate(invalid="ignore"):
         m = np.max(np.abs(t), axis=1)
     _, e = np.frexp(np.where(np.isfinite(m) & (m > 0), m, 1.0))
-    return np.ldexp(t, -e[:, None])
+    return np.ldexp(t, -e[:, None]), e
 
 
 def gauss_curvature(V, F=None):

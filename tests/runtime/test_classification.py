@@ -6,7 +6,9 @@ import pytest
 from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.chart_bounds import chart_bounds, has_chart
 from bclss_runtime.classification import (
+    DEGENERATE,
     ELLIPTIC,
+    FLAT,
     HYBRID,
     HYPERBOLIC,
     UNSUPPORTED,
@@ -326,3 +328,25 @@ def test_loop_scheme(bunny, tables):
         code, margin, _ = classify_polar(c.r[rows], c.theta[rows], chart_bounds(tables, int(n), "loop"))
         np.testing.assert_array_equal(c.code[rows], code)
     assert not np.array_equal(c.h[sup], cb.h[sup])  # Loop's W differs from the BCLSS's
+
+
+@pytest.mark.parametrize("scheme", ["bclss", "loop"])
+def test_collapsed_and_flattened_rings_get_no_curved_class(tables, scheme):
+    """A 1-ring collapsed onto one point has no tangent plane wherever it lies (it was
+    flat at (1, 2, 3) and elliptic / hyperbolic at (66, 34, 79): h = 6e-13 of rounding
+    noise decided); a flattened mesh has no curved vertex at any shift."""
+    V, F = icosphere(0)
+    V = V * 100
+    ring = np.unique(F[(F == 0).any(axis=1)])
+    for offset in ([0.0, 0, 0], [1.0, 2, 3], [66.0, 34, 79], [-3e5, 1e5, 7e4]):
+        W = V.copy()
+        W[ring] = offset
+        c = classify(W, F, tables=tables, scheme=scheme)
+        assert c.code[0] == DEGENERATE and c.vertex[0] == 0, offset
+    Vf, Ff = icosphere(2)
+    rng = np.random.default_rng(5)
+    Vf = Vf + 0.05 * rng.uniform(-1, 1, Vf.shape)
+    Vf[:, 2] = 0.0  # overlapping faces, still a valid mesh
+    for shift in (0.0, 10.0, 1e4):
+        c = classify(Vf + [shift, -shift, 0.0], Ff, tables=tables, scheme=scheme)
+        assert c.vertex.size and np.isin(c.code[c.valence != 6], (FLAT, DEGENERATE, UNSUPPORTED)).all(), shift

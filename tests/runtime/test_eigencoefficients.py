@@ -5,6 +5,7 @@ import pytest
 
 from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.eigencoefficients import (
+    ROUNDING,
     first_step_rings,
     oriented_normal_components,
     polar_coordinates,
@@ -121,3 +122,89 @@ def test_d_scales_under_subdivision_where_exact(tables):
         for a, b in ((1, 2), (4, 5)):
             np.testing.assert_allclose(np.linalg.norm(d2[:, [a, b]], axis=(1, 2)),
                                        lam[a] * np.linalg.norm(d1[:, [a, b]], axis=(1, 2)), atol=1e-13)
+
+
+def _rings_at_level(P, level, scheme, rng):
+    if level == 0:
+        return P
+    return first_step_rings(P, rng.random((P.shape[0], P.shape[1] - 1)) < 0.5, scheme)
+
+
+@pytest.mark.parametrize("scheme", ["bclss", "loop"])
+def test_collapsed_ring_is_degenerate_wherever_it_lies(tables, scheme):
+    """A 1-ring on one point has d1 = .. = d5 = 0 exactly; in floating point they are the
+    rounding noise of W p (the rows of W sum to 0 only to ~1e-14). Degenerate at every
+    position and valence, level 0 and level 1, and that noise is within the documented
+    floor nu_i = ROUNDING (n+1) |W_i|_1 R."""
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for n in range(5, 65):
+        W = tables.get(n, scheme, "W")
+        c = rng.uniform(-1, 1, (100, 1, 3)) * 10.0 ** rng.uniform(-3, 8, (100, 1, 1))
+        for level in (0, 1):
+            P = _rings_at_level(np.repeat(c, n + 1, axis=1), level, scheme, rng)
+            d = ring_coefficients(P, W)
+            nrm, h, deg, flat = oriented_normal_components(d, P, W)
+            assert deg.all() and not flat.any() and np.isnan(nrm).all()
+            R = np.abs(P[:, 0]).max(axis=1) + np.abs(P[:, 1:] - P[:, :1]).max(axis=(1, 2))
+            nu = ROUNDING * (n + 1) * np.abs(W[1:6]).sum(axis=1) * R[:, None]
+            worst = max(worst, float((np.abs(d[:, 1:6]).max(axis=2) / nu).max()))
+    # measured: the noise reaches 0.025 (level 0) and 0.055 (level 1) of the floor
+    assert worst < 0.2
+
+
+@pytest.mark.parametrize("scheme", ["bclss", "loop"])
+def test_planar_ring_is_flat_wherever_it_lies(tables, scheme):
+    """A ring in a plane (the normal of d1 x d2 well defined) has h = 0 exactly: flat at
+    shifts up to 1e6 ring radii, where h's rounding noise is far above FLAT_RTOL s."""
+    rng = np.random.default_rng(1)
+    for n in (5, 7, 12, 33, 64):
+        W = tables.get(n, scheme, "W")
+        P = _planar_ring(n, lambda x, y: 0 * x)
+        P[:, :2] += rng.uniform(-0.2, 0.2, (n + 1, 2))
+        for shift in (0.0, 1e2, 1e4, 1e6):
+            Q = _rings_at_level((P + shift * rng.uniform(-1, 1, 3))[None], 1, scheme, rng)
+            _, _, deg, flat = oriented_normal_components(ring_coefficients(Q, W), Q, W)
+            assert flat[0] and not deg[0], (n, shift)
+
+
+@pytest.mark.parametrize("scheme", ["bclss", "loop"])
+def test_curved_ring_far_away_keeps_its_class_data(tables, scheme):
+    """The floor is far below real coefficients: a curved ring of radius 1e-6 moved 1 away
+    keeps r and theta to the digits the moved coordinates still hold."""
+    for n in (5, 7, 12, 33, 64):
+        W = tables.get(n, scheme, "W")
+        P = _planar_ring(n, lambda x, y: 0.3 * x * x + 0.2 * x * y - 0.1 * y * y + 0.05 * x**3)[None] * 1e-6
+        d = ring_coefficients(P, W)
+        _, h, deg, flat = oriented_normal_components(d, P, W)
+        Q = P + np.array([1.0, -0.75, 0.5])
+        _, hq, degq, flatq = oriented_normal_components(ring_coefficients(Q, W), Q, W)
+        assert not (deg | flat | degq | flatq).any()
+        r, th = polar_coordinates(h)
+        rq, thq = polar_coordinates(hq)
+        # measured: r and theta move by up to 1.9e-10 (6 digits of the shape left)
+        np.testing.assert_allclose(rq, r, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(thq, th, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("k", [-1000, -300, -7, 9, 300, 1000])
+def test_floor_scales_exactly(tables, k):
+    """Powers of two are exact and the floor scales with the ring: the same flags and the
+    same bits of normal and h (times 2**k, where that is not subnormal) for collapsed,
+    planar and curved rings."""
+    rng = np.random.default_rng(2)
+    for n in (5, 8, 64):
+        W = tables.get(n, "bclss", "W")
+        curved = _planar_ring(n, lambda x, y: 0.3 * x * x - 0.1 * y * y)
+        planar = _planar_ring(n, lambda x, y: 0 * x) + [3.0, 1.0, 0.0]
+        collapsed = np.repeat([[[66.0, 34.0, 79.0]]], n + 1, axis=1)[0]
+        P = _rings_at_level(np.stack([curved, planar, collapsed]), 1, "bclss", rng)
+        ref = oriented_normal_components(ring_coefficients(P, W), P, W)
+        Pk = np.ldexp(P, k)
+        got = oriented_normal_components(ring_coefficients(Pk, W), Pk, W)
+        np.testing.assert_array_equal(ref[2], [False, False, True])
+        np.testing.assert_array_equal(ref[3], [False, True, False])
+        for i in (0, 2, 3):  # normal, degenerate, flat
+            np.testing.assert_array_equal(got[i], ref[i])
+        normal = np.abs(np.ldexp(ref[1], k)) >= np.finfo(float).tiny  # h at 2**k not subnormal
+        np.testing.assert_array_equal(got[1][normal], np.ldexp(ref[1], k)[normal])

@@ -142,3 +142,96 @@ def test_gauss_curvature_bunny_limit_surface():
     scale = np.abs(K_igl).max()
     np.testing.assert_allclose(K, K_igl, rtol=0, atol=5e-14 * scale)  # measured 1.3e-14 * scale
     assert abs((K * area).sum() - 4 * np.pi) < 1e-11  # measured 1.8e-12
+
+
+def _tetrahedron():
+    V = np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])
+    F = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]])
+    return V, F
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("shift", [0.0, 3.0, 1e3])
+def test_planar_net_normals_are_the_planes_or_nan(scheme, shift):
+    """A tetrahedron with vertex 3 moved onto vertex 1 lies in the plane of 0, 1, 2, and so
+    does its limit surface: every normal is +-(1, 1, -1)/sqrt 3 or NaN. At vertex 2 (Loop)
+    one tangent is exactly 0 and computes to rounding noise (1e-16): NaN, not the
+    arbitrary direction [0, .707, -.707] a test relative to the tangents alone gave."""
+    V, F = _tetrahedron()
+    V[3] = V[1]
+    V = V + shift
+    N = limit_normals(V, F, scheme)
+    plane = np.array([1.0, 1, -1]) / np.sqrt(3)
+    finite = np.isfinite(N).all(axis=1)
+    assert (finite | np.isnan(N).all(axis=1)).all()
+    # measured: finite rows are the plane's normal to 2.2e-16 (up to sign)
+    np.testing.assert_allclose(np.abs(N[finite] @ plane), 1.0, rtol=0, atol=1e-15)
+    if scheme == "loop":
+        assert np.isnan(N[2]).all()
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("offset", [[0.0, 0, 0], [1.0, 2, 3], [66.0, 34, 79], [-3e5, 1e5, 7e4]])
+def test_collapsed_ring_normal_is_nan_wherever_it_lies(scheme, offset):
+    """Vertex 0 of an icosahedron and its whole 1-ring on one point: both tangents are
+    exactly 0 (rounding noise in floating point), so the normal is NaN at every position;
+    every other vertex keeps a unit normal."""
+    V, F = icosphere(0)
+    V = V * 100
+    ring = np.unique(F[(F == 0).any(axis=1)])
+    V[ring] = offset
+    N = limit_normals(V, F, scheme)
+    assert np.isnan(N[0]).all()
+    far = np.setdiff1d(np.arange(len(V)), ring)
+    np.testing.assert_allclose(np.linalg.norm(N[far], axis=1), 1.0, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_small_ring_far_from_the_origin_keeps_its_normal(scheme):
+    """The rounding floor is far below real tangents: a sphere of radius 1e-8 moved 1 away
+    (8 significant digits of its shape left) has the normals of the unmoved sphere."""
+    V, F = _bumpy_sphere(1, seed=4)
+    V = V * 1e-8
+    N0 = limit_normals(V, F, scheme)
+    N1 = limit_normals(V + [1.0, -0.5, 0.25], F, scheme)
+    assert np.isfinite(N1).all()
+    # measured: 7.0e-8 (bclss), 3.5e-8 (loop): the moved coordinates keep ~8 digits of the shape
+    np.testing.assert_allclose(N1, N0, rtol=0, atol=3e-7)
+
+
+@pytest.mark.parametrize("k", [-1000, -500, -3, 5, 500, 1000])
+def test_planar_and_collapsed_normals_same_bits_at_every_scale(k):
+    """Powers of two are exact: the floor scales with the mesh, so NaN rows and finite
+    rows are the same at 2**k."""
+    V, F = _tetrahedron()
+    V[3] = V[1]
+    W, G = icosphere(0)
+    W = W * 100
+    W[np.unique(G[(G == 0).any(axis=1)])] = [1.0, 2, 3]
+    for (A, B) in ((V, F), (W, G)):
+        for scheme in SCHEMES:
+            np.testing.assert_array_equal(limit_normals(np.ldexp(A, k), B, scheme), limit_normals(A, B, scheme))
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+@pytest.mark.parametrize("k", [-1000, -540, 540, 1000])
+def test_boundary_normal_orientation_at_every_scale(scheme, k):
+    """The bunny without face 102: boundary vertex 16 is one where Hoppe's rule points
+    against the faces and the area-weighted face normals turn it round. Those face normals
+    (products of two edges) underflowed below about 1e-154 and overflowed above 1e154, so
+    the vertex's normal flipped with the scale. At 2**k every bit is the same; at 10**k
+    the coordinates' own rounding moves the normals by up to 8.3e-15 (measured, bclss)."""
+    import warnings
+
+    from bclss_runtime.bundled import bundled_mesh
+
+    V, F = bundled_mesh("bunny")
+    F = np.delete(F, 102, axis=0)
+    ref = limit_normals(V, F, scheme)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    assert ref[16] @ fn[(F == 16).any(axis=1)].sum(axis=0) > 0  # the documented orientation
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow / invalid-value warnings either
+        np.testing.assert_array_equal(limit_normals(np.ldexp(V, k), F, scheme), ref)
+        decimal = limit_normals(V * 10.0 ** (0.3 * k), F, scheme)
+    np.testing.assert_allclose(decimal, ref, rtol=0, atol=3e-14)
