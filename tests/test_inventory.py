@@ -18,7 +18,6 @@ status (an ``assert`` that is not just ``main(...) == 0``, ``pytest.raises``,
 
 import argparse
 import ast
-import importlib
 import inspect
 import pathlib
 import sys
@@ -120,14 +119,23 @@ def _argv_candidates(node, env):
     """Every argument list a runner call may receive (parametrized names give several)."""
     if isinstance(node, ast.Name) and node.id in env and isinstance(env[node.id], _Several):
         return list(env[node.id])
-    if isinstance(node, (ast.List, ast.Tuple)):  # [..., *argv] with a parametrized / looped argv
-        several = [e for e in node.elts if isinstance(e, ast.Starred) and isinstance(e.value, ast.Name)
-                   and isinstance(env.get(e.value.id), _Several)]
-        if several:
-            name = several[0].value.id
-            return [s for variant in env[name] for s in _argv_candidates(node, {**env, name: variant})]
+    if isinstance(node, (ast.List, ast.Tuple)):  # [..., *argv, x] with a parametrized / looped argv or x
+        for e in node.elts:
+            inner = e.value if isinstance(e, ast.Starred) else e
+            if isinstance(inner, ast.Name) and isinstance(env.get(inner.id), _Several):
+                name = inner.id
+                variants = [v if isinstance(e, ast.Starred) else [v] for v in env[name]]
+                return [s for variant in variants for s in _argv_candidates(
+                    _substitute(node, name), {**env, name: variant})]
     got = _strings(node, {k: v for k, v in env.items() if not isinstance(v, _Several)})
     return [got] if got is not None else []
+
+
+def _substitute(node, name):
+    """``node`` with a plain ``name`` element made ``*name`` (its value is now a list)."""
+    elts = [ast.Starred(value=e, ctx=ast.Load()) if isinstance(e, ast.Name) and e.id == name else e
+            for e in node.elts]
+    return ast.List(elts=elts, ctx=ast.Load())
 
 
 class _Several(list):
@@ -151,6 +159,9 @@ def _parametrized(func):
                 if isinstance(v, ast.Call) and getattr(v.func, "attr", "") == "param" and v.args:
                     v = v.args[0] if len(names) == 1 else ast.Tuple(elts=list(v.args), ctx=ast.Load())
                 item = v if len(names) == 1 else (v.elts[i] if isinstance(v, ast.Tuple) and i < len(v.elts) else None)
+                if isinstance(item, ast.Constant) and isinstance(item.value, str):
+                    variants.append(item.value)  # a single token
+                    continue
                 s = _strings(item, {}) if item is not None else None
                 if s is not None:
                     variants.append(s)
@@ -175,6 +186,9 @@ def _local_lists(func):
                 for elt in node.iter.elts:
                     item = elt if len(names) == 1 else (elt.elts[i] if isinstance(elt, (ast.Tuple, ast.List))
                                                         and i < len(elt.elts) else None)
+                    if isinstance(item, ast.Constant) and isinstance(item.value, str):
+                        variants.append(item.value)
+                        continue
                     s = _strings(item, env) if item is not None else None
                     if s is not None:
                         variants.append(s)
@@ -335,11 +349,10 @@ def _function_modules(call, name, by_name, imported):
 
 def _references(tests_dir=TESTS):
     """Classes count where a checked test names them (pytest.raises(MeshError), isinstance)."""
-    functions = function_inventory()
     classes = set()
-    for mod, name in functions:
-        obj = getattr(importlib.import_module(mod), name, None) if _importable(mod) else None
-        if inspect.isclass(obj):
+    for mod, name in function_inventory():  # read from the sources: no import of the generator (sympy)
+        tree = ast.parse((TESTS.parent / (mod.replace(".", "/") + ".py")).read_text())
+        if any(isinstance(n, ast.ClassDef) and n.name == name for n in tree.body):
             classes.add((mod, name))
     found = set()
     for path in sorted(pathlib.Path(tests_dir).rglob("*.py")):
@@ -362,14 +375,6 @@ def _references(tests_dir=TESTS):
                         if name == orig and (m == mod or (m == "bclss_runtime" and mod.startswith("bclss_runtime."))):
                             found.add((mod, name))
     return found
-
-
-def _importable(mod):
-    try:
-        importlib.import_module(mod)
-    except ImportError:
-        return False
-    return True
 
 
 def missing(tests_dir=TESTS):

@@ -119,3 +119,17 @@ def test_all_negative_at_one_detects_a_single_violation():
 def test_bounds_reject_a_single_angle():
     with pytest.raises(ValueError, match="at least two angles"):
         BlockBounds(np.eye(3)[None], np.array([0.0]))
+
+
+def test_polar_basis_factors_the_polar_coefficients():
+    """A1 @ B1 = D1 and A2 @ B2 = D2 of polar_coefficients (to rounding)."""
+    from generator.boundary_search import polar_basis
+
+    _, _, _, d = ring_samples(7, "bclss", 6, 0)
+    Q, _ = curvature_form(d)
+    theta = theta_grid(7, 96)
+    _, D1, D2 = polar_coefficients(Q, theta)
+    A1, B1, A2, B2 = polar_basis(Q, theta)
+    # measured: 4.4e-16 relative to the largest entry
+    np.testing.assert_allclose(A1 @ B1, D1, rtol=0, atol=4e-15 * np.abs(D1).max())
+    np.testing.assert_allclose(A2 @ B2, D2, rtol=0, atol=4e-15 * np.abs(D2).max())

@@ -280,3 +280,17 @@ def test_c2_across_edges_of_T(b, down_origin, start, direction):
     # and not C3: some third derivative jumps (the test is not vacuous)
     jumps = [sp.expand(sp.diff(g, x1, i, x2, 3 - i).subs(on_edge, simultaneous=True)) for i in range(4)]
     assert any(jv != 0 for jv in jumps)
+
+
+def test_basis_polynomials_are_a_partition_of_unity_and_match_the_coefficients():
+    """sum of the 12 basis polynomials = 1 identically; their monomial coefficients are the
+    exact table and its float copy."""
+    polys = basis_polynomials()
+    assert len(polys) == 12 and sp.expand(sum(polys) - 1) == 0
+    C = box_spline_coefficients()
+    Cf = box_spline_coefficients_float()
+    assert np.array_equal(np.array(C, dtype=float), Cf)
+    for i, p in enumerate(polys):
+        poly = sp.Poly(sp.expand(p), u, v)
+        for j, (a, b) in enumerate(MONOMIALS):
+            assert poly.coeff_monomial(u**int(a) * v**int(b)) == C[i, j]

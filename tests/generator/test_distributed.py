@@ -65,3 +65,15 @@ def test_workers_must_have_the_generator_libraries(client, monkeypatch):
     monkeypatch.setattr(table_writer, "library_versions", lambda: {**real(), "sympy": "0.0"})
     with pytest.raises(UsageError, match="sympy .* \\(here 0.0\\)"):
         distributed.build_datasets_distributed([3], charts=False, scheduler=client)
+
+
+@pytest.mark.slow
+def test_map_valences_yields_each_valence_in_order(client):
+    """The cluster's datasets of valences 7 and 5 (in that order) are the local ones, bit for bit."""
+    from generator.build_tables import valence_datasets
+    from generator.distributed import map_valences
+
+    got = list(map_valences(client, [7, 5], charts=False))
+    assert len(got) == 2
+    for n, remote in zip((7, 5), got):
+        _same(valence_datasets(n, charts=False), remote)

@@ -122,3 +122,27 @@ def test_characteristic_map_regular_and_injective(n):
         ang = np.unwrap(np.arctan2(vals[:, 2], vals[:, 1]))
         assert np.all(np.diff(ang) > 0)
         assert abs((ang[-1] - ang[0]) - 2 * np.pi / n) < 1e-12
+
+
+def test_ring_triangles_and_sample_points():
+    """12 box-spline triangles per sector, each with a 12-point net; the sample grid of a
+    triangle is the (k+1)(k+2)/2 points (i/k, j/k), i + j <= k."""
+    from generator.eigenfunctions import ring_triangles, sample_points
+
+    tris, nets = ring_triangles(5)
+    assert len(tris) == 12 and nets.shape == (12, 12)
+    assert {t[0] for t in tris} == {"up", "down"}
+    for k in (1, 4, 7):
+        uv = sample_points(k)
+        assert uv.shape == ((k + 1) * (k + 2) // 2, 2) and uv.dtype == np.float64
+        ij = np.rint(uv * k).astype(int)
+        assert np.array_equal(ij / k, uv) and (ij.sum(axis=1) <= k).all() and len({tuple(r) for r in ij}) == len(ij)
+
+
+def test_ring_evaluator_is_a_ring_evaluator_for_its_valence():
+    from generator.eigenfunctions import RingEvaluator
+
+    ev = ring_evaluator(7, "loop")
+    assert isinstance(ev, RingEvaluator) and (ev.n, ev.scheme) == (7, "loop")
+    es = eigenstructure(7, "loop")
+    np.testing.assert_array_equal(ev.eigenvalues, to_float(es.leading))

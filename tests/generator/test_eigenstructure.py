@@ -136,3 +136,17 @@ def test_float_tables_match_40_digit_symbolic(shipped_tables, n, scheme):
         ref = np.array([float(e) for e in col])
         scale = np.abs(ref).max()
         assert np.abs(V[:, i] - ref).max() <= 1e-14 * scale
+
+
+def test_eigenstructure_record_of_one_valence(shipped_tables):
+    """The Eigenstructure of valence 7 (Loop): lambda = 3/8 + cos(2 pi/7)/4 (Loop's subdominant
+    eigenvalue, closed form), and its float rows are the shipped W."""
+    from generator.eigen_tables import to_float
+    from generator.eigenstructure import Eigenstructure, eigenstructure
+
+    es = eigenstructure(7, "loop")
+    assert isinstance(es, Eigenstructure) and (es.n, es.scheme) == (7, "loop")
+    lam = 3 / 8 + np.cos(2 * np.pi / 7) / 4
+    # measured: the 40-digit value rounds to lam within 1 ulp
+    np.testing.assert_allclose(to_float(es.leading)[1:3], [lam, lam], rtol=3e-16)
+    np.testing.assert_allclose(to_float(es.leading), shipped_tables.get(7, "loop", "leading_eigenvalues"), rtol=0, atol=0)

@@ -96,3 +96,30 @@ def test_float_matrix_equals_sympy(n):
         S = subdivision_matrix_sympy(n, "bclss", rings_out)
         F = subdivision_matrix_float(n, "bclss", rings_out).toarray()
         assert np.abs(np.array(S.evalf(20), dtype=float) - F).max() < 1e-16
+
+
+@pytest.mark.parametrize("n", [3, 5, 8])
+def test_ring_points_and_sizes(n):
+    """Ring k holds k n canonical points, in the vector order of point_index."""
+    from generator.local_net import ring_points, ring_size
+
+    assert ring_size(n, 0) == 1
+    start = 1
+    for k in (1, 2, 3):
+        pts = ring_points(n, k)
+        assert len(pts) == ring_size(n, k) == k * n
+        assert all(a + b == k and a >= 1 and b >= 0 for a, b, _ in pts)
+        assert [point_index(n, *p) for p in pts] == list(range(start, start + k * n))
+        start += k * n
+
+
+@pytest.mark.parametrize("scheme", ["loop", "bclss"])
+def test_subdivision_rows_are_affine_stencils(scheme):
+    """Every level-(m+1) point is an affine combination of level-m points (weights sum to 1)."""
+    from generator.arithmetic import SYMPY
+    from generator.local_net import subdivision_rows
+
+    rows = subdivision_rows(7, scheme, 2, SYMPY)
+    assert len(rows) == net_size(7, 2)
+    for row in rows:
+        assert abs(sp.N(sum(row.values()) - 1, 40)) < 1e-35

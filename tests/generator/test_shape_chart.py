@@ -364,3 +364,26 @@ def test_flags_and_polish_starts_equal_the_full_array_definitions(n):
     assert c.flags["rows_monotone"] == int(np.all((D0 > 0) & (one < 0)))
     assert c.grid_r_min == first_nonpositive(D0, D1, D2).min()
     assert c.grid_r_max == last_nonnegative(D0, D1, D2).max()
+
+
+def test_ring_boundaries_from_segment_zero_equal_all_segments():
+    """ring_boundaries (segment 0 and the ring's symmetry) = the extremes over all n segments,
+    and valence_chart returns them in a ValenceChart."""
+    from generator.shape_chart import ValenceChart, ring_boundaries
+
+    n = 7
+    theta = theta_grid(n, 360)
+    _, _, _, d = ring_samples(n, "bclss", 8, 0)
+    lo, hi = ring_boundaries(n, curvature_form(d)[0], theta)
+    lo_all, hi_all = np.ones_like(theta), np.zeros_like(theta)
+    for sector in range(n):
+        Q, _ = curvature_form(ring_samples(n, "bclss", 8, sector)[3])
+        D = polar_coefficients(Q, theta)
+        lo_all = np.minimum(lo_all, first_nonpositive(*D).min(axis=0))
+        hi_all = np.maximum(hi_all, last_nonnegative(*D).max(axis=0))
+    # measured: 1.1e-15 (sample rounding between sectors)
+    np.testing.assert_allclose(lo, lo_all, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(hi, hi_all, rtol=0, atol=1e-13)
+    c = valence_chart(n, "bclss", k=8, n_theta=360, polish=False, chart=False, refine=False)
+    assert isinstance(c, ValenceChart)
+    np.testing.assert_allclose(c.r_lo, lo, rtol=0, atol=1e-13)

@@ -350,3 +350,19 @@ def test_collapsed_and_flattened_rings_get_no_curved_class(tables, scheme):
     for shift in (0.0, 10.0, 1e4):
         c = classify(Vf + [shift, -shift, 0.0], Ff, tables=tables, scheme=scheme)
         assert c.vertex.size and np.isin(c.code[c.valence != 6], (FLAT, DEGENERATE, UNSUPPORTED)).all(), shift
+
+
+def test_classification_record_fields(bunny, tables):
+    """classify returns a Classification whose arrays all have one entry per reported vertex,
+    and whose counts() add up to that number (the bunny: 299 non-regular vertices)."""
+    from bclss_runtime.classification import Classification
+
+    c = classify(*bunny, tables=tables)
+    assert isinstance(c, Classification) and len(c) == 299
+    for name in ("vertex", "valence", "boundary", "level", "exact_at_level0", "r", "theta", "code", "margin",
+                 "decided_by", "note"):
+        assert len(getattr(c, name)) == 299, name
+    assert c.d.shape == (299, 6, 3) and c.normal.shape == (299, 3) and c.h.shape == (299, 3)
+    assert sum(c.counts().values()) == 299
+    valence = np.bincount(bunny[1].ravel(), minlength=len(bunny[0]))
+    np.testing.assert_array_equal(c.valence, valence[c.vertex])  # independent: faces per vertex (closed mesh)

@@ -1,0 +1,23 @@
+"""generator.table1: Table 1 read from the tables, against the paper's printed values."""
+
+from bclss_runtime.table_file import load_tables
+from generator.table1 import PAPER_TABLE1, Table1Row, format_table1, table1_from_tables
+
+# Ginkel & Umlauf (2006), Table 1, typed in from the paper (independent of PAPER_TABLE1)
+PAPER = {5: (0.403, 0.485), 7: (0.404, 0.455), 8: (0.385, 0.474), 9: (0.368, 0.492), 10: (0.353, 0.513),
+         11: (0.339, 0.536), 12: (0.326, 0.562), 13: (0.313, 0.593), 14: (0.301, 0.631)}
+
+
+def test_table1_from_tables_and_its_text():
+    tables = load_tables()
+    rows = table1_from_tables(tables)
+    assert [r.n for r in rows] == sorted(PAPER) and all(isinstance(r, Table1Row) for r in rows)
+    for r in rows:
+        assert (r.paper_r_min, r.paper_r_max) == PAPER[r.n] == tuple(PAPER_TABLE1[r.n])
+        assert r.r_min == float(tables.get(r.n, "bclss", "r_min")) and r.r_max == float(tables.get(r.n, "bclss", "r_max"))
+        # the paper read its values off charts and rounded to 0.001: measured 0.00094 at most
+        assert abs(r.r_min - r.paper_r_min) < 0.001 and abs(r.r_max - r.paper_r_max) < 0.001
+    text = format_table1(rows)
+    for r in rows:
+        line = next(ln for ln in text.splitlines() if ln.split()[:1] == [str(r.n)])
+        assert f"{r.r_min:.5f}" in line and f"{r.r_max:.5f}" in line and f"{r.r_min - r.paper_r_min:+.4f}" in line
