@@ -130,6 +130,6 @@ def test_polar_basis_factors_the_polar_coefficients():
     theta = theta_grid(7, 96)
     _, D1, D2 = polar_coefficients(Q, theta)
     A1, B1, A2, B2 = polar_basis(Q, theta)
-    # measured: 4.4e-16 relative to the largest entry
-    np.testing.assert_allclose(A1 @ B1, D1, rtol=0, atol=4e-15 * np.abs(D1).max())
-    np.testing.assert_allclose(A2 @ B2, D2, rtol=0, atol=4e-15 * np.abs(D2).max())
+    # measured: 0 (the same products); a few ulps leave room for another BLAS
+    np.testing.assert_allclose(A1 @ B1, D1, rtol=0, atol=1e-15 * np.abs(D1).max())
+    np.testing.assert_allclose(A2 @ B2, D2, rtol=0, atol=1e-15 * np.abs(D2).max())

@@ -33,7 +33,7 @@ def test_valence_datasets_without_charts_equal_the_shipped_ones(shipped):
 def test_eigen_datasets_loop_weights(shipped):
     d = eigen_datasets(7, "loop")
     lam = 3 / 8 + np.cos(2 * np.pi / 7) / 4
-    # Loop's beta = (5/8 - lambda^2)/n; measured: equal to 1 ulp
+    # Loop's beta = (5/8 - lambda^2)/n; measured: 0 (1 ulp of room)
     np.testing.assert_allclose(float(_value(d["beta"])), (5 / 8 - lam**2) / 7, rtol=4e-16)
     np.testing.assert_array_equal(_value(d["W"]), shipped.get(7, "loop", "W"))
 

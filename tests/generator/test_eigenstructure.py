@@ -147,6 +147,6 @@ def test_eigenstructure_record_of_one_valence(shipped_tables):
     es = eigenstructure(7, "loop")
     assert isinstance(es, Eigenstructure) and (es.n, es.scheme) == (7, "loop")
     lam = 3 / 8 + np.cos(2 * np.pi / 7) / 4
-    # measured: the 40-digit value rounds to lam within 1 ulp
+    # measured: 0 (the 40-digit value rounds to the float closed form)
     np.testing.assert_allclose(to_float(es.leading)[1:3], [lam, lam], rtol=3e-16)
     np.testing.assert_allclose(to_float(es.leading), shipped_tables.get(7, "loop", "leading_eigenvalues"), rtol=0, atol=0)

@@ -381,9 +381,9 @@ def test_ring_boundaries_from_segment_zero_equal_all_segments():
         D = polar_coefficients(Q, theta)
         lo_all = np.minimum(lo_all, first_nonpositive(*D).min(axis=0))
         hi_all = np.maximum(hi_all, last_nonnegative(*D).max(axis=0))
-    # measured: 1.1e-15 (sample rounding between sectors)
-    np.testing.assert_allclose(lo, lo_all, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(hi, hi_all, rtol=0, atol=1e-13)
+    # measured: 7.3e-15 (the sectors' samples round differently)
+    np.testing.assert_allclose(lo, lo_all, rtol=0, atol=3e-14)
+    np.testing.assert_allclose(hi, hi_all, rtol=0, atol=3e-14)
     c = valence_chart(n, "bclss", k=8, n_theta=360, polish=False, chart=False, refine=False)
     assert isinstance(c, ValenceChart)
-    np.testing.assert_allclose(c.r_lo, lo, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(c.r_lo, lo, rtol=0, atol=1e-15)  # measured 0
