@@ -2,6 +2,14 @@
 
 ``BCLSS_EXHAUSTIVE=full`` runs the tests marked ``exhaustive`` at full size (all
 valences, fine charts); otherwise (CI) they run at a reduced size.
+
+Fixtures for every test folder (runtime, parity, generator):
+
+* ``shipped_tables`` / ``tables``: the shipped table file, loaded once per session;
+  ``tables`` also checks that every supported valence (5, 7..64) carries its shape chart
+  (the runtime tests rely on the true charts).
+* ``bunny``: the bundled bunny ``(V, F)`` (453 vertices, 902 faces), read-only arrays
+  shared by the session: a test that needs to change them copies them.
 """
 
 import os
@@ -16,3 +24,20 @@ def shipped_tables():
     from bclss_runtime.table_file import load_tables
 
     return load_tables()
+
+
+@pytest.fixture(scope="session")
+def tables():
+    from tests.runtime.synthetic_tables import chart_tables
+
+    return chart_tables()
+
+
+@pytest.fixture(scope="session")
+def bunny():
+    from bclss_runtime.bundled import bundled_mesh
+
+    V, F = bundled_mesh()
+    V.setflags(write=False)
+    F.setflags(write=False)
+    return V, F

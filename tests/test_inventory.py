@@ -22,8 +22,6 @@ import inspect
 import pathlib
 import sys
 
-import pytest
-
 TESTS = pathlib.Path(__file__).resolve().parent
 RUNNERS = {"main", "run_cli", "start_cli", "run", "Popen", "check_output", "check_call"}
 """Callables whose argument list is a command line (subprocess.run etc. by attribute name)."""

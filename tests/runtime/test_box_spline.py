@@ -1,4 +1,7 @@
-"""Tests of the numeric box-spline evaluator against exact sympy evaluation (SPEC section 4)."""
+"""The numeric box-spline evaluator (bclss_runtime.box_spline) on the shipped coefficients:
+identities of the box spline (partition of unity, the limit stencil at the corners, the
+down-triangle mapping), input checks, and no sympy at import. Against the generator's exact
+basis: tests/parity/test_box_spline.py."""
 
 import subprocess
 import sys
@@ -6,45 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-sp = pytest.importorskip("sympy")  # the reference is exact sympy evaluation (and the generator)
-
 from bclss_runtime import TableError
 from bclss_runtime import box_spline as rt
-from generator import box_spline as gen
-
-u, v = sp.symbols("u v")
 
 
 @pytest.fixture(scope="module")
-def coeffs():
-    return gen.box_spline_coefficients_float()
-
-
-@pytest.fixture(scope="module")
-def exact_derivatives():
-    """(6, 12) sympy polynomials: [val, du, dv, duu, duv, dvv] of each b_k."""
-    b = gen.basis_polynomials(u, v)
-    return [[sp.diff(bk, u, i, v, j) for bk in b] for i, j in rt.DERIVATIVES]
-
-
-def test_constants_match_generator():
-    assert np.array_equal(rt.OFFSETS, gen.OFFSETS) and rt.OFFSETS.dtype == np.int64
-    assert np.array_equal(rt.MONOMIALS, gen.MONOMIALS) and rt.MONOMIALS.dtype == np.int64
-    assert np.array_equal(rt.down_triangle_offsets(), gen.down_triangle_offsets())
-    assert rt.DERIVATIVES == ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
-
-
-def test_agrees_with_sympy_at_random_points(coeffs, exact_derivatives):
-    rng = np.random.default_rng(20261213)
-    pts = rng.random((40, 2))
-    pts = pts[pts.sum(axis=1) <= 1]
-    B = rt.evaluate_basis(coeffs, pts[:, 0], pts[:, 1])
-    assert B.shape == (6, len(pts), 12) and B.dtype == np.float64
-    for p, (pu, pv) in enumerate(pts):
-        sub = {u: sp.Float(pu, 30), v: sp.Float(pv, 30)}
-        for r in range(6):
-            exact = np.array([float(e.evalf(30, subs=sub)) for e in exact_derivatives[r]])
-            np.testing.assert_allclose(B[r, p], exact, rtol=0, atol=1e-14)
+def coeffs(tables):
+    return np.array(tables.dataset("bclss/box_spline/coefficients"))
 
 
 def test_partition_of_unity_numeric(coeffs):
@@ -71,6 +42,7 @@ def test_corner_values_are_the_limit_stencil(coeffs):
 
 def _cubic_reference():
     """A cubic f (Cartesian), and g = f + h^2/8 Lap f as a function of lattice coordinates."""
+    sp = pytest.importorskip("sympy")  # exact derivatives of the reference cubic
     X, Y, a, c = sp.symbols("X Y a c")
     h = sp.Rational(3, 10)
     f = 1 - 2 * X + X * Y + 3 * Y**2 - X**3 / 2 + 2 * X**2 * Y - Y**3

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.chart_bounds import chart_bounds, has_chart
 from bclss_runtime.classification import (
     DEGENERATE,
@@ -22,17 +21,7 @@ from bclss_runtime.mesh import mesh_connectivity, remove_unreferenced_vertices
 from bclss_runtime.subdivision import subdivide
 
 from .synthetic_meshes import icosphere
-from .synthetic_tables import chart_free_tables, chart_tables
-
-
-@pytest.fixture(scope="module")
-def tables():
-    return chart_tables()
-
-
-@pytest.fixture(scope="module")
-def bunny():
-    return bundled_mesh()
+from .synthetic_tables import chart_free_tables
 
 
 def _stable_chart_class(tables, n, r, theta):

@@ -14,12 +14,6 @@ from bclss_runtime.eigencoefficients import (
 from bclss_runtime.rings import ring_groups
 from bclss_runtime.mesh import mesh_connectivity
 from bclss_runtime.subdivision import subdivide
-from bclss_runtime.table_file import load_tables
-
-
-@pytest.fixture(scope="module")
-def tables():
-    return load_tables()
 
 
 def test_W_is_biorthogonal_to_the_right_eigenvectors(tables):

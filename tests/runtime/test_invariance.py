@@ -22,29 +22,17 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.chart_bounds import chart_bounds
 from bclss_runtime.classification import UNSUPPORTED, classify
 from bclss_runtime.limit import limit_normals, limit_positions
 from bclss_runtime.local_optimisation import correct_optimize
 from bclss_runtime.subdivision import subdivide
 from bclss_runtime.symmetric_correction import correct_symmetric
-from bclss_runtime.table_file import load_tables
 
 hypothesis = pytest.importorskip("hypothesis")  # the test extra
 given, settings, st = hypothesis.given, hypothesis.settings, hypothesis.strategies
 
 MIRROR = np.diag([-1.0, 1.0, 1.0])
-
-
-@pytest.fixture(scope="module")
-def tables():
-    return load_tables()
-
-
-@pytest.fixture(scope="module")
-def bunny():
-    return bundled_mesh()
 
 
 @pytest.fixture(scope="module")

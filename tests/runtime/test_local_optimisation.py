@@ -13,12 +13,6 @@ from bclss_runtime.local_optimisation import correct_optimize, ring_displacement
 from bclss_runtime.optimisation_targets import min_norm_targets, normal_metric, paper_targets
 from bclss_runtime.subdivision import subdivide
 
-from .synthetic_tables import chart_tables
-
-
-@pytest.fixture(scope="module")
-def tables():
-    return chart_tables()
 
 
 @pytest.fixture(scope="module")

@@ -18,11 +18,6 @@ ROOT = Path(__file__).resolve().parents[2]
 FORMATS = sorted(f[1:] for f in MESH_FORMATS)
 
 
-@pytest.fixture(scope="module")
-def bunny():
-    return bundled_mesh("bunny")
-
-
 def hard_values(n, seed=0):
     """Float64 values that stress a text round trip: 17 significant digits, tiny and huge
     exponents, subnormals, negative zero, integers."""

@@ -13,12 +13,6 @@ import numpy as np
 import pytest
 
 from bclss_runtime import eigencoefficients as ec
-from bclss_runtime.table_file import load_tables
-
-
-@pytest.fixture(scope="module")
-def tables():
-    return load_tables()
 
 
 def bits(a):

@@ -4,16 +4,10 @@ valences the tables cannot correct."""
 import numpy as np
 import pytest
 
-from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.classification import CLASS_NAMES, classify
 from bclss_runtime.errors import MeshError, ParameterError, TableError
 from bclss_runtime.limit import limit_normals
 from bclss_runtime.mesh import Mesh
-
-
-@pytest.fixture(scope="module")
-def bunny():
-    return bundled_mesh()
 
 
 @pytest.mark.parametrize("scale", [1e-300, 1e-200, 1e-100, 1e-77, 1e77, 1e100, 1e200, 1e300])

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.classification import ELLIPTIC, HYBRID, HYPERBOLIC, classify
 from bclss_runtime.eigencoefficients import ring_coefficients
 from bclss_runtime.rings import ring_groups
@@ -13,17 +12,6 @@ from bclss_runtime.mesh import mesh_connectivity
 from bclss_runtime.subdivision import subdivide
 from bclss_runtime.symmetric_correction import apply_correction_stencil, correct_symmetric, total_scale_factor
 
-from .synthetic_tables import chart_tables
-
-
-@pytest.fixture(scope="module")
-def tables():
-    return chart_tables()
-
-
-@pytest.fixture(scope="module")
-def bunny():
-    return bundled_mesh()
 
 
 def _plain(V, F, a, b):
