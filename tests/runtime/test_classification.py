@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.chart_bounds import chart_bounds, has_chart
 from bclss_runtime.classification import (
+    DEGENERATE,
     ELLIPTIC,
+    FLAT,
     HYBRID,
     HYPERBOLIC,
     UNSUPPORTED,
@@ -20,17 +21,7 @@ from bclss_runtime.mesh import mesh_connectivity, remove_unreferenced_vertices
 from bclss_runtime.subdivision import subdivide
 
 from .synthetic_meshes import icosphere
-from .synthetic_tables import chart_free_tables, chart_tables
-
-
-@pytest.fixture(scope="module")
-def tables():
-    return chart_tables()
-
-
-@pytest.fixture(scope="module")
-def bunny():
-    return bundled_mesh()
+from .synthetic_tables import chart_free_tables
 
 
 def _stable_chart_class(tables, n, r, theta):
@@ -326,3 +317,41 @@ def test_loop_scheme(bunny, tables):
         code, margin, _ = classify_polar(c.r[rows], c.theta[rows], chart_bounds(tables, int(n), "loop"))
         np.testing.assert_array_equal(c.code[rows], code)
     assert not np.array_equal(c.h[sup], cb.h[sup])  # Loop's W differs from the BCLSS's
+
+
+@pytest.mark.parametrize("scheme", ["bclss", "loop"])
+def test_collapsed_and_flattened_rings_get_no_curved_class(tables, scheme):
+    """A 1-ring collapsed onto one point has no tangent plane wherever it lies (it was
+    flat at (1, 2, 3) and elliptic / hyperbolic at (66, 34, 79): h = 6e-13 of rounding
+    noise decided); a flattened mesh has no curved vertex at any shift."""
+    V, F = icosphere(0)
+    V = V * 100
+    ring = np.unique(F[(F == 0).any(axis=1)])
+    for offset in ([0.0, 0, 0], [1.0, 2, 3], [66.0, 34, 79], [-3e5, 1e5, 7e4]):
+        W = V.copy()
+        W[ring] = offset
+        c = classify(W, F, tables=tables, scheme=scheme)
+        assert c.code[0] == DEGENERATE and c.vertex[0] == 0, offset
+    Vf, Ff = icosphere(2)
+    rng = np.random.default_rng(5)
+    Vf = Vf + 0.05 * rng.uniform(-1, 1, Vf.shape)
+    Vf[:, 2] = 0.0  # overlapping faces, still a valid mesh
+    for shift in (0.0, 10.0, 1e4):
+        c = classify(Vf + [shift, -shift, 0.0], Ff, tables=tables, scheme=scheme)
+        assert c.vertex.size and np.isin(c.code[c.valence != 6], (FLAT, DEGENERATE, UNSUPPORTED)).all(), shift
+
+
+def test_classification_record_fields(bunny, tables):
+    """classify returns a Classification whose arrays all have one entry per reported vertex,
+    and whose counts() add up to that number (the bunny: 299 non-regular vertices)."""
+    from bclss_runtime.classification import Classification
+
+    c = classify(*bunny, tables=tables)
+    assert isinstance(c, Classification) and len(c) == 299
+    for name in ("vertex", "valence", "boundary", "level", "exact_at_level0", "r", "theta", "code", "margin",
+                 "decided_by", "note"):
+        assert len(getattr(c, name)) == 299, name
+    assert c.d.shape == (299, 6, 3) and c.normal.shape == (299, 3) and c.h.shape == (299, 3)
+    assert sum(c.counts().values()) == 299
+    valence = np.bincount(bunny[1].ravel(), minlength=len(bunny[0]))
+    np.testing.assert_array_equal(c.valence, valence[c.vertex])  # independent: faces per vertex (closed mesh)
