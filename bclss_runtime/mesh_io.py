@@ -166,6 +166,16 @@ def read_mesh_file(path, *, triangulate=False, drop_unreferenced=False):
         1-based, with line numbers). The ``vertex`` / ``face`` attributes hold 0-based
         positions in the file's vertex / face order (``edge``: a pair of file vertices).
     """
+    mesh, path, fmt, raw, kept, n_dropped = _read(path, triangulate, drop_unreferenced, Mesh)
+    return MeshFile(mesh.V, mesh.F, path, fmt, kept, n_dropped, raw.n_triangulated, mesh)
+
+
+def _read(path, triangulate, drop_unreferenced, validate):
+    """Read ``path`` and validate its mesh with ``validate(V, F)`` (Mesh or validate_mesh).
+
+    Returns (what ``validate`` returned, path, format, raw mesh, file ids of the kept
+    vertices, number dropped).
+    """
     path = _fspath(path)
     fmt = _format_of(path, "read")
     data = _file_bytes(path)
@@ -194,10 +204,10 @@ def read_mesh_file(path, *, triangulate=False, drop_unreferenced=False):
         keep = np.flatnonzero(used)
         V, F = V[keep], new_id[F]
     try:
-        mesh = Mesh(V, F)
+        checked = validate(V, F)
     except MeshError as exc:
         raise _in_file_terms(path, exc, raw, keep, n_dropped) from None
-    return MeshFile(mesh.V, mesh.F, path, fmt, file_ids[keep], n_dropped, raw.n_triangulated, mesh)
+    return checked, path, fmt, raw, file_ids[keep], n_dropped
 
 
 def read_mesh(path, *, triangulate=False, drop_unreferenced=False):
@@ -220,9 +230,15 @@ def read_mesh(path, *, triangulate=False, drop_unreferenced=False):
     ------
     MeshError
         As :func:`read_mesh_file`.
+
+    Notes
+    -----
+    The same checks as :func:`read_mesh_file`, without building the connectivity it
+    returns with its Mesh (:func:`~bclss_runtime.mesh.validate_mesh`: valences and rings
+    only), so reading alone costs less.
     """
-    m = read_mesh_file(path, triangulate=triangulate, drop_unreferenced=drop_unreferenced)
-    return np.array(m.V), np.array(m.F)
+    (V, F), *_ = _read(path, triangulate, drop_unreferenced, validate_mesh)
+    return V, F
 
 
 def _in_file_terms(path, exc, raw, keep, n_dropped):

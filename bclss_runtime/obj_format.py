@@ -19,8 +19,8 @@ import numpy as np
 
 from .errors import MeshError
 from .raw_mesh import FileNumbering, RawMesh, faces_from_polygons, first_index
-from .text_tokens import (BadToken, line_of_token, line_ranges, parse_floats, parse_ints, token_text,
-                          tokenize, write_rows)
+from .text_tokens import (BadToken, line_of_token, line_ranges, parse_floats, parse_ints, parse_line_block,
+                          token_text, tokenize, write_rows)
 
 __all__ = ["read_obj", "write_obj"]
 
@@ -79,20 +79,29 @@ def read_obj(path, data, triangulate=False):
         raise MeshError(f"{path}: line {tok.line_no[int(vlines[i])]}: vertex {i + 1} has "
                         f"{int(n_args[vlines[i]])} coordinates, needs 3", vertex=i)
     vfirst = first[vlines]
-    try:
-        V = parse_floats(tok, (vfirst[:, None] + np.arange(1, 4)).ravel(), "a vertex coordinate")
-    except BadToken as exc:
-        raise _bad_token(path, tok, exc, "a vertex coordinate") from None
+    V = None
+    if (n_args[vlines] == 3).all():  # the usual block of 'v x y z' lines: one C pass
+        V = parse_line_block(tok, vlines, 3 * vlines.size, np.float64)
+    if V is None:
+        try:
+            V = parse_floats(tok, (vfirst[:, None] + np.arange(1, 4)).ravel(), "a vertex coordinate")
+        except BadToken as exc:
+            raise _bad_token(path, tok, exc, "a vertex coordinate") from None
     V = V.reshape(-1, 3)
     n = V.shape[0]
 
     counts = n_args[flines]
     ffirst = first[flines]
-    refs_tok = line_ranges(ffirst + 1, counts)
-    try:
-        R = parse_ints(tok, refs_tok, "a vertex index", stop_at_slash=b"/" in data)
-    except BadToken as exc:
-        raise _bad_token(path, tok, exc, "a vertex index (the number before any '/')") from None
+
+    def refs_tok():  # the index tokens, when the general path or a message needs them
+        return line_ranges(ffirst + 1, counts)
+
+    R = parse_line_block(tok, flines, int(counts.sum()), np.int64)  # 'f a b c' lines, no '/'
+    if R is None:
+        try:
+            R = parse_ints(tok, refs_tok(), "a vertex index", stop_at_slash=b"/" in data)
+        except BadToken as exc:
+            raise _bad_token(path, tok, exc, "a vertex index (the number before any '/')") from None
     face_of_ref = None
     if (R <= 0).any():
         zero = R == 0
@@ -111,7 +120,7 @@ def read_obj(path, data, triangulate=False):
             k = first_index(bad)
             j = int(face_of_ref[k])
             raise MeshError(
-                f"{path}: {numbering.face(j)}: relative vertex index {token_text(tok, refs_tok[k])!r} "
+                f"{path}: {numbering.face(j)}: relative vertex index {token_text(tok, refs_tok()[k])!r} "
                 f"reaches before the first vertex (only {int(before[np.flatnonzero(neg) == k][0])} "
                 f"vertices precede the line)", face=j)
     else:

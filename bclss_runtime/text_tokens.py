@@ -18,7 +18,8 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 __all__ = ["Tokens", "BadToken", "tokenize", "token_text", "parse_floats", "parse_ints",
-           "line_ranges", "keyword_is", "token_lengths", "quick_lengths", "line_of_token", "write_rows"]
+           "line_ranges", "keyword_is", "token_lengths", "quick_lengths", "line_of_token", "write_rows",
+           "parse_line_block"]
 
 _PAD = 64  # bytes of zeros after the data: room for fixed-width token windows
 _MAX_FLOAT_CHARS = 40  # longer float tokens go the slow (Python float) way
@@ -115,15 +116,20 @@ def tokenize(data, *, comments=b"#", continuation=False):
     if b"\n" not in data and b"\r" in data:  # old Mac line ends
         data = data.replace(b"\r", b"\n")
     line_breaks = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == 10)
+    newline = line_breaks
     if continuation and b"\\" in data:  # same-length replacement keeps every offset
         data = data.replace(b"\\\r\n", b"   ").replace(b"\\\n", b"  ")
+        newline = None
     buf = np.frombuffer(data, dtype=np.uint8)
     ws = buf <= 32  # space and every control byte separate tokens
-    start = np.flatnonzero(ws[:-1] > ws[1:]) + 1
-    if buf.size and not ws[0]:
+    start = np.flatnonzero(ws[:-1] > ws[1:])
+    start += 1
+    del ws
+    if buf.size and buf[0] > 32:
         start = np.concatenate([[0], start])
     n_tok = start.size
-    newline = line_breaks if not continuation else np.flatnonzero(buf == 10)
+    if newline is None:  # the joined lines' breaks are gone
+        newline = np.flatnonzero(buf == 10)
     first = np.zeros(n_tok + 1, dtype=bool)
     first[np.searchsorted(start, newline)] = True
     first[0] = True
@@ -378,6 +384,68 @@ def parse_ints(tokens, index, what="integer", stop_at_slash=False):
         value += win[:, c]
     value[c0 == 45] *= -1
     return value
+
+
+_SPACES = b"\t\n\x0b\x0c\r "  # the whitespace both parsers agree on
+_INT_CHARS = _SPACES + b"0123456789+-"
+_FLOAT_CHARS = _INT_CHARS + b".eE"
+
+
+def parse_line_block(tokens, lines, n_values, dtype):
+    """All argument tokens of consecutive lines as numbers in one C pass, or None.
+
+    The fast path of :func:`parse_floats` / :func:`parse_ints` for the common layout of
+    text mesh files: a block of lines each made of a one-byte keyword (``v``, ``f``)
+    followed by plain decimal numbers. The block's bytes are copied, the keywords blanked,
+    and the copy parsed by ``np.fromstring(..., sep=" ")`` (correctly rounded, as Python's
+    ``float``). Anything else in the block (a comment, a ``/``, a letter, ``nan``, a
+    token that is not one whole number, a number of 18 or more digits) returns None, and
+    the caller takes the general path, which names the token at fault.
+
+    Parameters
+    ----------
+    tokens : Tokens
+    lines : (k,) int64 array
+        Indices into ``tokens.line_first`` of the lines, ascending and consecutive; the
+        first token of each is one byte long (the caller checked it).
+    n_values : int
+        The number of argument tokens of these lines (tokens after the keywords).
+    dtype : {numpy.float64, numpy.int64}
+
+    Returns
+    -------
+    values : (n_values,) array of ``dtype``, or None
+
+    Notes
+    -----
+    Every token yields at least one number or a parse error, and two numbers need a
+    separator between them, so ``n_values`` numbers from ``n_values`` tokens means one
+    number per token, each token read whole: the values are those of the general path.
+    """
+    lines = np.asarray(lines, dtype=np.int64)
+    if lines.size == 0 or int(lines[-1]) - int(lines[0]) + 1 != lines.size:
+        return None
+    first = tokens.line_first[lines[0]]
+    after = int(lines[-1]) + 1
+    lo = int(tokens.start[first])
+    hi = (int(tokens.start[tokens.line_first[after]]) if after < tokens.line_first.size
+          else tokens.buf.size - _PAD)
+    block = tokens.buf[lo:hi].copy()
+    block[tokens.start[tokens.line_first[lines]] - lo] = 32  # the keywords
+    is_float = np.dtype(dtype).kind == "f"
+    text = block.tobytes()
+    del block
+    if text.translate(None, _FLOAT_CHARS if is_float else _INT_CHARS):
+        return None  # some other byte: a comment, '/', a letter, ...
+    try:
+        values = np.fromstring(text, dtype=dtype, sep=" ")
+    except ValueError:  # a token that is no whole number
+        return None
+    if values.size != n_values:
+        return None
+    if not is_float and values.size and max(int(values.max()), -int(values.min())) >= 10 ** _MAX_INT_DIGITS:
+        return None  # too many digits (or saturated): the general path says so
+    return values
 
 
 def write_rows(fh, fmt, rows, chunk=1 << 17, offset=0):

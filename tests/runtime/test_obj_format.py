@@ -259,3 +259,20 @@ def test_assimp_files():
         read_mesh(DATA / "assimp" / "number_formats.obj")
     with pytest.raises(MeshError, match=r"box_UTF16BE\.obj: not a text OBJ file .*UTF-16"):
         read_mesh(DATA / "assimp" / "box_UTF16BE.obj")
+
+
+def test_one_pass_blocks_and_the_general_path_read_the_same(tmp_path):
+    """A plain file takes the one-pass block parse; a trailing comment sends it the general way."""
+    from bclss_runtime.bundled import bundled_mesh
+
+    V, F = bundled_mesh()
+    V = V * np.exp2(np.arange(V.shape[0]) % 40 - 20)[:, None]  # all kinds of magnitudes
+    lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in V.tolist()] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in F]
+    plain = write(tmp_path, "plain.obj", "\n".join(lines) + "\n")
+    lines[3] += "  # a comment"
+    lines[-2] += "  # another"
+    general = write(tmp_path, "general.obj", "\n".join(lines) + "\n")
+    for p in (plain, general):
+        V1, F1 = read_mesh(p)
+        assert np.array_equal(V1.view(np.int64), V.view(np.int64))  # bit for bit
+        np.testing.assert_array_equal(F1, F)

@@ -4,8 +4,8 @@ own ``str.split``, ``float`` and ``int``."""
 import numpy as np
 import pytest
 
-from bclss_runtime.text_tokens import (BadToken, keyword_is, line_of_token, parse_floats, parse_ints, token_lengths,
-                                       token_text, tokenize)
+from bclss_runtime.text_tokens import (BadToken, keyword_is, line_of_token, parse_floats, parse_ints, parse_line_block,
+                                       token_lengths, token_text, tokenize)
 
 
 def random_text(seed, n_lines=400):
@@ -95,3 +95,68 @@ def test_parse_ints_rejects(bad):
 def test_keyword_is():
     tok = tokenize(b"facet FACET facets endfacet vertex fac")
     assert keyword_is(tok, np.arange(6), b"facet").tolist() == [True, True, False, False, False, False]
+
+
+def _block(lines_text, keyword=b"v"):
+    """Tokens of ``lines_text`` and the indices of its ``keyword`` lines."""
+    tok = tokenize(lines_text, comments=b"#", continuation=True)
+    kw = tok.buf[tok.start[tok.line_first]]
+    single = tok.buf[tok.start[tok.line_first] + 1] <= 32
+    return tok, np.flatnonzero(single & (kw == keyword[0]))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_line_block_floats_equal_python_float_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal(3000) * np.exp2(rng.integers(-1070, 1020, 3000))
+    x[::97] = 0.0
+    x[1::97] = -0.0
+    forms = ["%r", "%.17g", "%.8f", "%e", "%+.3E", "%.0f."]
+    words = [(forms[i % len(forms)] % v).replace("inf", "1e999") for i, v in enumerate(x.tolist())]
+    words[5] = ".5"
+    words[6] = "-.25e-3"
+    text = "".join(f"v {words[i]}  {words[i + 1]}\t{words[i + 2]}\r\n" for i in range(0, 3000, 3)).encode()
+    tok, lines = _block(b"o thing\n" + text + b"f 1 2 3\n")
+    got = parse_line_block(tok, lines, 3000, np.float64)
+    expected = np.array([float(w) for w in words])
+    assert got is not None
+    assert np.array_equal(got.view(np.int64), expected.view(np.int64))  # bits, signed zeros too
+    general = parse_floats(tok, (tok.line_first[lines][:, None] + np.arange(1, 4)).ravel())
+    assert np.array_equal(general.view(np.int64), got.view(np.int64))
+
+
+def test_line_block_ints_equal_python_int():
+    rng = np.random.default_rng(1)
+    vals = rng.integers(-10**17, 10**17, 999)
+    vals[1::3] = np.abs(vals[1::3])  # written with a '+'
+    text = "".join(f"f {vals[i]} +{abs(vals[i + 1])} {vals[i + 2]}\n" for i in range(0, 999, 3)).encode()
+    tok, lines = _block(text, b"f")
+    got = parse_line_block(tok, lines, 999, np.int64)
+    assert got is not None and got.dtype == np.int64
+    np.testing.assert_array_equal(got, [int(v) for v in vals])
+
+
+@pytest.mark.parametrize("text,dtype", [
+    (b"v 1 2 3\nv 4 5 6 # note\n", np.float64),  # a comment in the block
+    (b"v 1 2 3\n# note\nv 4 5 6\n", np.float64),  # a comment line in the block
+    (b"v 1 2 nan\nv 4 5 6\n", np.float64),  # not a plain decimal
+    (b"v 1 2 3\nv 4 5 1.2.3\n", np.float64),  # two numbers in one token
+    (b"v 1 2 3\nv 4 5 0x1p3\n", np.float64),
+    (b"v 1 2 3\nv 4 5 1_0\n", np.float64),  # Python's float takes it, the general path not
+    (b"f 1 2 3\nf 4 5 6/7\n", np.int64),  # v/vt references
+    (b"f 1 2 3\nf 4 5 1-2\n", np.int64),
+    (b"f 1 2 3\nf 4 5 1.5\n", np.int64),
+    (b"f 1 2 3\nf 4 5 1000000000000000000\n", np.int64),  # 19 digits: the general path refuses
+    (b"f 1 2 3\nf 4 5 -99999999999999999999\n", np.int64),  # saturates in C
+])
+def test_line_block_declines_anything_but_plain_numbers(text, dtype):
+    tok, lines = _block(text, b"v" if dtype is np.float64 else b"f")
+    assert parse_line_block(tok, lines, 6, dtype) is None
+
+
+def test_line_block_declines_lines_that_are_not_consecutive():
+    tok, lines = _block(b"v 1 2 3\nvt 0 0\nv 4 5 6\n")
+    assert lines.tolist() == [0, 2]
+    assert parse_line_block(tok, lines, 6, np.float64) is None
+    tok, lines = _block(b"v 1 2 3\nv 4 5\n")
+    assert parse_line_block(tok, lines, 6, np.float64) is None  # 5 numbers, not 6
