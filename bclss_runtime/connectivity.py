@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import compiled_fans
 from .corner_fans import fan_connectivity
 from .errors import MeshError
 from .rings import RingTopology
@@ -196,12 +197,18 @@ def build(F, n, rings_only=False):
     Notes
     -----
     A valid mesh takes the fast path (:mod:`bclss_runtime.corner_fans`: each vertex's
-    fan from its own corners, no sort of the half-edges). Anything it does not accept
+    fan from its own corners, no sort of the half-edges; for ``rings_only`` on a large
+    mesh the same in compiled code when numba is installed, :mod:`bclss_runtime.compiled_fans`). Anything it does not accept
     goes to :func:`checked_build`, which gives the same result on a valid mesh and
     otherwise raises the MeshError naming the offending edge or vertex.
     """
-    fans = fan_connectivity(F, n, rings_only)
-    if fans is None:
+    fans = compiled_fans.ring_fans(F, n) if rings_only else compiled_fans.NOT_USED
+    if fans is compiled_fans.NOT_USED:
+        fans = fan_connectivity(F, n, rings_only)
+    if fans is None:  # an irregular mesh, or one the fast path leaves to the checks
+        from .mesh import check_referenced
+
+        check_referenced(F, n)
         return checked_build(F, n, rings_only)
     if rings_only:
         return RingTopology(n_vertices=int(n), valence=fans["valence"],

@@ -42,7 +42,7 @@ def _as_array(x, what):
         raise MeshError(f"{what} cannot be read as an array: {exc}") from None
 
 
-def coerce_mesh(V, F):
+def coerce_mesh(V, F, copy=True, check_unreferenced=True):
     """Check and convert a triangle mesh once, at the public boundary.
 
     Parameters
@@ -51,13 +51,20 @@ def coerce_mesh(V, F):
         Vertex positions (any real integer or float dtype).
     F : (m,3) array_like of integers
         Faces as vertex indices, counter-clockwise seen from outside.
+    copy : bool
+        True (default): return copies. False: the inputs themselves where they already
+        are C-contiguous float64 / int64 (for callers that only read them).
+    check_unreferenced : bool
+        False leaves the unreferenced-vertex check to the caller
+        (:func:`~bclss_runtime.connectivity.build` makes it on its checked path; its
+        fast path declines a mesh with a vertex without faces).
 
     Returns
     -------
     V : (n,3) float64 array
-        C-contiguous copy; the input is never modified.
+        C-contiguous copy (or the input, see ``copy``); the input is never modified.
     F : (m,3) int64 array
-        C-contiguous copy.
+        C-contiguous copy (or the input).
 
     Raises
     ------
@@ -93,8 +100,8 @@ def coerce_mesh(V, F):
             f"face {f} has vertex index {int(F[f][bad[f]][0])} outside [0, {n}) "
             f"(faces {listing(faces)})", face=f
         )
-    V = np.array(V, dtype=np.float64, order="C", copy=True)
-    F = np.array(F, dtype=np.int64, order="C", copy=True)
+    V = np.array(V, dtype=np.float64, order="C", copy=True if copy else None)
+    F = np.array(F, dtype=np.int64, order="C", copy=True if copy else None)
     if not np.isfinite(V).all():
         verts = np.flatnonzero(~np.isfinite(V).all(axis=1))
         raise MeshError(
@@ -112,6 +119,13 @@ def coerce_mesh(V, F):
             f"face {f} is degenerate (repeated vertex index: {F[f].tolist()}) "
             f"(faces {listing(faces)})", face=f
         )
+    if check_unreferenced:
+        check_referenced(F, n)
+    return V, F
+
+
+def check_referenced(F, n):
+    """Raise MeshError naming the first vertex of ``range(n)`` that no face of ``F`` uses."""
     used = np.zeros(n, dtype=bool)
     used[F.ravel()] = True
     if not used.all():
@@ -120,7 +134,6 @@ def coerce_mesh(V, F):
             f"vertex {int(verts[0])} is not used by any face (unreferenced vertices "
             f"{listing(verts)}); drop them with remove_unreferenced_vertices(V, F)", vertex=verts[0]
         )
-    return V, F
 
 
 def remove_unreferenced_vertices(V, F):
@@ -202,7 +215,7 @@ class Mesh:
     __slots__ = ("V", "F", "connectivity")
 
     def __init__(self, V, F):
-        V, F = coerce_mesh(V, F)
+        V, F = coerce_mesh(V, F, check_unreferenced=False)  # build() checks, where its fast path cannot
         self._set(V, F, _connectivity.build(F, V.shape[0]))
 
     def _set(self, V, F, conn):
@@ -280,7 +293,7 @@ def validate_mesh(V, F):
     MeshError
         Everything :func:`coerce_mesh` and :func:`mesh_connectivity` check.
     """
-    V, F = coerce_mesh(V, F)
+    V, F = coerce_mesh(V, F, check_unreferenced=False)
     _connectivity.build(F, V.shape[0], rings_only=True)
     return V, F
 
@@ -349,5 +362,5 @@ def validated_rings(V, F=None):
     if isinstance(V, Mesh) or F is None:
         mesh = as_mesh(V, F)
         return mesh.V, mesh.connectivity
-    V, F = coerce_mesh(V, F)
+    V, F = coerce_mesh(V, F, copy=False, check_unreferenced=False)  # read only, never kept
     return V, _connectivity.build(F, V.shape[0], rings_only=True)
