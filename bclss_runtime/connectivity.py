@@ -166,6 +166,17 @@ class MeshConnectivity:
 
 
 
+def _frozen(F):
+    """``F`` itself if it is a read-only array owning its data (a Mesh's), else a copy.
+
+    :class:`~bclss_runtime.mesh.Mesh` freezes its faces before building, so that the
+    connectivity shares them instead of holding the faces a second time.
+    """
+    if F.flags.writeable or not F.flags.owndata:
+        return F.copy()
+    return F
+
+
 def _readonly(*arrays):
     for a in arrays:
         a.setflags(write=False)
@@ -219,7 +230,7 @@ def build(F, n, rings_only=False):
         loops = _boundary_loops(bh, F.ravel(), F[:, [1, 2, 0]].ravel(), fans["start"])
     else:
         loops = []
-    F = F.copy()
+    F = _frozen(F)
     conn = dict(fans)
     del conn["boundary_half"], conn["start"]
     _readonly(F, *conn.values(), *loops)
@@ -341,7 +352,7 @@ def checked_build(F, n, rings_only=False):
 
     loops = _boundary_loops(boundary_half, tail, head, start)
     face_edges = face_edges.reshape(m, 3)
-    F = F.copy()
+    F = _frozen(F)
     _readonly(F, edges, face_edges, edge_half, valence, offsets, ring, ring_edges, is_bv, *loops)
     return MeshConnectivity(
         n_vertices=int(n),

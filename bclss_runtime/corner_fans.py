@@ -105,11 +105,12 @@ def fan_connectivity(F, n, rings_only=False):
                   ring=out.ring[:R])
     if rings_only:
         return arrays
+    face_edges = out.face_edges.astype(np.int64)
     arrays.update(
         edges=out.edges.astype(np.int64).T,  # (E, 2) views of (2, E): refinement's layout
-        face_edges=out.face_edges.astype(np.int64).reshape(m, 3),
+        face_edges=face_edges.reshape(m, 3),
         edge_halfedges=out.edge_half.astype(np.int64).T,
-        ring_edges=np.take(out.face_edges, out.spoke[:R]).astype(np.int64),
+        ring_edges=face_edges.take(out.spoke[:R]),
         start=out.start,
         boundary_half=np.sort(out.start[bnd]),
     )
@@ -141,17 +142,18 @@ def _corners_by_vertex(F, payload, n):
 def _blocks(nfa):
     """(K, vertices) blocks: equal number of corners, merged with padding while that is cheap."""
     count = np.bincount(nfa)
-    ks = np.flatnonzero(count)
+    ks = np.flatnonzero(count).tolist()
+    count = count.tolist()
     blocks, lo = [], 0
-    while lo < ks.size:
-        hi, exact = lo, int(count[ks[lo]]) * int(ks[lo]) ** 2
-        while hi + 1 < ks.size:
-            k = int(ks[hi + 1])
-            more = exact + int(count[k]) * k * k
-            if int(count[ks[lo]:k + 1].sum()) * k * k > more + _SMALL:  # padding costs
+    while lo < len(ks):
+        hi, exact, verts = lo, count[ks[lo]] * ks[lo] ** 2, count[ks[lo]]
+        while hi + 1 < len(ks):
+            k = ks[hi + 1]
+            more = exact + count[k] * k * k
+            if (verts + count[k]) * k * k > more + _SMALL:  # padding costs
                 break
-            hi, exact = hi + 1, more
-        k_lo, k_hi = int(ks[lo]), int(ks[hi])
+            hi, exact, verts = hi + 1, more, verts + count[k]
+        k_lo, k_hi = ks[lo], ks[hi]
         sel = nfa == k_lo if k_lo == k_hi else (nfa >= k_lo) & (nfa <= k_hi)
         blocks.append((k_hi, np.flatnonzero(sel)))
         lo = hi + 1
@@ -286,14 +288,14 @@ def _write(fan, out):
     offv = out.offsets.take(fan.verts)
     if closed and fan.kv.min() == K:  # every ring fills rows 0..K-1
         spos = (offv[None, :] + np.arange(K)[:, None]).T.copy()
-        out.ring[spos] = ring[:K].T.astype(np.int64)
+        out.ring[spos] = ring[:K].T
     else:
         val = fan.kv + fan.boundary
         slots = np.arange(Kp)[:, None]
         spos = offv[None, :] + slots  # (K+1, G) ring slots; beyond a ring: the sink
         spos[slots >= val] = out.ring.size - 1
         spos = spos.T.copy()  # vertex by vertex: the writes run along the ring
-        out.ring[spos] = ring.T.astype(np.int64)
+        out.ring[spos] = ring.T
     if not out.full:
         return
     cw = fan.corner  # (K, G); entries beyond a fan are padding

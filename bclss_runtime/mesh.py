@@ -216,6 +216,7 @@ class Mesh:
 
     def __init__(self, V, F):
         V, F = coerce_mesh(V, F, check_unreferenced=False)  # build() checks, where its fast path cannot
+        F.setflags(write=False)  # frozen first: the connectivity then shares F (no second copy)
         self._set(V, F, _connectivity.build(F, V.shape[0]))
 
     def _set(self, V, F, conn):

@@ -20,10 +20,14 @@ heap is not), and, for ours and the peer alike, the growth of the peak resident 
     python benchmarks/bench_runtime.py [--baseline DIR] [--repeat 5] [--cases classify,...]
 
 ``--baseline DIR`` is a checkout of the runtime to compare with, e.g. a worktree of the
-branch point: ``git worktree add --detach /tmp/rtperf-base main``.
+branch point: ``git worktree add --detach /tmp/rtperf-base main``. Rows ``ours`` run the
+numpy path (``BCLSS_COMPILED=0``, what a user without the ``fast`` extra gets); rows
+``ours+nb`` run with the compiled ring kernel where numba is installed
+(:mod:`bclss_runtime.compiled_fans`; ``--no-compiled`` leaves them out).
 """
 
 import argparse
+import importlib.util
 import json
 import os
 import subprocess
@@ -138,6 +142,11 @@ for case in cases:
     if mode == "rss":  # warm up (lazy imports, caches) on the bunny, then one call
         B, FB = data["bunny_V"], data["bunny_F"]
         classify(B, FB, tables), subdivide(B, FB, 1), igl.loop(B, FB, 1), igl.gaussian_curvature(B, FB)
+        try:  # load the compiled kernel too, if this tree has one and it is on
+            from bclss_runtime.compiled_fans import ring_fans
+            ring_fans(FB, B.shape[0], force=True)
+        except ImportError:
+            pass
         res[case] = dict(rss=rss_growth(ours if who == "ours" else peer))
         continue
     r = repeat * (20 if "bunny" in case else 1)
@@ -152,8 +161,8 @@ print(json.dumps(res))
 '''
 
 
-def _worker(tree, args):
-    env = dict(os.environ, PYTHONPATH=str(tree))
+def _worker(tree, args, compiled="1"):
+    env = dict(os.environ, PYTHONPATH=str(tree), BCLSS_COMPILED=compiled)
     out = subprocess.run([sys.executable, "-c", _WORKER, *args], capture_output=True, text=True,
                          env=env, cwd=str(tree))
     if out.returncode:
@@ -161,12 +170,12 @@ def _worker(tree, args):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def run_tree(tree, meshes, repeat, cases):
+def run_tree(tree, meshes, repeat, cases, compiled="1"):
     """Timings and traced peaks in one process; peak-RSS growth in a fresh one per call."""
-    res = _worker(tree, [str(meshes), str(repeat), ",".join(cases)])
+    res = _worker(tree, [str(meshes), str(repeat), ",".join(cases)], compiled)
     for case in cases:
         for who in ("ours", "peer"):
-            rss = _worker(tree, [str(meshes), "1", case, f"rss:{who}"])[case]["rss"]
+            rss = _worker(tree, [str(meshes), "1", case, f"rss:{who}"], compiled)[case]["rss"]
             res[case]["rss" if who == "ours" else "peer_rss"] = rss
     return res
 
@@ -177,13 +186,20 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--points", type=int, default=1_000_000)
     ap.add_argument("--cases", default=",".join(GOALS))
+    ap.add_argument("--no-compiled", dest="compiled", action="store_false",
+                    help="leave out the run with the compiled kernel (numba)")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()),
                     help="directory for the generated meshes (reused)")
     args = ap.parse_args(argv)
     cases = args.cases.split(",")
     meshes = _meshes(args.cache, args.points)
-    trees = [("ours", ROOT)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
-    results = {label: run_tree(tree, meshes, args.repeat, cases) for label, tree in trees}
+    trees = [("ours", ROOT, "0")]  # the numpy path (the default without the 'fast' extra)
+    if args.compiled and importlib.util.find_spec("numba") is not None:
+        trees.append(("ours+nb", ROOT, "1"))  # with the compiled kernel (numba installed)
+    if args.baseline:
+        trees.append(("baseline", args.baseline.resolve(), "0"))
+    results = {label: run_tree(tree, meshes, args.repeat, cases, compiled)
+               for label, tree, compiled in trees}
     print(f"medians of {args.repeat} runs (bunny: {20 * args.repeat}); CPU s (wall s); "
           f"ratio = peer CPU / ours CPU; peak = tracemalloc peak of one call (x its input "
           f"(i) or output (o) arrays); rss = growth of the peak RSS during one call, fresh process")
@@ -191,7 +207,7 @@ def main(argv=None):
           f"{'goal':>5s} {'peak MB':>8s} {'x size':>7s} {'bound':>6s} {'rss MB':>7s} {'peer rss':>8s}")
     for case in cases:
         goal, bound, of = GOALS[case]
-        for label, _ in trees:
+        for label, _, _ in trees:
             r = results[label][case]
             ratio = r["peer_cpu"] / r["cpu"]
             print(f"{case:22s} {label:8s} {r['cpu']:9.4f} ({r['wall']:6.4f}) "

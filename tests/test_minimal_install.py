@@ -19,7 +19,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 BUNNY_OBJ = ROOT / "bclss_runtime" / "data" / "bunny.obj"
-OPTIONAL = ("meshio", "matplotlib", "sympy", "mpmath", "trimesh", "igl")  # extras and test-only packages
+OPTIONAL = ("meshio", "matplotlib", "sympy", "mpmath", "trimesh", "igl", "numba")  # extras and test-only packages
 PRESENT = [m for m in OPTIONAL if importlib.util.find_spec(m) is not None]
 # the console script of this environment; cwd is a temporary directory, so the installed
 # package is imported (the wheel's copy after a non-editable install), not the checkout
