@@ -55,8 +55,8 @@ def _kernel():
     return _KERNEL[0]
 
 
-def ring_fans(F, n, force=False):
-    """Valences, boundary flags and rings of faces ``F`` by the compiled kernel.
+def ring_fans(F, n, force=False, full=False):
+    """Valences, boundary flags and rings (and, with ``full``, edges) of faces ``F``, compiled.
 
     Parameters
     ----------
@@ -65,12 +65,16 @@ def ring_fans(F, n, force=False):
     n : int
     force : bool
         Use the kernel whatever the mesh size (tests).
+    full : bool
+        Also the edge arrays of the full connectivity.
 
     Returns
     -------
     arrays : dict, None or NOT_USED
         ``valence`` (n,) int64, ``is_boundary_vertex`` (n,) bool, ``ring_offsets``
-        (n+1,) int64 and ``ring`` (R,) int64, equal to
+        (n+1,) int64 and ``ring`` (R,) int64 and, with ``full``, ``edges``,
+        ``face_edges``, ``edge_halfedges``, ``ring_edges``, ``start`` and
+        ``boundary_half``: equal to
         :func:`~bclss_runtime.corner_fans.fan_connectivity`'s; None where that
         declines the mesh; :data:`NOT_USED` when the kernel does not apply.
     """
@@ -86,14 +90,32 @@ def ring_fans(F, n, force=False):
     valence = np.empty(n, dtype=np.int64)
     boundary = np.empty(n, dtype=np.bool_)
     offsets = np.empty(n + 1, dtype=np.int64)
-    if not _kernel()(F, int(n), MAX_CORNERS, valence, boundary, offsets, ring):
+    size = 3 * m + n if full else 0
+    spoke = np.empty(size, dtype=np.int64)  # a half-edge of each spoke, then its edge
+    start = np.empty(n if full else 0, dtype=np.int64)
+    face_edges = np.empty(3 * m if full else 0, dtype=np.int64)
+    edges = np.empty((2, size), dtype=np.int64)  # at most one edge per ring slot
+    edge_half = np.empty((2, size), dtype=np.int64)
+    E = _kernel()(F, int(n), MAX_CORNERS, full, valence, boundary, offsets, ring, spoke, start,
+                  face_edges, edges, edge_half)
+    if E < 0:
         return None
-    return dict(valence=valence, is_boundary_vertex=boundary, ring_offsets=offsets,
-                ring=ring[:offsets[n]])
+    R = int(offsets[n])
+    arrays = dict(valence=valence, is_boundary_vertex=boundary, ring_offsets=offsets, ring=ring[:R])
+    if full:
+        arrays.update(edges=np.ascontiguousarray(edges[:, :E]).T,  # (E, 2) views of (2, E), as there
+                      face_edges=face_edges.reshape(m, 3),
+                      edge_halfedges=np.ascontiguousarray(edge_half[:, :E]).T,
+                      ring_edges=spoke[:R], start=start, boundary_half=np.sort(start[boundary]))
+    return arrays
 
 
-def _ring_fans(F, n, max_corners, valence, boundary, offsets, ring):  # pragma: no cover - compiled
-    """The kernel: fills the outputs and returns True, or returns False (declined)."""
+def _ring_fans(F, n, max_corners, full, valence, boundary, offsets, ring, spoke, start,
+               face_edges, edges, edge_half):  # pragma: no cover - compiled
+    """The kernel: fills the outputs and returns the number of edges (0 for rings only), or -1.
+
+    -1: declined. With ``full``, ``spoke`` holds the spoke edge of every ring slot on return.
+    """
     m = F.shape[0]
     indptr = np.zeros(n + 1, dtype=np.int64)
     for f in range(m):
@@ -102,25 +124,34 @@ def _ring_fans(F, n, max_corners, valence, boundary, offsets, ring):  # pragma: 
     for v in range(n):
         c = indptr[v + 1]
         if c == 0 or c > max_corners:
-            return False
+            return -1
         indptr[v + 1] = indptr[v] + c
     pos = indptr[:n].copy()
-    H = np.empty(3 * m, dtype=np.int32)  # per corner in vertex order: head and third
+    H = np.empty(3 * m, dtype=np.int32)  # per corner in vertex order: head, third, corner id
     T = np.empty(3 * m, dtype=np.int32)
+    C = np.empty(3 * m if full else 0, dtype=np.int32)
     for f in range(m):  # ascending corner order within each vertex
         a, b, c = F[f, 0], F[f, 1], F[f, 2]
         p = pos[a]
         H[p], T[p] = b, c
+        if full:
+            C[p] = 3 * f
         pos[a] = p + 1
         p = pos[b]
         H[p], T[p] = c, a
+        if full:
+            C[p] = 3 * f + 1
         pos[b] = p + 1
         p = pos[c]
         H[p], T[p] = a, b
+        if full:
+            C[p] = 3 * f + 2
         pos[c] = p + 1
     succ = np.empty(max_corners, dtype=np.int64)
     n_heads = np.empty(max_corners, dtype=np.int64)
+    walk = np.empty(max_corners, dtype=np.int64)  # the corners in fan order (full)
     off = 0
+    n_edges = 0
     offsets[0] = 0
     for v in range(n):
         s0 = indptr[v]
@@ -135,14 +166,14 @@ def _ring_fans(F, n, max_corners, valence, boundary, offsets, ring):  # pragma: 
                     cnt += 1
                     nxt = i
             if cnt > 1:
-                return False  # an edge used twice in the same direction
+                return -1  # an edge used twice in the same direction
             n_heads[j] = cnt
             succ[j] = nxt
             if cnt == 0:
                 bnd = True  # the fan ends at corner j
         if K < 3 and not bnd:
-            return False
-        start = 0
+            return -1
+        first = 0
         if bnd:  # the first corner whose head is no third
             for i in range(K):
                 h = H[s0 + i]
@@ -152,28 +183,60 @@ def _ring_fans(F, n, max_corners, valence, boundary, offsets, ring):  # pragma: 
                         found = True
                         break
                 if not found:
-                    start = i
+                    first = i
                     break
-        c = start
+        c = first
         count = 0
-        last = start
+        last = first
         while c >= 0:
             if count == K:
-                return False  # the walk goes on past K corners
+                return -1  # the walk goes on past K corners
             ring[off + count] = H[s0 + c]
+            walk[count] = c
             count += 1
             last = c
-            if n_heads[c] == 0 or succ[c] == start:
+            if n_heads[c] == 0 or succ[c] == first:
                 c = -1
             else:
                 c = succ[c]
         if count != K:
-            return False  # the fan closes or ends early: more than one fan
+            return -1  # the fan closes or ends early: more than one fan
+        val = K + 1 if bnd else K
         if bnd:
             ring[off + K] = T[s0 + last]
-        val = K + 1 if bnd else K
+        if full:
+            start[v] = C[s0 + walk[0]]
+            for s in range(val):
+                p = ring[off + s]
+                h_out = C[s0 + walk[s]] if s < K else -1  # v -> p_s
+                if s == 0 and bnd:
+                    h_in = -1
+                else:  # p_s -> v: the half-edge before corner s - 1 (cyclically) in its face
+                    q = C[s0 + walk[s - 1 if s > 0 else K - 1]]
+                    h_in = q - 1 if q % 3 else q + 2
+                spoke[off + s] = h_out if s < K else h_in
+                if p > v:  # the edge (v, p): its place among v's larger neighbours
+                    rank = 0
+                    for t in range(val):
+                        if v < ring[off + t] < p:
+                            rank += 1
+                    e = n_edges + rank
+                    edges[0, e] = v
+                    edges[1, e] = p
+                    edge_half[0, e] = h_out
+                    edge_half[1, e] = h_in
+                    if h_out >= 0:
+                        face_edges[h_out] = e
+                    if h_in >= 0:
+                        face_edges[h_in] = e
+            for s in range(val):
+                if ring[off + s] > v:
+                    n_edges += 1
         valence[v] = val
         boundary[v] = bnd
         off += val
         offsets[v + 1] = off
-    return True
+    if full:
+        for r in range(off):
+            spoke[r] = face_edges[spoke[r]]
+    return n_edges

@@ -208,12 +208,12 @@ def build(F, n, rings_only=False):
     Notes
     -----
     A valid mesh takes the fast path (:mod:`bclss_runtime.corner_fans`: each vertex's
-    fan from its own corners, no sort of the half-edges; for ``rings_only`` on a large
-    mesh the same in compiled code when numba is installed, :mod:`bclss_runtime.compiled_fans`). Anything it does not accept
-    goes to :func:`checked_build`, which gives the same result on a valid mesh and
+    fan from its own corners, no sort of the half-edges; on a large mesh the same in
+    compiled code when numba is installed, :mod:`bclss_runtime.compiled_fans`).
+    Anything it does not accept goes to :func:`checked_build`, which gives the same result on a valid mesh and
     otherwise raises the MeshError naming the offending edge or vertex.
     """
-    fans = compiled_fans.ring_fans(F, n) if rings_only else compiled_fans.NOT_USED
+    fans = compiled_fans.ring_fans(F, n, full=not rings_only)
     if fans is compiled_fans.NOT_USED:
         fans = fan_connectivity(F, n, rings_only)
     if fans is None:  # an irregular mesh, or one the fast path leaves to the checks

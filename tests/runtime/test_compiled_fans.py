@@ -38,18 +38,24 @@ def test_small_meshes_and_the_switch_take_the_numpy_path(monkeypatch):
     assert compiled_fans.ring_fans(F, V.shape[0], force=True) is compiled_fans.NOT_USED
 
 
+FULL_KEYS = FIELDS + ("edges", "face_edges", "edge_halfedges", "ring_edges", "start", "boundary_half")
+
+
 def assert_same_rings(F, n):
-    """The kernel's rings equal the numpy path's (or both decline)."""
+    """The kernel's arrays equal the numpy path's (or both decline), rings only and full."""
     pytest.importorskip("numba")
-    got = compiled_fans.ring_fans(F, n, force=True)
-    ref = corner_fans.fan_connectivity(F, n, True)
-    if ref is None:
-        assert got is None
-        return
-    assert got is not None
-    for name in FIELDS:
-        a, b = got[name], ref[name]
-        assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
+    for full in (False, True):
+        got = compiled_fans.ring_fans(F, n, force=True, full=full)
+        ref = corner_fans.fan_connectivity(F, n, not full)
+        if ref is None:
+            assert got is None
+            continue
+        assert got is not None
+        assert sorted(got) == sorted(ref)
+        for name in FULL_KEYS if full else FIELDS:
+            a, b = got[name], ref[name]
+            assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
+            assert a.flags.c_contiguous == b.flags.c_contiguous, name  # the same layout
 
 
 @pytest.mark.parametrize("name", list(_valid_meshes()))
@@ -110,8 +116,8 @@ def test_classification_is_the_same_with_and_without_the_kernel(monkeypatch):
     used = []
     real = compiled_fans.ring_fans
 
-    def recording(F, n, force=False):
-        out = real(F, n, force)
+    def recording(F, n, force=False, full=False):
+        out = real(F, n, force, full)
         used.append(isinstance(out, dict))
         return out
 
@@ -128,3 +134,22 @@ def test_classification_is_the_same_with_and_without_the_kernel(monkeypatch):
             assert np.array_equal(a.view(np.int64), b.view(np.int64)), name
         else:
             assert np.array_equal(a, b), name
+
+
+def test_subdivision_and_limits_are_the_same_with_and_without_the_kernel(monkeypatch):
+    """The full connectivity by the kernel: subdivide two levels (bclss) and limit normals, bits."""
+    pytest.importorskip("numba")
+    from bclss_runtime.limit import limit_normals
+    from bclss_runtime.subdivision import subdivide
+
+    V, F = icosphere(6)
+    V = V * (1 + 0.1 * np.sin(7 * V[:, :1]))  # not a sphere: the stencils see varied data
+    V, F = _open(V, F, ~(V[F][:, :, 2] > 0.8).any(axis=1))  # a hole: boundary rules too
+    V = np.asarray(V, dtype=np.float64)
+    assert 3 * F.shape[0] >= compiled_fans.MIN_CORNERS and compiled_fans.enabled()
+    V2, F2 = subdivide(V, F, levels=2)
+    N = limit_normals(V, F)
+    monkeypatch.setenv("BCLSS_COMPILED", "0")
+    V2n, F2n = subdivide(V, F, levels=2)
+    assert np.array_equal(V2.view(np.int64), V2n.view(np.int64)) and np.array_equal(F2, F2n)
+    assert np.array_equal(limit_normals(V, F), N, equal_nan=True)
