@@ -12,9 +12,10 @@ direction, a vertex whose corners form more than one fan, an interior vertex of 
 checked path of :mod:`bclss_runtime.connectivity`, which names the fault.
 ``tests/runtime/test_compiled_fans.py`` compares both paths on valid and invalid meshes.
 
-It is used only when numba is installed (``pip install "bclss[fast]"``), the mesh has at
-least :data:`MIN_CORNERS` corners (below that, importing numba costs more than it saves)
-and the environment variable ``BCLSS_COMPILED`` is not ``0``. Without numba the numpy
+It is used only when numba is installed (``pip install "bclss[fast]"``) and the
+environment variable ``BCLSS_COMPILED`` is not ``0``, for meshes of at least
+:data:`MIN_CORNERS` corners (below that, importing numba costs more than it saves) and,
+once the kernel is loaded in the process (:func:`loaded`), for every mesh. Without numba the numpy
 path runs, with the same results. The kernel is compiled on first use and cached by
 numba beside this module (``cache=True``); the first call after installing takes a few
 seconds longer.
@@ -26,7 +27,7 @@ import numpy as np
 
 from .corner_fans import MAX_CORNERS
 
-__all__ = ["MIN_CORNERS", "NOT_USED", "enabled", "ring_fans"]
+__all__ = ["MIN_CORNERS", "NOT_USED", "enabled", "loaded", "ring_fans"]
 
 MIN_CORNERS = 1 << 16
 """Meshes with fewer corners (3 m) take the numpy path."""
@@ -42,6 +43,15 @@ def enabled():
     if os.environ.get("BCLSS_COMPILED", "1") == "0":
         return False
     return _kernel() is not None
+
+
+def loaded():
+    """Has the kernel been compiled (or loaded from numba's cache) in this process already?
+
+    Then meshes of any size use it: what :data:`MIN_CORNERS` avoids, importing numba and
+    loading the kernel, is paid.
+    """
+    return bool(_KERNEL) and _KERNEL[0] is not None and bool(_KERNEL[0].signatures)
 
 
 def _kernel():
@@ -79,7 +89,7 @@ def ring_fans(F, n, force=False, full=False):
         declines the mesh; :data:`NOT_USED` when the kernel does not apply.
     """
     m = F.shape[0]
-    if not force and 3 * m < MIN_CORNERS:
+    if not force and 3 * m < MIN_CORNERS and not loaded():
         return NOT_USED
     if not enabled():
         return NOT_USED

@@ -6,7 +6,8 @@ binary PLY (ours: float64; also trimesh's float32 one), OBJ with Python's round-
 digits (ours) and with 8 decimals (trimesh's), binary STL and ASCII PLY.
 
 For every case the median CPU time (``time.process_time``, so that other jobs on the
-machine disturb it less) of ``--repeat`` runs is printed for us and each installed peer,
+machine disturb it less) of ``--repeat`` runs is printed for us (and our median wall time:
+the goal is wall time) and each installed peer,
 with the ratio peer / ours (> 1: we are faster) and the goal (< 2 s for reading the
 binary PLY and the OBJ). Reading means "to validated-free arrays" for the peers and to
 *validated* ``(V, F)`` for us (``read_mesh`` includes the full manifold check), so the
@@ -26,8 +27,9 @@ import warnings
 
 import numpy as np
 
+from bclss_runtime import compiled_fans
 from bclss_runtime.mesh import validate_mesh
-from bclss_runtime.mesh_io import read_mesh, write_mesh
+from bclss_runtime.mesh_io import read_mesh, read_mesh_file, write_mesh
 from bclss_runtime.text_tokens import write_rows
 
 GOAL = 2.0
@@ -62,6 +64,17 @@ def cpu_median(fn, repeat):
         fn()
         times.append(time.process_time() - t)
     return statistics.median(times)
+
+
+def cpu_wall_median(fn, repeat):
+    """Median CPU and median wall seconds of ``repeat`` runs."""
+    cpu, wall = [], []
+    for _ in range(repeat):
+        c, w = time.process_time(), time.perf_counter()
+        fn()
+        cpu.append(time.process_time() - c)
+        wall.append(time.perf_counter() - w)
+    return statistics.median(cpu), statistics.median(wall)
 
 
 def peers_read():
@@ -131,11 +144,13 @@ def peers_write():
     return peers
 
 
-def row(case, ours, peers, goal):
-    cells = [f"{case:<34}", f"{ours:7.2f}"]
+def row(case, ours, peers, goal, wall=None):
+    cells = [f"{case:<34}", f"{ours:7.2f}" + (f" ({wall:5.2f} wall)" if wall is not None else "")]
     for name, t in peers.items():
         cells.append(f"{name} {t:6.2f} ({t / ours:4.1f}x)" if t is not None else f"{name}    n/a      ")
-    cells.append(f"goal < {goal:.0f} s: {'met' if ours < goal else 'NOT MET'}" if goal else "")
+    if goal:
+        met = ours < goal and (wall is None or wall < goal)
+        cells.append(f"goal < {goal:.0f} s (CPU and wall): {'met' if met else 'NOT MET'}")
     print("  ".join(cells), flush=True)
 
 
@@ -147,7 +162,8 @@ def main():
     V, F = icosphere(args.level)
     print(f"icosphere level {args.level}: {V.shape[0]} vertices, {F.shape[0]} faces; "
           f"median CPU seconds of {args.repeat} runs; load average {os.getloadavg()[0]:.1f} on "
-          f"{os.cpu_count()} cores at start")
+          f"{os.cpu_count()} cores at start; compiled kernel (numba) "
+          f"{'on' if compiled_fans.enabled() else 'off'} (BCLSS_COMPILED=0 turns it off)")
     with tempfile.TemporaryDirectory() as d:
         files = {ext: os.path.join(d, f"ours.{ext}") for ext in ("ply", "obj", "stl", "off")}
         for path in files.values():
@@ -174,14 +190,17 @@ def main():
         check = cpu_median(lambda: validate_mesh(Vv, Fv), args.repeat)
         print(f"\nreading (ours: read_mesh, validated; validate_mesh alone takes {check:.2f} s of it)")
         for case, path, goal in cases:
-            ours = cpu_median(lambda: read_mesh(path), args.repeat)
+            ours, wall = cpu_wall_median(lambda: read_mesh(path), args.repeat)
             peer_t = {}
             for name, fn in readers.items():
                 try:
                     peer_t[name] = cpu_median(lambda: fn(path), args.repeat)
                 except Exception:  # a peer that cannot read this file / format
                     peer_t[name] = None
-            row(case, ours, peer_t, goal)
+            row(case, ours, peer_t, goal, wall)
+        mesh_file = cpu_wall_median(lambda: read_mesh_file(files["obj"]), args.repeat)
+        print(f"(read_mesh_file of the OBJ, which also builds the Mesh's full connectivity: "
+              f"{mesh_file[0]:.2f} s CPU, {mesh_file[1]:.2f} s wall)")
         writers = peers_write()
         print("\nwriting (ours: write_mesh validate=False / validate=True)")
         for ext in ("ply", "obj", "stl", "off"):

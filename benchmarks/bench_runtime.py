@@ -23,7 +23,8 @@ heap is not), and, for ours and the peer alike, the growth of the peak resident 
 branch point: ``git worktree add --detach /tmp/rtperf-base main``. Rows ``ours`` run the
 numpy path (``BCLSS_COMPILED=0``, what a user without the ``fast`` extra gets); rows
 ``ours+nb`` run with the compiled ring kernel where numba is installed
-(:mod:`bclss_runtime.compiled_fans`; ``--no-compiled`` leaves them out).
+(:mod:`bclss_runtime.compiled_fans`; loaded before the first case, as in a process that has
+met a large mesh; ``--no-compiled`` leaves them out).
 """
 
 import argparse
@@ -124,6 +125,12 @@ from bclss_runtime.classification import classify
 from bclss_runtime.subdivision import subdivide
 from bclss_runtime.table_file import load_tables
 tables = load_tables()
+try:  # with the compiled kernel on (BCLSS_COMPILED=1, numba installed): load it first
+    from bclss_runtime import compiled_fans
+    if compiled_fans.enabled():
+        compiled_fans.ring_fans(data["bunny_F"], data["bunny_V"].shape[0], force=True, full=True)
+except ImportError:  # a tree without it
+    pass
 res = {}
 for case in cases:
     if case == "classify hull 1M":
@@ -142,11 +149,6 @@ for case in cases:
     if mode == "rss":  # warm up (lazy imports, caches) on the bunny, then one call
         B, FB = data["bunny_V"], data["bunny_F"]
         classify(B, FB, tables), subdivide(B, FB, 1), igl.loop(B, FB, 1), igl.gaussian_curvature(B, FB)
-        try:  # load the compiled kernel too, if this tree has one and it is on
-            from bclss_runtime.compiled_fans import ring_fans
-            ring_fans(FB, B.shape[0], force=True)
-        except ImportError:
-            pass
         res[case] = dict(rss=rss_growth(ours if who == "ours" else peer))
         continue
     r = repeat * (20 if "bunny" in case else 1)

@@ -32,6 +32,7 @@ def test_without_numba_the_numpy_path_runs(monkeypatch):
 
 def test_small_meshes_and_the_switch_take_the_numpy_path(monkeypatch):
     V, F = coerce_mesh(*icosphere(2))
+    monkeypatch.setattr(compiled_fans, "loaded", lambda: False)  # a fresh process
     assert compiled_fans.ring_fans(F, V.shape[0]) is compiled_fans.NOT_USED  # below MIN_CORNERS
     monkeypatch.setenv("BCLSS_COMPILED", "0")
     assert not compiled_fans.enabled()
@@ -39,6 +40,17 @@ def test_small_meshes_and_the_switch_take_the_numpy_path(monkeypatch):
 
 
 FULL_KEYS = FIELDS + ("edges", "face_edges", "edge_halfedges", "ring_edges", "start", "boundary_half")
+
+
+def test_once_loaded_the_kernel_serves_small_meshes_too():
+    pytest.importorskip("numba")
+    V, F = coerce_mesh(*icosphere(2))
+    assert 3 * F.shape[0] < compiled_fans.MIN_CORNERS
+    compiled_fans.ring_fans(F, V.shape[0], force=True)  # loads (compiles) it
+    assert compiled_fans.loaded()
+    got = compiled_fans.ring_fans(F, V.shape[0])
+    assert isinstance(got, dict)
+    assert np.array_equal(got["ring"], corner_fans.fan_connectivity(F, V.shape[0], True)["ring"])
 
 
 def assert_same_rings(F, n):
