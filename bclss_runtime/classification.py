@@ -29,8 +29,8 @@ import numpy as np
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
-    ring_major_coefficients,
     ring_major_first_step,
+    ring_major_matmul,
     ring_major_normal_components,
 )
 from .errors import MeshError, ParameterError, TableError
@@ -372,7 +372,7 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
         X = X1
     elif ne.size:
         X[:, ne] = ring_major_first_step(X[:, ne], loop_spokes[:, ne], scheme)
-    dg = ring_major_coefficients(X, W)
+    dg = ring_major_matmul(W, X).transpose(1, 0, 2)  # ring_major_coefficients, as a view (no copy)
     nrm, hg, degenerate, flat = ring_major_normal_components(dg, X, W, wscale)
     del X
     rg, thg = polar_coordinates(hg)
