@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import compiled_fans
 from .corner_fans import fan_connectivity
 from .errors import MeshError
 from .rings import RingTopology
@@ -165,6 +166,17 @@ class MeshConnectivity:
 
 
 
+def _frozen(F):
+    """``F`` itself if it is a read-only array owning its data (a Mesh's), else a copy.
+
+    :class:`~bclss_runtime.mesh.Mesh` freezes its faces before building, so that the
+    connectivity shares them instead of holding the faces a second time.
+    """
+    if F.flags.writeable or not F.flags.owndata:
+        return F.copy()
+    return F
+
+
 def _readonly(*arrays):
     for a in arrays:
         a.setflags(write=False)
@@ -196,12 +208,18 @@ def build(F, n, rings_only=False):
     Notes
     -----
     A valid mesh takes the fast path (:mod:`bclss_runtime.corner_fans`: each vertex's
-    fan from its own corners, no sort of the half-edges). Anything it does not accept
-    goes to :func:`checked_build`, which gives the same result on a valid mesh and
+    fan from its own corners, no sort of the half-edges; on a large mesh the same in
+    compiled code when numba is installed, :mod:`bclss_runtime.compiled_fans`).
+    Anything it does not accept goes to :func:`checked_build`, which gives the same result on a valid mesh and
     otherwise raises the MeshError naming the offending edge or vertex.
     """
-    fans = fan_connectivity(F, n, rings_only)
-    if fans is None:
+    fans = compiled_fans.ring_fans(F, n, full=not rings_only)
+    if fans is compiled_fans.NOT_USED:
+        fans = fan_connectivity(F, n, rings_only)
+    if fans is None:  # an irregular mesh, or one the fast path leaves to the checks
+        from .mesh import check_referenced
+
+        check_referenced(F, n)
         return checked_build(F, n, rings_only)
     if rings_only:
         return RingTopology(n_vertices=int(n), valence=fans["valence"],
@@ -212,7 +230,7 @@ def build(F, n, rings_only=False):
         loops = _boundary_loops(bh, F.ravel(), F[:, [1, 2, 0]].ravel(), fans["start"])
     else:
         loops = []
-    F = F.copy()
+    F = _frozen(F)
     conn = dict(fans)
     del conn["boundary_half"], conn["start"]
     _readonly(F, *conn.values(), *loops)
@@ -334,7 +352,7 @@ def checked_build(F, n, rings_only=False):
 
     loops = _boundary_loops(boundary_half, tail, head, start)
     face_edges = face_edges.reshape(m, 3)
-    F = F.copy()
+    F = _frozen(F)
     _readonly(F, edges, face_edges, edge_half, valence, offsets, ring, ring_edges, is_bv, *loops)
     return MeshConnectivity(
         n_vertices=int(n),
