@@ -146,12 +146,57 @@ def _valence_specs(n):
     for flag in ("characteristic_map_regular", "psi3_elliptic", "psi45_hyperbolic", "rows_monotone",
                  "elliptic_everywhere", "hyperbolic_everywhere"):
         spec[flag] = _FLAG
+    spec.update(_evaluation_specs(n))
     for mat, (rows, cols) in (("A", (N, N)), ("Abar", (N3, N))):
         spec[f"{mat}/indptr"] = _Spec("i8", (rows + 1,), lo=0)
         spec[f"{mat}/indices"] = _Spec("i8", (f"{mat}.nnz",), lo=0, hi=cols - 1)
         spec[f"{mat}/data"] = _Spec("f8", (f"{mat}.nnz",))
         spec[f"{mat}/shape"] = _Spec("i8", (2,), equals=(rows, cols))
     return spec
+
+
+# exact evaluation (docs/exact_evaluation.md): the complete eigenbasis of A, sub-group evaluation/
+EVALUATION = "evaluation"
+_EVALUATION_SET = ("eigenvalues", "fourier_index", "jordan", "coefficients", "net_values", "net_points",
+                   "net_index", "triangles")
+
+
+def _evaluation_specs(n):
+    K = 3 * n + 1
+    e = EVALUATION
+    return {
+        f"{e}/eigenvalues": _Spec("f8", (K,), lo=0.0, hi=1.0),
+        f"{e}/fourier_index": _Spec("i8", (K,), lo=0, hi=n // 2),
+        f"{e}/jordan": _Spec("i8", (K,), lo=-1, hi=K - 1),
+        f"{e}/coefficients": _Spec("f8", (K, n + 6)),
+        f"{e}/net_values": _Spec("f8", ("Q", K)),
+        f"{e}/net_points": _Spec("i8", ("Q",), lo=1, hi=15 * n),
+        f"{e}/net_index": _Spec("i8", (12, 12), lo=0),
+        f"{e}/triangles": _Spec("i8", (12, 3), lo=0, hi=4),
+    }
+
+
+def _check_evaluation(datasets, fail):
+    """The evaluation/ set: all or none; indices inside net_values; eigenvalue 1 first; chains valid."""
+    names = [f"{EVALUATION}/{k}" for k in _EVALUATION_SET]
+    present = [k for k in names if k in datasets]
+    if not present:
+        return
+    if len(present) != len(names):
+        missing = [k for k in names if k not in datasets]
+        fail(present[0], f"is present but {', '.join(missing)} of the same set is missing")
+    e = EVALUATION
+    q = np.asarray(datasets[f"{e}/net_values"]).shape[0]
+    if np.asarray(datasets[f"{e}/net_index"]).max() >= q:
+        fail(f"{e}/net_index", f"refers to a row >= {q}, the number of rows of {e}/net_values")
+    lam = np.asarray(datasets[f"{e}/eigenvalues"])
+    if lam[0] != 1.0:
+        fail(f"{e}/eigenvalues", f"starts with {lam[0]}; mode 0 must be the eigenvalue 1 (all ones)")
+    jordan = np.asarray(datasets[f"{e}/jordan"])
+    for i in np.flatnonzero(jordan >= 0):
+        j = int(jordan[i])
+        if j == i or jordan[j] != -1 or abs(lam[j] - lam[i]) > 1e-15:
+            fail(f"{e}/jordan", f"links mode {i} to mode {j}, which is not an eigenvector of the same eigenvalue")
 
 
 _OTHER_SPECS = {
@@ -224,6 +269,7 @@ def check_group(source, group, datasets):
                 fail(name, f"has shape {a.shape}; the schema says {_shape_text(spec.shape)}{where}")
         _check_values(a, spec, lambda what, name=name: fail(name, what))
     _check_sets(datasets, fail)
+    _check_evaluation(datasets, fail)
     for prefix in ("A", "Abar"):
         if f"{prefix}/indptr" in datasets:
             _check_csr(prefix, datasets, fail)

@@ -1,6 +1,7 @@
 """Assemble every dataset of the table file (the ``generate`` job).
 
-Eigen part per valence and scheme (:mod:`generator.eigen_tables`); chart part for
+Eigen part per valence and scheme (:mod:`generator.eigen_tables`), the complete eigenbasis for
+exact evaluation (:mod:`generator.evaluation_tables`, sub-group ``evaluation/``); chart part for
 valences 5 and >= 7 (:mod:`generator.chart_tables`) and the shared box-spline basis.
 Valences are processed in a pool of worker processes (one per core).
 """
@@ -21,6 +22,7 @@ from bclss_runtime.table_file import valence_group
 
 from .chart_tables import CHART_VALENCES, box_spline_datasets, chart_datasets
 from .eigen_tables import eigen_datasets
+from .evaluation_tables import evaluation_datasets
 from .stencils import SCHEMES
 
 __all__ = ["build_datasets", "valence_datasets", "worker_pool"]
@@ -105,6 +107,8 @@ def valence_datasets(n, charts=True):
     for scheme in SCHEMES:
         g = valence_group(n, scheme)
         for name, item in eigen_datasets(n, scheme).items():
+            out[f"{g}/{name}"] = item
+        for name, item in evaluation_datasets(n, scheme).items():  # exact evaluation (evaluation/)
             out[f"{g}/{name}"] = item
         if charts and CHART_VALENCES([n]):
             d, ev = chart_datasets(n, scheme)

@@ -1,0 +1,317 @@
+"""The patches of exact limit evaluation: regular box-spline triangles and eigenbasis triangles.
+
+Internal to :mod:`bclss_runtime.evaluation` (docs/exact_evaluation.md). A :class:`LevelData`
+holds one subdivision level's topology (faces, valences, boundary flags, counter-clockwise
+rings of every vertex, the vertices the BCLSS modifies) and positions. :func:`classify_faces`
+decides per face whether it evaluates directly at this level:
+
+* ``REGULAR``: three interior corners of valence 6 and (BCLSS) no modified vertex in the
+  12-point net: the quartic box spline of the net (:mod:`bclss_runtime.box_spline`);
+* ``EIGEN``: one interior corner p0 of valence n != 6, two interior corners of valence 6 and
+  (BCLSS) no modified vertex other than p0 among the n + 6 points of the face net: the
+  eigenbasis of the 2-ring matrix (tables ``evaluation/``);
+* ``REFINE``: anything else with interior corners (two or three extraordinary corners, or a
+  modified vertex whose spoke rule reaches the face): its children at the next level;
+* ``BOUNDARY``: a corner on the boundary (refused).
+
+Every kernel returns, per point, the monomial coefficients of the polynomial piece containing
+it, ``coef (P, 3, 15)`` in ``MONOMIALS`` order, the point's parameters (s, t) on that piece, and
+the Jacobian of (s, t) with respect to the parameters of the *level-0* face: the caller
+evaluates all pieces in one pass.
+"""
+
+from functools import lru_cache
+
+import numpy as np
+
+from .box_spline import MONOMIALS
+from .errors import TableError
+
+__all__ = ["REGULAR", "EIGEN", "REFINE", "BOUNDARY", "LevelData", "classify_faces", "eigen_patch",
+           "MAX_DEPTH"]
+
+REGULAR, EIGEN, REFINE, BOUNDARY = 0, 1, 2, 3
+MAX_DEPTH = 1000
+"""Points nearer an extraordinary vertex than 2^-MAX_DEPTH (in face parameters) are the vertex."""
+
+# the 12-point net of an up triangle (A, B, C) = (0,0), (1,0), (0,1) from the rings of its
+# corners, each rotated to start at the named neighbour (bclss_runtime.box_spline.OFFSETS):
+# A's ring from B: B, C, (-1,1), (-1,0), (0,-1), (1,-1); B's ring from A: A, (1,-1), (2,-1),
+# (2,0), (1,1), C; C's ring from A: A, B, (1,1), (0,2), (-1,2), (-1,1)
+_NET12 = ((0, 4, 3), (0, 5, 4), (1, 2, 5), (1, 3, 6), (1, 4, 7), (2, 3, 8), (2, 4, 9), (0, 2, 10),
+          (0, 3, 11))  # (corner, ring position, OFFSETS index)
+_EV_JACOBIAN = np.array([[[1, 0], [0, 1]], [[0, 1], [-1, -1]], [[-1, -1], [1, 0]]], dtype=np.float64)
+_EV_SHIFT = np.array([[0, 0], [0, 1], [1, 0]], dtype=np.float64)  # (a, b) = J (s, t) + shift
+
+
+class LevelData:
+    """One level's topology and positions, with every vertex's counter-clockwise ring.
+
+    Parameters
+    ----------
+    faces : (m,3) int64
+    V : (nv,3) float64
+    valence : (nv,) int64
+    boundary : (nv,) bool
+    ring_offsets : (nv+1,) int64
+    ring : (R,) int64
+    modified : (nv,) bool
+        Vertices whose spoke rule the scheme modifies (none for Loop).
+    """
+
+    def __init__(self, faces, V, valence, boundary, ring_offsets, ring, modified):
+        self.faces, self.V = faces, V
+        self.valence, self.boundary = valence, boundary
+        self.ring_offsets, self.ring, self.modified = ring_offsets, ring, modified
+
+    @classmethod
+    def from_groups(cls, faces, V, groups, modified):
+        """From a :class:`~bclss_runtime.refinement.RefinementLevel`'s vertex groups."""
+        nv = V.shape[0]
+        valence = np.zeros(nv, dtype=np.int64)
+        boundary = np.zeros(nv, dtype=bool)
+        for (k, b), (verts, _, _) in groups.items():
+            valence[verts] = k
+            boundary[verts] = b
+        off = np.zeros(nv + 1, dtype=np.int64)
+        np.cumsum(valence, out=off[1:])
+        ring = np.empty(off[-1], dtype=np.int64)
+        for (k, _), (verts, rg, _) in groups.items():
+            ring[off[verts][None, :] + np.arange(k)[:, None]] = rg
+        return cls(faces, V, valence, boundary, off, ring, modified)
+
+    def rotated_rings(self, verts, start, k):
+        """(G, k) rings of ``verts`` (all of valence k) rotated to begin at neighbour ``start``."""
+        idx = self.ring_offsets[verts][:, None] + np.arange(k)[None, :]
+        rg = self.ring[idx]
+        pos = np.argmax(rg == start[:, None], axis=1)
+        return np.take_along_axis(rg, (pos[:, None] + np.arange(k)[None, :]) % k, axis=1)
+
+
+def classify_faces(level, faces, scheme_modifies):
+    """Kind of each face (module docstring) and, for EIGEN faces, the corner holding p0.
+
+    Parameters
+    ----------
+    level : LevelData
+    faces : (q,) int64
+        Face ids of this level.
+    scheme_modifies : bool
+        The scheme is the BCLSS (modified spoke rules matter).
+
+    Returns
+    -------
+    kind : (q,) int64
+    corner : (q,) int64
+        0..2, the extraordinary corner of EIGEN faces (0 otherwise).
+    """
+    F = level.faces[faces]
+    val, bnd = level.valence[F], level.boundary[F]
+    reg = (val == 6) & ~bnd
+    nreg = reg.sum(axis=1)
+    kind = np.full(faces.size, REFINE, dtype=np.int64)
+    kind[bnd.any(axis=1)] = BOUNDARY
+    corner = np.argmin(reg, axis=1)
+    kind[nreg == 3] = REGULAR
+    kind[(nreg == 2) & ~bnd.any(axis=1)] = EIGEN
+    if scheme_modifies:
+        r = np.flatnonzero(kind == REGULAR)
+        if r.size:
+            bad = level.modified[regular_nets(level, F[r])].any(axis=1)
+            kind[r[bad]] = REFINE
+        for n, sel in _by_valence(level, F, corner, kind == EIGEN):
+            net = face_nets(level, F[sel], corner[sel], n)
+            bad = level.modified[net[:, 1:]].any(axis=1)
+            kind[sel[bad]] = REFINE
+    corner[kind != EIGEN] = 0
+    return kind, corner
+
+
+def _by_valence(level, F, corner, mask):
+    sel = np.flatnonzero(mask)
+    n_of = level.valence[F[sel, corner[sel]]]
+    for n in np.unique(n_of).tolist():
+        yield n, sel[n_of == n]
+
+
+def regular_nets(level, F):
+    """(q, 12) vertex ids of the 12-point nets of regular faces F (q, 3), OFFSETS order."""
+    A, B, C = F[:, 0], F[:, 1], F[:, 2]
+    rings = (level.rotated_rings(A, B, 6), level.rotated_rings(B, A, 6), level.rotated_rings(C, A, 6))
+    net = np.empty((F.shape[0], 12), dtype=np.int64)
+    net[:, :3] = F
+    for c, pos, k in _NET12:
+        net[:, k] = rings[c][:, pos]
+    return net
+
+
+def face_nets(level, F, corner, n):
+    """(q, n+6) vertex ids ``[p0, p_1..p_n, r_n, q_1, r_1, q_2, r_2]`` of faces with p0 at ``corner``."""
+    q = np.arange(F.shape[0])
+    p0, p1, p2 = F[q, corner], F[q, (corner + 1) % 3], F[q, (corner + 2) % 3]
+    net = np.empty((F.shape[0], n + 6), dtype=np.int64)
+    net[:, 0] = p0
+    net[:, 1:n + 1] = level.rotated_rings(p0, p1, n)
+    r1 = level.rotated_rings(p1, p0, 6)
+    r2 = level.rotated_rings(p2, p0, 6)
+    net[:, n + 1:n + 4] = r1[:, 2:5]
+    net[:, n + 4:n + 6] = r2[:, 3:5]
+    return net
+
+
+class EigenPatch:
+    """The ``evaluation/`` tables of one valence and scheme, ready for evaluation.
+
+    Attributes
+    ----------
+    lam : (K,) float64
+    chains : list of (i, j)
+        Jordan chains ``A b_i = lam_i b_i + b_j``.
+    coefficients : (K, n+6) float64
+    T : (12, 15, K) float64
+        Monomial coefficients of each mode on each of sector 0's 12 level-2 triangles.
+    down : (12,) bool
+    lut : (2, 5, 5) int64
+        Triangle index of (kind, X, Y), -1 where none.
+    """
+
+    def __init__(self, tables, n, scheme):
+        g = "evaluation/"
+        try:
+            lam = np.asarray(tables.get(n, scheme, g + "eigenvalues"))
+        except TableError as exc:
+            raise TableError(f"{exc}; this table file predates exact evaluation: regenerate it with "
+                             "`bclss-tables generate --valence 3-64`") from None
+        self.n, self.lam = n, lam
+        jordan = np.asarray(tables.get(n, scheme, g + "jordan"))
+        self.chains = [(int(i), int(jordan[i])) for i in np.flatnonzero(jordan >= 0)]
+        self.coefficients = np.asarray(tables.get(n, scheme, g + "coefficients"))
+        values = np.asarray(tables.get(n, scheme, g + "net_values"))
+        net_index = np.asarray(tables.get(n, scheme, g + "net_index"))
+        tris = np.asarray(tables.get(n, scheme, g + "triangles"))
+        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
+        self.T = np.einsum("km,tkj->tmj", C, values[net_index])  # (12, 15, K)
+        self.down = tris[:, 0] == 1
+        self.lut = np.full((2, 5, 5), -1, dtype=np.int64)
+        self.lut[tris[:, 0], tris[:, 1], tris[:, 2]] = np.arange(12)
+        self._powers = np.ones((1, lam.size))
+
+    def powers(self, m):
+        """(P, K) lam^m and, for the chains, (P, len(chains)) m lam^(m-1)."""
+        top = int(m.max()) if m.size else 0
+        if top >= self._powers.shape[0]:
+            rows = [self._powers]
+            last = self._powers[-1]
+            for _ in range(self._powers.shape[0], top + 1):
+                last = last * self.lam
+                rows.append(last[None, :])
+            self._powers = np.concatenate(rows)
+        lp = self._powers[m]
+        jp = None
+        if self.chains:
+            prev = self._powers[np.maximum(m - 1, 0)][:, [i for i, _ in self.chains]]
+            jp = np.where(m[:, None] > 0, m[:, None] * prev, 0.0)
+        return lp, jp
+
+
+@lru_cache(maxsize=256)
+def eigen_patch(tables, n, scheme):
+    """Cached :class:`EigenPatch` of valence n (``tables`` compared by identity)."""
+    return EigenPatch(tables, n, scheme)
+
+
+def face_coefficients(patch, level, nets):
+    """(q, 3, K) eigen-coefficients of the face nets (q, n+6), and p0 (q, 3)."""
+    P = level.V[nets]  # (q, n+6, 3)
+    p0 = P[:, 0, :].copy()
+    P -= p0[:, None, :]
+    return np.einsum("ki,qic->qck", patch.coefficients, P), p0
+
+
+def eigen_pieces(patch, coef, a, b):
+    """Pieces of points (a, b) of sector 0 (a + b > 0) from their faces' coefficients.
+
+    Parameters
+    ----------
+    patch : EigenPatch
+    coef : (P, 3, K) float64
+        Eigen-coefficients of each point's face.
+    a, b : (P,) float64
+        Sector lattice coordinates, a, b >= 0, 0 < a + b <= 1.
+
+    Returns
+    -------
+    mono : (P, 3, 15) float64
+        Monomial coefficients of the piece (translated by -p0).
+    st : (P, 2) float64
+        Parameters on the piece's box-spline triangle.
+    scale : (P,) float64
+        d(st)/d(a, b) = scale * I (sign -1 on down triangles, times 2^(m+2)).
+    """
+    s = a + b
+    f, e = np.frexp(s)
+    m = -e + (f == 0.5)  # 2^-(m+1) < s <= 2^-m
+    X, Y = np.ldexp(a, m + 2), np.ldexp(b, m + 2)
+    i, j = np.floor(X), np.floor(Y)
+    over = i + j >= 4
+    i = np.where(over & (i > 0), i - 1, i)
+    j = np.where(over & ~(i + j <= 3), j - 1, j)
+    x1, x2 = X - i, Y - j
+    up = (x1 + x2 <= 1) & (i + j >= 2)
+    t = patch.lut[np.where(up, 0, 1), i.astype(np.int64), j.astype(np.int64)]
+    if (t < 0).any():  # internal: the lookup must cover 2 <= X + Y <= 4
+        raise RuntimeError("exact evaluation: a point fell outside the spline ring")
+    lp, jp = patch.powers(m)
+    E = coef * lp[:, None, :]
+    for c, (src, dst) in enumerate(patch.chains):
+        E[:, :, dst] += coef[:, :, src] * jp[:, c, None]
+    mono = np.empty((s.size, 3, 15))
+    order = np.argsort(t, kind="stable")
+    bounds = np.searchsorted(t[order], np.arange(13))
+    for tri in range(12):
+        sel = order[bounds[tri]:bounds[tri + 1]]
+        if sel.size:
+            mono[sel] = np.matmul(E[sel], patch.T[tri].T)
+    st = np.stack([np.where(up, x1, 1 - x1), np.where(up, x2, 1 - x2)], axis=1)
+    scale = np.ldexp(np.where(up, 1.0, -1.0), m + 2)
+    return mono, st, scale
+
+
+def ev_frame(corner):
+    """(P, 2, 2) d(a, b)/d(s, t) and (P, 2) shift for faces whose p0 is at ``corner``."""
+    return _EV_JACOBIAN[corner], _EV_SHIFT[corner]
+
+
+def evaluate_monomials(mono, st, order):
+    """Values and derivatives with respect to (s, t) of the pieces.
+
+    Parameters
+    ----------
+    mono : (P, 3, 15) float64
+    st : (P, 2) float64
+    order : int
+        0, 1 or 2.
+
+    Returns
+    -------
+    d : (1, 3 or 6, P, 3) float64 -> rows [value, d/ds, d/dt, d2/ds2, d2/dsdt, d2/dt2]
+    """
+    s, t = st[:, 0], st[:, 1]
+    P = s.size
+    ps = np.ones((5, P))
+    pt = np.ones((5, P))
+    for k in range(1, 5):
+        ps[k] = ps[k - 1] * s
+        pt[k] = pt[k - 1] * t
+    rows = [(0, 0)] + ([(1, 0), (0, 1)] if order >= 1 else []) + ([(2, 0), (1, 1), (0, 2)] if order >= 2 else [])
+    out = np.zeros((len(rows), P, 3))
+    for r, (da, db) in enumerate(rows):
+        basis = np.zeros((P, 15))
+        for mi, (i, j) in enumerate(MONOMIALS.tolist()):
+            if i < da or j < db:
+                continue
+            fa = 1.0 if da == 0 else (i if da == 1 else i * (i - 1))
+            fb = 1.0 if db == 0 else (j if db == 1 else j * (j - 1))
+            basis[:, mi] = (fa * fb) * ps[i - da] * pt[j - db]
+        out[r] = np.einsum("pcm,pm->pc", mono, basis)
+    return out
