@@ -191,6 +191,11 @@ class EigenPatch:
         tris = np.asarray(tables.get(n, scheme, g + "triangles"))
         C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
         self.T = np.einsum("km,tkj->tmj", C, values[net_index])  # (12, 15, K)
+        # mode 0 is all ones: its limit function is exactly 1. Rounding in C^T 1 would leave
+        # ~1e-16 in the non-constant monomials, which the scale 2^(m+2) of the derivatives
+        # would amplify next to the vertex (the true derivatives there shrink like (2 lambda)^m)
+        self.T[:, :, 0] = 0.0
+        self.T[:, 0, 0] = 1.0
         self.down = tris[:, 0] == 1
         self.lut = np.full((2, 5, 5), -1, dtype=np.int64)
         self.lut[tris[:, 0], tris[:, 1], tris[:, 2]] = np.arange(12)
@@ -257,7 +262,9 @@ def eigen_pieces(patch, coef, a, b):
     i = np.where(over & (i > 0), i - 1, i)
     j = np.where(over & ~(i + j <= 3), j - 1, j)
     x1, x2 = X - i, Y - j
-    up = (x1 + x2 <= 1) & (i + j >= 2)
+    # rounding of a + b can put X + Y a few ulps outside [2, 4]: the nearest triangle then
+    # extrapolates by those ulps (i + j = 3 is always up, i + j = 1 always down)
+    up = ((x1 + x2 <= 1) | (i + j >= 3)) & (i + j >= 2)
     t = patch.lut[np.where(up, 0, 1), i.astype(np.int64), j.astype(np.int64)]
     if (t < 0).any():  # internal: the lookup must cover 2 <= X + Y <= 4
         raise RuntimeError("exact evaluation: a point fell outside the spline ring")
