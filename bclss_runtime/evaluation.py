@@ -30,8 +30,8 @@ import numpy as np
 
 from .errors import ParameterError
 from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, LevelData, classify_faces,
-                                 eigen_patch, eigen_pieces, ev_frame, evaluate_monomials, face_coefficients,
-                                 face_nets, regular_nets)
+                                 eigen_mono, eigen_patch, ev_frame, evaluate_monomials, face_coefficients,
+                                 face_nets, regular_nets, spline_ring_pieces)
 from .mesh import as_mesh
 from .parameters import check_int, check_scheme, resolve_tables
 from .rings import modified_vertices
@@ -70,7 +70,7 @@ class LimitEvaluation:
 
     Notes
     -----
-    At an extraordinary vertex itself (u = v = 0 at that corner, or nearer than 2^-1000) the
+    At an extraordinary vertex itself (u = v = 0 at that corner, or nearer than 2^-900) the
     parametrisation is singular: the position is the limit point, the normal that of the
     tangent plane (the eigen-coefficients d1 x d2), and derivatives and curvatures are NaN.
     """
@@ -102,6 +102,7 @@ class _Levels:
                                  np.asarray(conn.ring_offsets), np.asarray(conn.ring), mod)]
         self._refiner = Refiner(conn, scheme)
         self._V = mesh.V
+        self._kinds = []
 
     def get(self, depth):
         while len(self.levels) <= depth:
@@ -112,6 +113,13 @@ class _Levels:
                 mod[ref.tracked] = True
             self.levels.append(LevelData.from_groups(ref.faces, self._V, ref.lev.groups, mod))
         return self.levels[depth]
+
+    def kinds(self, depth):
+        """(kind, corner) of every face of level ``depth`` (classify_faces), computed once."""
+        while len(self._kinds) <= depth:
+            lev = self.get(len(self._kinds))
+            self._kinds.append(classify_faces(lev, np.arange(lev.faces.shape[0]), self.modifies))
+        return self._kinds[depth]
 
 
 def _points(mesh, face, u, v):
@@ -226,101 +234,144 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
                              "supports interior faces only (all three corners interior)")
     tables = resolve_tables(tables)
     levels = _Levels(mesh, scheme)
+    depth, f, st, J = _route(levels, face, u, v)
     k = face.size
-    rows = 1 + (2 if derivatives >= 1 else 0) + (3 if derivatives == 2 else 0)
-    d = np.full((rows, k, 3), np.nan)
-    normal = np.full((k, 3), np.nan) if derivatives >= 1 else None
-    level = np.zeros(k, dtype=np.int64)
-    for s in range(0, k, CHUNK_POINTS):
-        idx = np.arange(s, min(s + CHUNK_POINTS, k))
-        _evaluate_chunk(levels, tables, scheme, derivatives, idx, face[idx], u[idx], v[idx], d, normal, level)
-    return _result(d, normal, level, derivatives)
+    rows = (1, 3, 6)[derivatives]
+    d = np.empty((rows, 3, k))  # component-major while filling: contiguous scatters
+    normal = np.empty((3, k)) if derivatives >= 1 else None
+    for dep in np.unique(depth).tolist():
+        at = np.flatnonzero(depth == dep)
+        _evaluate_level(levels, tables, scheme, derivatives, dep, at, f[at], st[:, at], J[at], d, normal)
+    return _result(d, normal, depth, derivatives)
 
 
-def _evaluate_chunk(levels, tables, scheme, order, idx, f, s, t, d, normal, level):
-    J = np.broadcast_to(np.eye(2), (idx.size, 2, 2)).copy()  # d(s, t)/d(u, v) of the level-0 face
-    for depth in range(MAX_LEVELS + 1):
-        lev = levels.get(depth)
-        uf, inv = np.unique(f, return_inverse=True)
-        kind_f, corner_f = classify_faces(lev, uf, levels.modifies)
-        kind, corner = kind_f[inv], corner_f[inv]
-        if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
-            raise RuntimeError("exact evaluation reached a boundary face")
-        level[idx[kind != REFINE]] = depth
-        reg = np.flatnonzero(kind == REGULAR)
-        if reg.size:
-            net = regular_nets(lev, lev.faces[f[reg]])
-            mono = np.matmul(lev.V[net].transpose(0, 2, 1), np.asarray(tables.dataset("bclss/box_spline/coefficients")))
-            _store(d, normal, idx[reg], mono, np.stack([s[reg], t[reg]], axis=1), J[reg], None, order)
-        ev = np.flatnonzero(kind == EIGEN)
-        if ev.size:
-            _eigen(lev, tables, scheme, order, idx, f, s, t, J, ev, corner, d, normal)
-        ref = np.flatnonzero(kind == REFINE)
-        if ref.size == 0:
-            return
-        if depth == MAX_LEVELS:  # internal: three steps always isolate an interior face
-            raise RuntimeError(f"exact evaluation: face {int(f[ref[0]])} not isolated after {MAX_LEVELS} steps")
-        idx, f, s, t, J = idx[ref], f[ref], s[ref], t[ref], J[ref]
+def _route(levels, face, u, v):
+    """Level, face, parameters (2, k) and d(s, t)/d(u, v) (k, 2, 2) where each point evaluates."""
+    k = face.size
+    depth = np.zeros(k, dtype=np.int64)
+    f = face.copy()
+    st = np.stack([u, v])
+    J = np.zeros((k, 2, 2))
+    J[:, 0, 0] = J[:, 1, 1] = 1.0
+    kind = levels.kinds(0)[0][f]
+    todo = np.flatnonzero(kind == REFINE)
+    if todo.size == 0:
+        return depth, f, st, J
+    # the points still to refine, compacted: face, s, t, J entries
+    tf, s, t = f[todo], st[0, todo], st[1, todo]
+    j00, j01, j10, j11 = np.ones(todo.size), np.zeros(todo.size), np.zeros(todo.size), np.ones(todo.size)
+    for dep in range(1, MAX_LEVELS + 1):
         w0 = 1.0 - s - t
         c = np.where(w0 >= 0.5, 0, np.where(s >= 0.5, 1, np.where(t >= 0.5, 2, 3)))
-        Jc = _CHILD_J[c]
-        st = np.einsum("pij,pj->pi", Jc, np.stack([s, t], axis=1)) + _CHILD_SHIFT[c]
-        st = np.clip(st, 0.0, 1.0)
-        s, t = st[:, 0], st[:, 1]
-        J = np.matmul(Jc, J)
-        f = 4 * f + c
+        a00, a01, a10, a11 = (_CHILD_J[c, r, q] for r, q in ((0, 0), (0, 1), (1, 0), (1, 1)))
+        s, t = (np.clip(a00 * s + a01 * t + _CHILD_SHIFT[c, 0], 0.0, 1.0),
+                np.clip(a10 * s + a11 * t + _CHILD_SHIFT[c, 1], 0.0, 1.0))
+        j00, j01, j10, j11 = a00 * j00 + a01 * j10, a00 * j01 + a01 * j11, a10 * j00 + a11 * j10, a10 * j01 + a11 * j11
+        tf = 4 * tf + c
+        kind = levels.kinds(dep)[0][tf]
+        if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
+            raise RuntimeError("exact evaluation reached a boundary face")
+        done = kind != REFINE
+        if dep == MAX_LEVELS and not done.all():  # internal: three steps always isolate a face
+            raise RuntimeError(f"exact evaluation: a point of face {int(face[todo[~done][0]])} not isolated")
+        rows = todo[done]
+        depth[rows], f[rows], st[0, rows], st[1, rows] = dep, tf[done], s[done], t[done]
+        J[rows, 0, 0], J[rows, 0, 1], J[rows, 1, 0], J[rows, 1, 1] = j00[done], j01[done], j10[done], j11[done]
+        keep = ~done
+        if not keep.any():
+            break
+        todo, tf, s, t = todo[keep], tf[keep], s[keep], t[keep]
+        j00, j01, j10, j11 = j00[keep], j01[keep], j10[keep], j11[keep]
+    return depth, f, st, J
 
 
-def _eigen(lev, tables, scheme, order, idx, f, s, t, J, ev, corner, d, normal):
-    F = lev.faces
-    p0_at = F[f[ev], corner[ev]]
-    valences = lev.valence[p0_at]
-    for n in np.unique(valences).tolist():
-        sel = ev[valences == n]
-        patch = eigen_patch(tables, n, scheme)
-        uf, inv = np.unique(f[sel], return_inverse=True)
-        cf = corner[sel][np.unique(f[sel], return_index=True)[1]]
-        coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, F[uf], cf, n))
-        coef, p0 = coef_f[inv], p0_f[inv]
-        Js, shift = ev_frame(corner[sel])
-        ab = np.einsum("pij,pj->pi", Js, np.stack([s[sel], t[sel]], axis=1)) + shift
-        ab = np.clip(ab, 0.0, 1.0)
-        a, b = ab[:, 0], ab[:, 1]
-        at_vertex = a + b < 2.0 ** -MAX_DEPTH
-        if at_vertex.any():
-            w = np.flatnonzero(at_vertex)
-            d[0, idx[sel[w]]] = p0[w] + coef[w, :, 0]
-            if normal is not None:
-                nv = np.cross(coef[w, :, 4], coef[w, :, 5])
-                normal[idx[sel[w]]] = nv / np.linalg.norm(nv, axis=1, keepdims=True)
-        w = np.flatnonzero(~at_vertex)
-        if w.size == 0:
-            continue
-        mono, st, scale = eigen_pieces(patch, coef[w], a[w], b[w])
-        Jt = scale[:, None, None] * np.matmul(Js[w], J[sel[w]])
-        _store(d, normal, idx[sel[w]], mono, st, Jt, p0[w], order)
+def _evaluate_level(levels, tables, scheme, order, dep, rows, f, st, J, d, normal):
+    lev = levels.get(dep)
+    kind_all, corner_all = levels.kinds(dep)
+    kind, corner = kind_all[f], corner_all[f]
+    reg = np.flatnonzero(kind == REGULAR)
+    if reg.size:
+        uf, inv = np.unique(f[reg], return_inverse=True)
+        net = regular_nets(lev, lev.faces[uf])  # (q, 12)
+        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
+        mono_f = np.einsum("km,qkc->mcq", C, lev.V[net])  # (15, 3, q)
+        for a, b in _chunks(reg.size):
+            sel = slice(a, b)
+            _store(d, normal, rows[reg[sel]], mono_f[:, :, inv[sel]], st[:, reg[sel]],
+                   None if dep == 0 else J[reg[sel]], None, order)
+    ev = np.flatnonzero(kind == EIGEN)
+    if ev.size:
+        valence = lev.valence[lev.faces[f[ev], corner[ev]]]
+        for n in np.unique(valence).tolist():
+            _eigen(lev, tables, scheme, order, rows, f, st, J, corner, ev[valence == n], n, d, normal)
+
+
+def _chunks(size):
+    return ((a, min(a + CHUNK_POINTS, size)) for a in range(0, size, CHUNK_POINTS))
+
+
+def _eigen(lev, tables, scheme, order, rows, f, st, J, corner, sel, n, d, normal):
+    patch = eigen_patch(tables, n, scheme)
+    uf, first, inv = np.unique(f[sel], return_index=True, return_inverse=True)
+    coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner[sel][first], n))
+    Js, shift = ev_frame(corner[sel])
+    a = np.clip(Js[:, 0, 0] * st[0, sel] + Js[:, 0, 1] * st[1, sel] + shift[:, 0], 0.0, 1.0)
+    b = np.clip(Js[:, 1, 0] * st[0, sel] + Js[:, 1, 1] * st[1, sel] + shift[:, 1], 0.0, 1.0)
+    at_vertex = a + b < 2.0 ** -MAX_DEPTH
+    if at_vertex.any():
+        w = np.flatnonzero(at_vertex)
+        c = coef_f[:, :, inv[w]]  # (K, 3, p)
+        d[0][:, rows[sel[w]]] = p0_f[inv[w]].T + c[0]
+        d[1:, :, rows[sel[w]]] = np.nan
+        if normal is not None:
+            nv = np.cross(c[4].T, c[5].T)
+            normal[:, rows[sel[w]]] = (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T
+    w = np.flatnonzero(~at_vertex)
+    for lo, hi in _chunks(w.size):
+        ww = w[lo:hi]
+        m, up, i, j, stb, scale = spline_ring_pieces(a[ww], b[ww])
+        mono = np.empty((15, 3, ww.size))
+        eigen_mono(patch, coef_f, inv[ww], m, up, i, j, mono)
+        Jt = scale[:, None, None] * np.matmul(Js[ww], J[sel[ww]])
+        _store(d, normal, rows[sel[ww]], mono, stb, Jt, p0_f[inv[ww]], order)
 
 
 def _store(d, normal, rows, mono, st, J, offset, order):
-    """Evaluate pieces and store derivatives with respect to the level-0 (u, v)."""
+    """Evaluate pieces (15, 3, P) at st (2, P); store derivatives with respect to the level-0
+    (u, v) (``J`` = d(s, t)/d(u, v), None for the identity)."""
     out = evaluate_monomials(mono, st, order)
-    d[0, rows] = out[0] if offset is None else out[0] + offset
-    if order >= 1:
-        xs, xt = out[1], out[2]
+    d[0][:, rows] = out[0] if offset is None else out[0] + offset.T
+    if order == 0:
+        return
+    xs, xt = out[1], out[2]
+    if J is None:
+        xu, xv = xs, xt
+    else:
         # (s, t) = J (u, v) + const: x_u = x_s J00 + x_t J10, x_v = x_s J01 + x_t J11
-        d[1, rows] = xs * J[:, 0, 0, None] + xt * J[:, 1, 0, None]
-        d[2, rows] = xs * J[:, 0, 1, None] + xt * J[:, 1, 1, None]
-        if order == 2:
-            H = np.stack([np.stack([out[3], out[4]], axis=1), np.stack([out[4], out[5]], axis=1)], axis=1)
-            HJ = np.einsum("pijc,pjb->pibc", H, J)  # H J first: no overflow of J J at large depth
-            JHJ = np.einsum("pia,pibc->pabc", J, HJ)
-            d[3, rows], d[4, rows], d[5, rows] = JHJ[:, 0, 0], JHJ[:, 0, 1], JHJ[:, 1, 1]
-        nv = np.cross(d[1, rows], d[2, rows])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            normal[rows] = nv / np.linalg.norm(nv, axis=1, keepdims=True)
+        J00, J01, J10, J11 = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
+        xu = xs * J00 + xt * J10
+        xv = xs * J01 + xt * J11
+    d[1][:, rows], d[2][:, rows] = xu, xv
+    if order == 2:
+        xss, xst, xtt = out[3], out[4], out[5]
+        if J is None:
+            d[3][:, rows], d[4][:, rows], d[5][:, rows] = xss, xst, xtt
+        else:  # J^T H J, each product formed as J (J H) so that large J with tiny H cannot overflow
+            a0 = xss * J00 + xst * J10  # (H J)[0, 0]
+            a1 = xss * J01 + xst * J11  # (H J)[0, 1]
+            b0 = xst * J00 + xtt * J10  # (H J)[1, 0]
+            b1 = xst * J01 + xtt * J11  # (H J)[1, 1]
+            d[3][:, rows] = J00 * a0 + J10 * b0
+            d[4][:, rows] = J00 * a1 + J10 * b1
+            d[5][:, rows] = J01 * a1 + J11 * b1
+    nv = np.stack([xu[1] * xv[2] - xu[2] * xv[1], xu[2] * xv[0] - xu[0] * xv[2], xu[0] * xv[1] - xu[1] * xv[0]])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normal[:, rows] = nv / np.sqrt(np.einsum("cp,cp->p", nv, nv))
 
 
 def _result(d, normal, level, order):
+    d = np.ascontiguousarray(d.transpose(0, 2, 1))  # (rows, k, 3)
+    normal = None if normal is None else np.ascontiguousarray(normal.T)
     position = d[0]
     if order == 0:
         return LimitEvaluation(position, None, None, None, None, None, None, None, None, level)

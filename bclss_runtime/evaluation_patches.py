@@ -31,8 +31,9 @@ __all__ = ["REGULAR", "EIGEN", "REFINE", "BOUNDARY", "LevelData", "classify_face
            "MAX_DEPTH"]
 
 REGULAR, EIGEN, REFINE, BOUNDARY = 0, 1, 2, 3
-MAX_DEPTH = 1000
-"""Points nearer an extraordinary vertex than 2^-MAX_DEPTH (in face parameters) are the vertex."""
+MAX_DEPTH = 900
+"""Points nearer an extraordinary vertex than 2^-MAX_DEPTH (in face parameters) are the vertex (larger
+depths would overflow the derivative scale 2^(m+2))."""
 
 # the 12-point net of an up triangle (A, B, C) = (0,0), (1,0), (0,1) from the rings of its
 # corners, each rotated to start at the named neighbour (bclss_runtime.box_spline.OFFSETS):
@@ -226,36 +227,30 @@ def eigen_patch(tables, n, scheme):
 
 
 def face_coefficients(patch, level, nets):
-    """(q, 3, K) eigen-coefficients of the face nets (q, n+6), and p0 (q, 3)."""
+    """(K, 3, q) eigen-coefficients of the face nets (q, n+6), and p0 (q, 3)."""
     P = level.V[nets]  # (q, n+6, 3)
     p0 = P[:, 0, :].copy()
     P -= p0[:, None, :]
-    return np.einsum("ki,qic->qck", patch.coefficients, P), p0
+    return np.einsum("ki,qic->kcq", patch.coefficients, P), p0
 
 
-def eigen_pieces(patch, coef, a, b):
-    """Pieces of points (a, b) of sector 0 (a + b > 0) from their faces' coefficients.
-
-    Parameters
-    ----------
-    patch : EigenPatch
-    coef : (P, 3, K) float64
-        Eigen-coefficients of each point's face.
-    a, b : (P,) float64
-        Sector lattice coordinates, a, b >= 0, 0 < a + b <= 1.
+def spline_ring_pieces(a, b):
+    """Power m of A, triangle and parameters of sector points (a, b), 0 < a + b <= 1.
 
     Returns
     -------
-    mono : (P, 3, 15) float64
-        Monomial coefficients of the piece (translated by -p0).
-    st : (P, 2) float64
-        Parameters on the piece's box-spline triangle.
+    m : (P,) int64
+        2^-(m+1) < a + b <= 2^-m: the point lies on the level-(m+1) spline ring.
+    up : (P,) bool
+    i, j : (P,) int64
+        Level-(m+2) lattice corner (X, Y) of the triangle (tables ``evaluation/triangles``).
+    st : (2, P) float64
+        Parameters on the triangle's box-spline patch (up: (x1, x2); down: (1 - x1, 1 - x2)).
     scale : (P,) float64
-        d(st)/d(a, b) = scale * I (sign -1 on down triangles, times 2^(m+2)).
+        d(st)/d(a, b) = scale I: 2^(m+2), negated on down triangles.
     """
-    s = a + b
-    f, e = np.frexp(s)
-    m = -e + (f == 0.5)  # 2^-(m+1) < s <= 2^-m
+    f, e = np.frexp(a + b)
+    m = (-e + (f == 0.5)).astype(np.int64)
     X, Y = np.ldexp(a, m + 2), np.ldexp(b, m + 2)
     i, j = np.floor(X), np.floor(Y)
     over = i + j >= 4
@@ -265,23 +260,41 @@ def eigen_pieces(patch, coef, a, b):
     # rounding of a + b can put X + Y a few ulps outside [2, 4]: the nearest triangle then
     # extrapolates by those ulps (i + j = 3 is always up, i + j = 1 always down)
     up = ((x1 + x2 <= 1) | (i + j >= 3)) & (i + j >= 2)
-    t = patch.lut[np.where(up, 0, 1), i.astype(np.int64), j.astype(np.int64)]
-    if (t < 0).any():  # internal: the lookup must cover 2 <= X + Y <= 4
+    st = np.stack([np.where(up, x1, 1 - x1), np.where(up, x2, 1 - x2)])
+    scale = np.ldexp(np.where(up, 1.0, -1.0), m + 2)
+    return m, up, i.astype(np.int64), j.astype(np.int64), st, scale
+
+
+def eigen_mono(patch, coef, fidx, m, up, i, j, out):
+    """Monomial coefficients of eigen pieces, one matrix product per triangle.
+
+    Parameters
+    ----------
+    patch : EigenPatch
+    coef : (K, 3, q) float64
+        Eigen-coefficients of the faces.
+    fidx : (P,) int64
+        Face (column of ``coef``) of each point.
+    m, up, i, j : from :func:`spline_ring_pieces`
+    out : (15, 3, P) float64
+        Filled with the monomial coefficients (translated by -p0).
+    """
+    t = patch.lut[np.where(up, 0, 1), i, j]
+    if (t < 0).any():  # internal: the lookup covers 2 <= X + Y <= 4
         raise RuntimeError("exact evaluation: a point fell outside the spline ring")
     lp, jp = patch.powers(m)
-    E = coef * lp[:, None, :]
-    for c, (src, dst) in enumerate(patch.chains):
-        E[:, :, dst] += coef[:, :, src] * jp[:, c, None]
-    mono = np.empty((s.size, 3, 15))
+    K = patch.lam.size
     order = np.argsort(t, kind="stable")
     bounds = np.searchsorted(t[order], np.arange(13))
     for tri in range(12):
         sel = order[bounds[tri]:bounds[tri + 1]]
-        if sel.size:
-            mono[sel] = np.matmul(E[sel], patch.T[tri].T)
-    st = np.stack([np.where(up, x1, 1 - x1), np.where(up, x2, 1 - x2)], axis=1)
-    scale = np.ldexp(np.where(up, 1.0, -1.0), m + 2)
-    return mono, st, scale
+        if not sel.size:
+            continue
+        E = coef[:, :, fidx[sel]]  # (K, 3, p)
+        E *= lp[sel].T[:, None, :]
+        for c, (src, dst) in enumerate(patch.chains):
+            E[dst] += coef[src][:, fidx[sel]] * jp[sel, c]
+        out[:, :, sel] = (patch.T[tri] @ E.reshape(K, -1)).reshape(15, 3, sel.size)
 
 
 def ev_frame(corner):
@@ -289,36 +302,46 @@ def ev_frame(corner):
     return _EV_JACOBIAN[corner], _EV_SHIFT[corner]
 
 
+_ROWS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
+_TERMS = []  # (row, monomial, factor, power of s, power of t) of every nonzero derivative term
+for _r, (_da, _db) in enumerate(_ROWS):
+    for _mi, (_i, _j) in enumerate(MONOMIALS.tolist()):
+        if _i >= _da and _j >= _db:
+            _fa = 1 if _da == 0 else (_i if _da == 1 else _i * (_i - 1))
+            _fb = 1 if _db == 0 else (_j if _db == 1 else _j * (_j - 1))
+            _TERMS.append((_r, _mi, float(_fa * _fb), _i - _da, _j - _db))
+
+
 def evaluate_monomials(mono, st, order):
-    """Values and derivatives with respect to (s, t) of the pieces.
+    """Values and derivatives with respect to (s, t) of polynomial pieces.
 
     Parameters
     ----------
-    mono : (P, 3, 15) float64
-    st : (P, 2) float64
+    mono : (15, 3, P) float64
+        Coefficients of the pieces in ``MONOMIALS`` order.
+    st : (2, P) float64
     order : int
         0, 1 or 2.
 
     Returns
     -------
-    d : (1, 3 or 6, P, 3) float64 -> rows [value, d/ds, d/dt, d2/ds2, d2/dsdt, d2/dt2]
+    d : (1, 3 or 6, 3, P) float64
+        Rows [value, d/ds, d/dt, d2/ds2, d2/dsdt, d2/dt2].
     """
-    s, t = st[:, 0], st[:, 1]
-    P = s.size
-    ps = np.ones((5, P))
-    pt = np.ones((5, P))
-    for k in range(1, 5):
-        ps[k] = ps[k - 1] * s
-        pt[k] = pt[k - 1] * t
-    rows = [(0, 0)] + ([(1, 0), (0, 1)] if order >= 1 else []) + ([(2, 0), (1, 1), (0, 2)] if order >= 2 else [])
-    out = np.zeros((len(rows), P, 3))
-    for r, (da, db) in enumerate(rows):
-        basis = np.zeros((P, 15))
-        for mi, (i, j) in enumerate(MONOMIALS.tolist()):
-            if i < da or j < db:
-                continue
-            fa = 1.0 if da == 0 else (i if da == 1 else i * (i - 1))
-            fb = 1.0 if db == 0 else (j if db == 1 else j * (j - 1))
-            basis[:, mi] = (fa * fb) * ps[i - da] * pt[j - db]
-        out[r] = np.einsum("pcm,pm->pc", mono, basis)
+    s, t = st
+    P = s.shape[0]
+    ps = [np.ones(P), s, s * s]
+    ps += [ps[2] * s, ps[2] * ps[2]]
+    pt = [np.ones(P), t, t * t]
+    pt += [pt[2] * t, pt[2] * pt[2]]
+    rows = (1, 3, 6)[order]
+    out = np.zeros((rows, 3, P))
+    prod = {}
+    for r, mi, c, a, b in _TERMS:
+        if r >= rows:
+            continue
+        w = prod.get((a, b))
+        if w is None:
+            w = prod[(a, b)] = ps[a] * pt[b] if a and b else (ps[a] if b == 0 else pt[b])
+        out[r] += (w if c == 1.0 else c * w) * mono[mi]
     return out
