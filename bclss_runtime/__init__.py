@@ -7,7 +7,7 @@ from its module on first use (PEP 562), so ``import bclss_runtime`` stays fast.
 Public surface::
 
     from bclss_runtime import (Mesh, subdivide, subdivision_matrix, limit_positions,
-                               limit_normals, gauss_curvature, classify, correct_symmetric,
+                               limit_normals, gauss_curvature, evaluate, classify, correct_symmetric,
                                correct_optimize, correct_mesh, read_mesh, write_mesh,
                                load_tables, bundled_mesh)
 
@@ -33,6 +33,8 @@ _PUBLIC = {
     "limit_positions": "limit",
     "limit_normals": "limit",
     "gauss_curvature": "limit",
+    "evaluate": "evaluation",
+    "LimitEvaluation": "evaluation",
     "classify": "classification",
     "Classification": "classification",
     "correct_symmetric": "symmetric_correction",
