@@ -79,6 +79,9 @@ def build_parser():
     p.set_defaults(func=_cmd_subdivide)
 
     add_correction_commands(sub, common)
+    from .evaluation_command import add_evaluate_command
+
+    add_evaluate_command(sub, common)
     from .batch_commands import add_batch_command
 
     add_batch_command(sub, common)

@@ -345,3 +345,40 @@ def test_valence_beyond_the_tables():
     F = [(0, 1 + j, 1 + (j + 1) % n) for j in range(n)] + [(n + 1, 1 + (j + 1) % n, 1 + j) for j in range(n)]
     with pytest.raises(UnsupportedValenceError, match="70"):
         evaluate(V, np.array(F), 0, 0.1, 0.1, scheme="loop")
+
+
+def test_cli_evaluate_writes_what_the_library_gives(tmp_path, capsys):
+    from bclss_runtime.cli import main
+    from bclss_runtime.evaluation_command import sample_parameters
+    from bclss_runtime.mesh_io import write_mesh
+
+    V, F = bundled_mesh("bunny")
+    src = tmp_path / "bunny.obj"
+    write_mesh(src, V, F)
+    out = tmp_path / "pts.npz"
+    assert main(["evaluate", str(src), "--samples", "500", "--seed", "7", "-o", str(out), "--scheme", "loop"]) == 0
+    assert "500 points on 902 faces (loop)" in capsys.readouterr().out
+    got = np.load(out)
+    f, u, v = sample_parameters(np.arange(len(F)), 500, 7)
+    e = evaluate(V, F, f, u, v, scheme="loop")
+    assert np.array_equal(got["face"], f) and np.array_equal(got["u"], u)
+    for name in ("position", "normal", "gauss_curvature", "mean_curvature", "level"):
+        assert np.array_equal(got[name], getattr(e, name), equal_nan=name != "level")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bunny.obj", "pts.npz"]  # no temporary left
+
+
+def test_cli_evaluate_refuses_bad_output_and_boundary_only_meshes(tmp_path, capsys):
+    from bclss_runtime.cli import main
+    from bclss_runtime.mesh_io import write_mesh
+
+    V, F = bundled_mesh("bunny")
+    src = tmp_path / "bunny.obj"
+    write_mesh(src, V, F)
+    assert main(["evaluate", str(src), "--samples", "5", "-o", str(tmp_path / "pts.txt")]) == 2
+    assert "unknown extension '.txt'" in capsys.readouterr().err
+    disc = tmp_path / "disc.obj"
+    Vd, Fd, _ = sector_net(5, 1)  # every face touches the boundary
+    write_mesh(disc, Vd, Fd)
+    assert main(["evaluate", str(disc), "--samples", "5", "-o", str(tmp_path / "p.npz")]) == 2
+    assert "every face has a corner on the boundary" in capsys.readouterr().err
+    assert not (tmp_path / "p.npz").exists()
