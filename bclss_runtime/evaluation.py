@@ -294,10 +294,11 @@ def _evaluate_level(levels, tables, scheme, order, dep, rows, f, st, J, d, norma
         uf, inv = np.unique(f[reg], return_inverse=True)
         net = regular_nets(lev, lev.faces[uf])  # (q, 12)
         C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
-        mono_f = np.einsum("km,qkc->mcq", C, lev.V[net])  # (15, 3, q)
+        mono_f = np.einsum("km,qkc->qmc", C, lev.V[net]).reshape(-1, 45)  # (q, 15 * 3)
         for a, b in _chunks(reg.size):
             sel = slice(a, b)
-            _store(d, normal, rows[reg[sel]], mono_f[:, :, inv[sel]], st[:, reg[sel]],
+            mono = np.ascontiguousarray(mono_f[inv[sel]].T).reshape(15, 3, -1)
+            _store(d, normal, rows[reg[sel]], mono, st[:, reg[sel]],
                    None if dep == 0 else J[reg[sel]], None, order)
     ev = np.flatnonzero(kind == EIGEN)
     if ev.size:
@@ -330,8 +331,7 @@ def _eigen(lev, tables, scheme, order, rows, f, st, J, corner, sel, n, d, normal
     for lo, hi in _chunks(w.size):
         ww = w[lo:hi]
         m, up, i, j, stb, scale = spline_ring_pieces(a[ww], b[ww])
-        mono = np.empty((15, 3, ww.size))
-        eigen_mono(patch, coef_f, inv[ww], m, up, i, j, mono)
+        mono = eigen_mono(patch, coef_f, inv[ww], m, up, i, j)
         Jt = scale[:, None, None] * np.matmul(Js[ww], J[sel[ww]])
         _store(d, normal, rows[sel[ww]], mono, stb, Jt, p0_f[inv[ww]], order)
 

@@ -265,8 +265,11 @@ def spline_ring_pieces(a, b):
     return m, up, i.astype(np.int64), j.astype(np.int64), st, scale
 
 
-def eigen_mono(patch, coef, fidx, m, up, i, j, out):
-    """Monomial coefficients of eigen pieces, one matrix product per triangle.
+def eigen_mono(patch, coef, fidx, m, up, i, j):
+    """Monomial coefficients of eigen pieces: one matrix product per triangle.
+
+    Points of one face on the same triangle and ring level share their piece, so the pieces
+    are formed once per distinct (face, triangle, m) and then gathered.
 
     Parameters
     ----------
@@ -276,25 +279,35 @@ def eigen_mono(patch, coef, fidx, m, up, i, j, out):
     fidx : (P,) int64
         Face (column of ``coef``) of each point.
     m, up, i, j : from :func:`spline_ring_pieces`
-    out : (15, 3, P) float64
-        Filled with the monomial coefficients (translated by -p0).
+
+    Returns
+    -------
+    mono : (15, 3, P) float64
+        Monomial coefficients of each point's piece (translated by -p0).
     """
     t = patch.lut[np.where(up, 0, 1), i, j]
     if (t < 0).any():  # internal: the lookup covers 2 <= X + Y <= 4
         raise RuntimeError("exact evaluation: a point fell outside the spline ring")
-    lp, jp = patch.powers(m)
+    span = int(m.max()) + 1
+    key = (fidx * 12 + t) * span + m
+    uk, inv = np.unique(key, return_inverse=True)
+    um = uk % span
+    ut = (uk // span) % 12
+    uf = uk // (12 * span)
+    lp, jp = patch.powers(um)
     K = patch.lam.size
-    order = np.argsort(t, kind="stable")
-    bounds = np.searchsorted(t[order], np.arange(13))
+    pieces = np.empty((uk.size, 15, 3))
+    order = np.argsort(ut, kind="stable")
+    bounds = np.searchsorted(ut[order], np.arange(13))
     for tri in range(12):
         sel = order[bounds[tri]:bounds[tri + 1]]
         if not sel.size:
             continue
-        E = coef[:, :, fidx[sel]]  # (K, 3, p)
-        E *= lp[sel].T[:, None, :]
+        E = coef[:, :, uf[sel]] * lp[sel].T[:, None, :]  # (K, 3, p)
         for c, (src, dst) in enumerate(patch.chains):
-            E[dst] += coef[src][:, fidx[sel]] * jp[sel, c]
-        out[:, :, sel] = (patch.T[tri] @ E.reshape(K, -1)).reshape(15, 3, sel.size)
+            E[dst] += coef[src][:, uf[sel]] * jp[sel, c]
+        pieces[sel] = (patch.T[tri] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
+    return np.ascontiguousarray(pieces.reshape(uk.size, 45)[inv].T).reshape(15, 3, -1)
 
 
 def ev_frame(corner):

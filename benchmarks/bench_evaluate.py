@@ -1,0 +1,107 @@
+"""Exact limit evaluation on the bunny against reaching the surface by subdividing, in one run.
+
+Ours: ``bclss_runtime.evaluate`` at ``--points`` (default 1,000,000) random (face, u, v) of
+the bundled bunny (902 faces), derivatives to order 2 (positions, first and second
+derivatives, normals, Gauss and mean curvature), both schemes. Figures: CPU seconds (median of
+``--repeat`` runs; the machine may be shared, so CPU time rather than wall time), evaluations
+per second, and the set-up alone (validation, isolation by subdivision, classification:
+``evaluate`` of 1 point).
+
+Peers, on the same points: subdividing L levels (ours, and libigl's ``igl.loop`` if installed,
+which uses Warren's weight: timing only) and then interpolating the level-L limit positions
+linearly over the level-L triangle holding each point: its error against the exact values and
+its time. The error falls by about 4 per level, so the level needed for our accuracy (1e-14) is
+extrapolated from the last two levels and printed: far beyond any memory.
+
+Usage: ``python benchmarks/bench_evaluate.py [--points N] [--repeat 3] [--levels 5]``.
+"""
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from bclss_runtime import Mesh, bundled_mesh, evaluate, limit_positions, load_tables, subdivide
+from bclss_runtime.evaluation import _CHILD_J, _CHILD_SHIFT
+
+
+def _cpu(fn, repeat):
+    times, out = [], None
+    for _ in range(repeat):
+        t = time.process_time()
+        out = fn()
+        times.append(time.process_time() - t)
+    return statistics.median(times), out
+
+
+def _descend(f, s, t, levels):
+    """Level-L face and parameters of the points (vectorised; children 4f + c)."""
+    f, s, t = f.copy(), s.copy(), t.copy()
+    for _ in range(levels):
+        w0 = 1 - s - t
+        c = np.where(w0 >= 0.5, 0, np.where(s >= 0.5, 1, np.where(t >= 0.5, 2, 3)))
+        J, sh = _CHILD_J[c], _CHILD_SHIFT[c]
+        s, t = J[:, 0, 0] * s + J[:, 0, 1] * t + sh[:, 0], J[:, 1, 0] * s + J[:, 1, 1] * t + sh[:, 1]
+        f = 4 * f + c
+    return f, s, t
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--levels", type=int, default=5)
+    args = ap.parse_args()
+    V, F = bundled_mesh("bunny")
+    mesh = Mesh(V, F)
+    tables = load_tables()
+    rng = np.random.default_rng(0)
+    N = args.points
+    f = rng.integers(0, mesh.n_faces, N)
+    u, v = rng.random(N), rng.random(N)
+    over = u + v > 1
+    u[over], v[over] = 1 - u[over], 1 - v[over]
+    diag = float(np.linalg.norm(np.ptp(V, axis=0)))
+    try:
+        import igl
+    except ImportError:
+        igl = None
+    print(f"bunny: {mesh.n_vertices} vertices, {mesh.n_faces} faces; {N:,} random parameters; CPU seconds, "
+          f"median of {args.repeat}")
+    for scheme in ("bclss", "loop"):
+        evaluate(mesh, None, f[:1000], u[:1000], v[:1000], scheme=scheme, tables=tables)  # warm the tables
+        setup, _ = _cpu(lambda: evaluate(mesh, None, f[:1], u[:1], v[:1], scheme=scheme, tables=tables), args.repeat)
+        cpu, e = _cpu(lambda: evaluate(mesh, None, f, u, v, scheme=scheme, tables=tables), args.repeat)
+        levels = ", ".join(f"{lv}: {c / N:.1%}" for lv, c in enumerate(np.bincount(e.level)))
+        print(f"\n[{scheme}] ours: evaluate with derivatives (order 2): {cpu:.3f} s = {N / cpu:,.0f} evaluations/s "
+              f"(set-up {setup:.3f} s; points by isolation level {levels})")
+        e0, _ = _cpu(lambda: evaluate(mesh, None, f, u, v, derivatives=0, scheme=scheme, tables=tables), 1)
+        print(f"    positions only: {e0:.3f} s = {N / e0:,.0f} evaluations/s")
+        errs = []
+        for L in range(1, args.levels + 1):
+            t_sub, (VL, FL) = _cpu(lambda: subdivide(mesh, levels=L, scheme=scheme), 1)
+            t_lim, lim = _cpu(lambda: limit_positions(VL, FL, scheme), 1)
+            t_int = time.process_time()
+            fl, s, t = _descend(f, u, v, L)
+            tri = lim[FL[fl]]  # (N, 3, 3)
+            approx = (1 - s - t)[:, None] * tri[:, 0] + s[:, None] * tri[:, 1] + t[:, None] * tri[:, 2]
+            t_int = time.process_time() - t_int
+            err = np.linalg.norm(approx - e.position, axis=1).max() / diag
+            errs.append(err)
+            peer = ""
+            if igl is not None and scheme == "loop":
+                t_igl, _ = _cpu(lambda: igl.loop(V, F, L), 1)
+                peer = f"; peer igl.loop to level {L}: {t_igl:.3f} s (Warren's weight: another surface)"
+            print(f"    subdivide to level {L} ({FL.shape[0]:,} faces) + limit stencil + linear interpolation: "
+                  f"{t_sub + t_lim + t_int:.3f} s, max error {err:.1e} of the bounding-box diagonal{peer}")
+        rate = errs[-1] / errs[-2]
+        need = args.levels + np.log(1e-14 / errs[-1]) / np.log(rate)
+        print(f"    error ratio per level {rate:.2f}: 1e-14 would need about level {need:.0f} "
+              f"({mesh.n_faces * 4.0 ** need:.1e} faces)")
+    if igl is None:
+        print("\npeer igl.loop: libigl not installed")
+
+
+if __name__ == "__main__":
+    main()
