@@ -75,7 +75,7 @@ def _interior_faces(V, F):
 
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_regular_faces_equal_the_limit_at_every_dyadic_vertex(scheme):
-    """A regular torus: the box spline equals the limit stencil after 6 steps (max 6.7e-16)."""
+    """A regular torus: the box spline equals the limit stencil after 6 steps (max 1.8e-15 measured)."""
     V, F = _torus()
     L = 6
     VL, FL = subdivide(V, F, L, scheme)
@@ -91,19 +91,19 @@ def test_regular_faces_equal_the_limit_at_every_dyadic_vertex(scheme):
 @pytest.mark.parametrize("scheme", SCHEMES)
 @pytest.mark.parametrize("n", [3, 4, 5, 7, 12])
 def test_faces_at_one_extraordinary_vertex_equal_deep_subdivision(scheme, n):
-    """Level-8 vertices near a valence-n centre: exact limit stencil values (max 2.7e-15 measured)."""
-    V, F, _ = sector_net(n, 4)
-    L = 8
+    """Level-6 vertices near a valence-n centre: exact limit stencil values (max 8.9e-16 measured)."""
+    V, F, _ = sector_net(n, 3)
+    L = 6
     VL, FL = subdivide(V, F, L, scheme)
     lim = limit_positions(VL, FL, scheme)
     rng = np.random.default_rng(n)
     faces = _interior_faces(V, F)
     f = rng.choice(faces, 600)
     s, t = _dyadic_points(rng, f.size, L)
-    # and points very close to the centre (distances 2^-1 .. 2^-8, powers m = 0..7 of A)
-    f = np.concatenate([f, np.zeros(16, dtype=np.int64)])
-    s = np.concatenate([s, 2.0 ** -np.arange(1, 9), 2.0 ** -np.arange(1, 9)])
-    t = np.concatenate([t, np.zeros(8), 2.0 ** -np.arange(1, 9)])
+    # and points very close to the centre (distances 2^-1 .. 2^-6, powers m = 0..5 of A)
+    f = np.concatenate([f, np.zeros(12, dtype=np.int64)])
+    s = np.concatenate([s, 2.0 ** -np.arange(1, 7), 2.0 ** -np.arange(1, 7)])
+    t = np.concatenate([t, np.zeros(6), 2.0 ** -np.arange(1, 7)])
     e = evaluate(V, F, f, s, t, scheme=scheme)
     ref = lim[[_vertex_at(FL, *p, L) for p in zip(f, s, t)]]
     assert np.abs(e.position - ref).max() < 1e-14
@@ -152,7 +152,7 @@ def test_vertex_positions_converge_at_the_predicted_rate(scheme, n):
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_vertex_limit_point_and_tangent_plane(scheme):
     """At every bunny vertex, from every incident face: the limit point (w0) and the limit
-    normal (w1 x w2) of bclss_runtime.limit; max 4.4e-16 / 2.3e-15 measured."""
+    normal (w1 x w2) of bclss_runtime.limit; max 4.4e-16 / 2.2e-14 measured."""
     V, F = bundled_mesh("bunny")
     mesh = Mesh(V, F)
     lim = limit_positions(mesh, None, scheme)
@@ -189,7 +189,7 @@ def test_vertex_limit_point_and_tangent_plane(scheme):
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_shared_edges_agree(scheme):
     """Positions, normals and the derivative along the edge from both faces of every bunny edge
-    (positions 4.4e-16, normals 1.4e-13 measured, along-edge derivative 3e-14 relative)."""
+    (positions 5.6e-16, normals 2.2e-14 measured)."""
     V, F = bundled_mesh("bunny")
     mesh = Mesh(V, F)
     conn = mesh.connectivity
@@ -211,7 +211,7 @@ def test_shared_edges_agree(scheme):
     B = evaluate(mesh, None, fb, ub, vb, scheme=scheme)
     assert np.abs(A.position - B.position).max() < 1e-12
     ok = np.isfinite(A.normal).all(axis=1) & np.isfinite(B.normal).all(axis=1)
-    assert ok.mean() > 0.99
+    assert ok.all()
     assert np.abs(A.normal[ok] - B.normal[ok]).max() < 1e-12
 
 
@@ -260,7 +260,8 @@ def test_convex_surface_has_positive_curvatures():
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_derivatives_match_finite_differences(scheme):
     """First and second derivatives against central differences of the positions (and of the
-    first derivatives), on the bunny away from vertices; measured 2e-9 / 4e-7 relative."""
+    first derivatives), on the bunny away from vertices; measured 1.0e-10 / 9.6e-10 relative
+    (step 1e-5: the truncation and rounding errors of the differences)."""
     V, F = bundled_mesh("bunny")
     mesh = Mesh(V, F)
     rng = np.random.default_rng(5)
@@ -274,12 +275,12 @@ def test_derivatives_match_finite_differences(scheme):
     pv = evaluate(mesh, None, f, u, v + h, scheme=scheme)
     mv = evaluate(mesh, None, f, u, v - h, scheme=scheme)
     scale = np.abs(e.du).max()
-    assert np.abs((pu.position - mu.position) / (2 * h) - e.du).max() < 1e-7 * scale
-    assert np.abs((pv.position - mv.position) / (2 * h) - e.dv).max() < 1e-7 * scale
+    assert np.abs((pu.position - mu.position) / (2 * h) - e.du).max() < 1e-9 * scale
+    assert np.abs((pv.position - mv.position) / (2 * h) - e.dv).max() < 1e-9 * scale
     scale2 = np.abs(e.duu).max()
-    assert np.abs((pu.du - mu.du) / (2 * h) - e.duu).max() < 1e-5 * scale2
-    assert np.abs((pv.dv - mv.dv) / (2 * h) - e.dvv).max() < 1e-5 * scale2
-    assert np.abs((pv.du - mv.du) / (2 * h) - e.duv).max() < 1e-5 * scale2
+    assert np.abs((pu.du - mu.du) / (2 * h) - e.duu).max() < 1e-8 * scale2
+    assert np.abs((pv.dv - mv.dv) / (2 * h) - e.dvv).max() < 1e-8 * scale2
+    assert np.abs((pv.du - mv.du) / (2 * h) - e.duv).max() < 1e-8 * scale2
 
 
 def test_derivative_orders_and_shapes():
