@@ -1,0 +1,360 @@
+"""The patches of exact limit evaluation: regular box-spline triangles and eigenbasis triangles.
+
+Internal to :mod:`bclss_runtime.evaluation` (docs/exact_evaluation.md). A :class:`LevelData`
+holds one subdivision level's topology (faces, valences, boundary flags, counter-clockwise
+rings of every vertex, the vertices the BCLSS modifies) and positions. :func:`classify_faces`
+decides per face whether it evaluates directly at this level:
+
+* ``REGULAR``: three interior corners of valence 6 and (BCLSS) no modified vertex in the
+  12-point net: the quartic box spline of the net (:mod:`bclss_runtime.box_spline`);
+* ``EIGEN``: one interior corner p0 of valence n != 6, two interior corners of valence 6 and
+  (BCLSS) no modified vertex other than p0 among the n + 6 points of the face net: the
+  eigenbasis of the 2-ring matrix (tables ``evaluation/``);
+* ``REFINE``: anything else with interior corners (two or three extraordinary corners, or a
+  modified vertex whose spoke rule reaches the face): its children at the next level;
+* ``BOUNDARY``: a corner on the boundary (refused).
+
+Every kernel returns, per point, the monomial coefficients of the polynomial piece containing
+it, ``coef (P, 3, 15)`` in ``MONOMIALS`` order, the point's parameters (s, t) on that piece, and
+the Jacobian of (s, t) with respect to the parameters of the *level-0* face: the caller
+evaluates all pieces in one pass.
+"""
+
+from functools import lru_cache
+
+import numpy as np
+
+from .box_spline import MONOMIALS
+from .errors import TableError
+
+__all__ = ["REGULAR", "EIGEN", "REFINE", "BOUNDARY", "LevelData", "classify_faces", "eigen_patch",
+           "MAX_DEPTH"]
+
+REGULAR, EIGEN, REFINE, BOUNDARY = 0, 1, 2, 3
+MAX_DEPTH = 900
+"""Points nearer an extraordinary vertex than 2^-MAX_DEPTH (in face parameters) are the vertex (larger
+depths would overflow the derivative scale 2^(m+2))."""
+
+# the 12-point net of an up triangle (A, B, C) = (0,0), (1,0), (0,1) from the rings of its
+# corners, each rotated to start at the named neighbour (bclss_runtime.box_spline.OFFSETS):
+# A's ring from B: B, C, (-1,1), (-1,0), (0,-1), (1,-1); B's ring from A: A, (1,-1), (2,-1),
+# (2,0), (1,1), C; C's ring from A: A, B, (1,1), (0,2), (-1,2), (-1,1)
+_NET12 = ((0, 4, 3), (0, 5, 4), (1, 2, 5), (1, 3, 6), (1, 4, 7), (2, 3, 8), (2, 4, 9), (0, 2, 10),
+          (0, 3, 11))  # (corner, ring position, OFFSETS index)
+_EV_JACOBIAN = np.array([[[1, 0], [0, 1]], [[0, 1], [-1, -1]], [[-1, -1], [1, 0]]], dtype=np.float64)
+_EV_SHIFT = np.array([[0, 0], [0, 1], [1, 0]], dtype=np.float64)  # (a, b) = J (s, t) + shift
+
+
+class LevelData:
+    """One level's topology and positions, with every vertex's counter-clockwise ring.
+
+    Parameters
+    ----------
+    faces : (m,3) int64
+    V : (nv,3) float64
+    valence : (nv,) int64
+    boundary : (nv,) bool
+    ring_offsets : (nv+1,) int64
+    ring : (R,) int64
+    modified : (nv,) bool
+        Vertices whose spoke rule the scheme modifies (none for Loop).
+    """
+
+    def __init__(self, faces, V, valence, boundary, ring_offsets, ring, modified):
+        self.faces, self.V = faces, V
+        self.valence, self.boundary = valence, boundary
+        self.ring_offsets, self.ring, self.modified = ring_offsets, ring, modified
+
+    @classmethod
+    def from_groups(cls, faces, V, groups, modified):
+        """From a :class:`~bclss_runtime.refinement.RefinementLevel`'s vertex groups."""
+        nv = V.shape[0]
+        valence = np.zeros(nv, dtype=np.int64)
+        boundary = np.zeros(nv, dtype=bool)
+        for (k, b), (verts, _, _) in groups.items():
+            valence[verts] = k
+            boundary[verts] = b
+        off = np.zeros(nv + 1, dtype=np.int64)
+        np.cumsum(valence, out=off[1:])
+        ring = np.empty(off[-1], dtype=np.int64)
+        for (k, _), (verts, rg, _) in groups.items():
+            ring[off[verts][None, :] + np.arange(k)[:, None]] = rg
+        return cls(faces, V, valence, boundary, off, ring, modified)
+
+    def rotated_rings(self, verts, start, k):
+        """(G, k) rings of ``verts`` (all of valence k) rotated to begin at neighbour ``start``."""
+        idx = self.ring_offsets[verts][:, None] + np.arange(k)[None, :]
+        rg = self.ring[idx]
+        pos = np.argmax(rg == start[:, None], axis=1)
+        return np.take_along_axis(rg, (pos[:, None] + np.arange(k)[None, :]) % k, axis=1)
+
+
+def classify_faces(level, faces, scheme_modifies):
+    """Kind of each face (module docstring) and, for EIGEN faces, the corner holding p0.
+
+    Parameters
+    ----------
+    level : LevelData
+    faces : (q,) int64
+        Face ids of this level.
+    scheme_modifies : bool
+        The scheme is the BCLSS (modified spoke rules matter).
+
+    Returns
+    -------
+    kind : (q,) int64
+    corner : (q,) int64
+        0..2, the extraordinary corner of EIGEN faces (0 otherwise).
+    """
+    F = level.faces[faces]
+    val, bnd = level.valence[F], level.boundary[F]
+    reg = (val == 6) & ~bnd
+    nreg = reg.sum(axis=1)
+    kind = np.full(faces.size, REFINE, dtype=np.int64)
+    kind[bnd.any(axis=1)] = BOUNDARY
+    corner = np.argmin(reg, axis=1)
+    kind[nreg == 3] = REGULAR
+    kind[(nreg == 2) & ~bnd.any(axis=1)] = EIGEN
+    if scheme_modifies:
+        r = np.flatnonzero(kind == REGULAR)
+        if r.size:
+            bad = level.modified[regular_nets(level, F[r])].any(axis=1)
+            kind[r[bad]] = REFINE
+        for n, sel in _by_valence(level, F, corner, kind == EIGEN):
+            net = face_nets(level, F[sel], corner[sel], n)
+            bad = level.modified[net[:, 1:]].any(axis=1)
+            kind[sel[bad]] = REFINE
+    corner[kind != EIGEN] = 0
+    return kind, corner
+
+
+def _by_valence(level, F, corner, mask):
+    sel = np.flatnonzero(mask)
+    n_of = level.valence[F[sel, corner[sel]]]
+    for n in np.unique(n_of).tolist():
+        yield n, sel[n_of == n]
+
+
+def regular_nets(level, F):
+    """(q, 12) vertex ids of the 12-point nets of regular faces F (q, 3), OFFSETS order."""
+    A, B, C = F[:, 0], F[:, 1], F[:, 2]
+    rings = (level.rotated_rings(A, B, 6), level.rotated_rings(B, A, 6), level.rotated_rings(C, A, 6))
+    net = np.empty((F.shape[0], 12), dtype=np.int64)
+    net[:, :3] = F
+    for c, pos, k in _NET12:
+        net[:, k] = rings[c][:, pos]
+    return net
+
+
+def face_nets(level, F, corner, n):
+    """(q, n+6) vertex ids ``[p0, p_1..p_n, r_n, q_1, r_1, q_2, r_2]`` of faces with p0 at ``corner``."""
+    q = np.arange(F.shape[0])
+    p0, p1, p2 = F[q, corner], F[q, (corner + 1) % 3], F[q, (corner + 2) % 3]
+    net = np.empty((F.shape[0], n + 6), dtype=np.int64)
+    net[:, 0] = p0
+    net[:, 1:n + 1] = level.rotated_rings(p0, p1, n)
+    r1 = level.rotated_rings(p1, p0, 6)
+    r2 = level.rotated_rings(p2, p0, 6)
+    net[:, n + 1:n + 4] = r1[:, 2:5]
+    net[:, n + 4:n + 6] = r2[:, 3:5]
+    return net
+
+
+class EigenPatch:
+    """The ``evaluation/`` tables of one valence and scheme, ready for evaluation.
+
+    Attributes
+    ----------
+    lam : (K,) float64
+    chains : list of (i, j)
+        Jordan chains ``A b_i = lam_i b_i + b_j``.
+    coefficients : (K, n+6) float64
+    T : (12, 15, K) float64
+        Monomial coefficients of each mode on each of sector 0's 12 level-2 triangles.
+    down : (12,) bool
+    lut : (2, 5, 5) int64
+        Triangle index of (kind, X, Y), -1 where none.
+    """
+
+    def __init__(self, tables, n, scheme):
+        g = "evaluation/"
+        try:
+            lam = np.asarray(tables.get(n, scheme, g + "eigenvalues"))
+        except TableError as exc:
+            raise TableError(f"{exc}; this table file predates exact evaluation: regenerate it with "
+                             "`bclss-tables generate --valence 3-64`") from None
+        self.n, self.lam = n, lam
+        jordan = np.asarray(tables.get(n, scheme, g + "jordan"))
+        self.chains = [(int(i), int(jordan[i])) for i in np.flatnonzero(jordan >= 0)]
+        self.coefficients = np.asarray(tables.get(n, scheme, g + "coefficients"))
+        values = np.asarray(tables.get(n, scheme, g + "net_values"))
+        net_index = np.asarray(tables.get(n, scheme, g + "net_index"))
+        tris = np.asarray(tables.get(n, scheme, g + "triangles"))
+        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
+        self.T = np.einsum("km,tkj->tmj", C, values[net_index])  # (12, 15, K)
+        # mode 0 is all ones: its limit function is exactly 1. Rounding in C^T 1 would leave
+        # ~1e-16 in the non-constant monomials, which the scale 2^(m+2) of the derivatives
+        # would amplify next to the vertex (the true derivatives there shrink like (2 lambda)^m)
+        self.T[:, :, 0] = 0.0
+        self.T[:, 0, 0] = 1.0
+        self.down = tris[:, 0] == 1
+        self.lut = np.full((2, 5, 5), -1, dtype=np.int64)
+        self.lut[tris[:, 0], tris[:, 1], tris[:, 2]] = np.arange(12)
+        self._powers = np.ones((1, lam.size))
+
+    def powers(self, m):
+        """(P, K) lam^m and, for the chains, (P, len(chains)) m lam^(m-1)."""
+        top = int(m.max()) if m.size else 0
+        if top >= self._powers.shape[0]:
+            rows = [self._powers]
+            last = self._powers[-1]
+            for _ in range(self._powers.shape[0], top + 1):
+                last = last * self.lam
+                rows.append(last[None, :])
+            self._powers = np.concatenate(rows)
+        lp = self._powers[m]
+        jp = None
+        if self.chains:
+            prev = self._powers[np.maximum(m - 1, 0)][:, [i for i, _ in self.chains]]
+            jp = np.where(m[:, None] > 0, m[:, None] * prev, 0.0)
+        return lp, jp
+
+
+@lru_cache(maxsize=256)
+def eigen_patch(tables, n, scheme):
+    """Cached :class:`EigenPatch` of valence n (``tables`` compared by identity)."""
+    return EigenPatch(tables, n, scheme)
+
+
+def face_coefficients(patch, level, nets):
+    """(K, 3, q) eigen-coefficients of the face nets (q, n+6), and p0 (q, 3)."""
+    P = level.V[nets]  # (q, n+6, 3)
+    p0 = P[:, 0, :].copy()
+    P -= p0[:, None, :]
+    return np.einsum("ki,qic->kcq", patch.coefficients, P), p0
+
+
+def spline_ring_pieces(a, b):
+    """Power m of A, triangle and parameters of sector points (a, b), 0 < a + b <= 1.
+
+    Returns
+    -------
+    m : (P,) int64
+        2^-(m+1) < a + b <= 2^-m: the point lies on the level-(m+1) spline ring.
+    up : (P,) bool
+    i, j : (P,) int64
+        Level-(m+2) lattice corner (X, Y) of the triangle (tables ``evaluation/triangles``).
+    st : (2, P) float64
+        Parameters on the triangle's box-spline patch (up: (x1, x2); down: (1 - x1, 1 - x2)).
+    scale : (P,) float64
+        d(st)/d(a, b) = scale I: 2^(m+2), negated on down triangles.
+    """
+    f, e = np.frexp(a + b)
+    m = (-e + (f == 0.5)).astype(np.int64)
+    X, Y = np.ldexp(a, m + 2), np.ldexp(b, m + 2)
+    i, j = np.floor(X), np.floor(Y)
+    over = i + j >= 4
+    i = np.where(over & (i > 0), i - 1, i)
+    j = np.where(over & ~(i + j <= 3), j - 1, j)
+    x1, x2 = X - i, Y - j
+    # rounding of a + b can put X + Y a few ulps outside [2, 4]: the nearest triangle then
+    # extrapolates by those ulps (i + j = 3 is always up, i + j = 1 always down)
+    up = ((x1 + x2 <= 1) | (i + j >= 3)) & (i + j >= 2)
+    st = np.stack([np.where(up, x1, 1 - x1), np.where(up, x2, 1 - x2)])
+    scale = np.ldexp(np.where(up, 1.0, -1.0), m + 2)
+    return m, up, i.astype(np.int64), j.astype(np.int64), st, scale
+
+
+def eigen_mono(patch, coef, fidx, m, up, i, j):
+    """Monomial coefficients of eigen pieces: one matrix product per triangle.
+
+    Points of one face on the same triangle and ring level share their piece, so the pieces
+    are formed once per distinct (face, triangle, m) and then gathered.
+
+    Parameters
+    ----------
+    patch : EigenPatch
+    coef : (K, 3, q) float64
+        Eigen-coefficients of the faces.
+    fidx : (P,) int64
+        Face (column of ``coef``) of each point.
+    m, up, i, j : from :func:`spline_ring_pieces`
+
+    Returns
+    -------
+    mono : (15, 3, P) float64
+        Monomial coefficients of each point's piece (translated by -p0).
+    """
+    t = patch.lut[np.where(up, 0, 1), i, j]
+    if (t < 0).any():  # internal: the lookup covers 2 <= X + Y <= 4
+        raise RuntimeError("exact evaluation: a point fell outside the spline ring")
+    span = int(m.max()) + 1
+    key = (fidx * 12 + t) * span + m
+    uk, inv = np.unique(key, return_inverse=True)
+    um = uk % span
+    ut = (uk // span) % 12
+    uf = uk // (12 * span)
+    lp, jp = patch.powers(um)
+    K = patch.lam.size
+    pieces = np.empty((uk.size, 15, 3))
+    order = np.argsort(ut, kind="stable")
+    bounds = np.searchsorted(ut[order], np.arange(13))
+    for tri in range(12):
+        sel = order[bounds[tri]:bounds[tri + 1]]
+        if not sel.size:
+            continue
+        E = coef[:, :, uf[sel]] * lp[sel].T[:, None, :]  # (K, 3, p)
+        for c, (src, dst) in enumerate(patch.chains):
+            E[dst] += coef[src][:, uf[sel]] * jp[sel, c]
+        pieces[sel] = (patch.T[tri] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
+    return np.ascontiguousarray(pieces.reshape(uk.size, 45)[inv].T).reshape(15, 3, -1)
+
+
+def ev_frame(corner):
+    """(P, 2, 2) d(a, b)/d(s, t) and (P, 2) shift for faces whose p0 is at ``corner``."""
+    return _EV_JACOBIAN[corner], _EV_SHIFT[corner]
+
+
+_ROWS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
+_TERMS = []  # (row, monomial, factor, power of s, power of t) of every nonzero derivative term
+for _r, (_da, _db) in enumerate(_ROWS):
+    for _mi, (_i, _j) in enumerate(MONOMIALS.tolist()):
+        if _i >= _da and _j >= _db:
+            _fa = 1 if _da == 0 else (_i if _da == 1 else _i * (_i - 1))
+            _fb = 1 if _db == 0 else (_j if _db == 1 else _j * (_j - 1))
+            _TERMS.append((_r, _mi, float(_fa * _fb), _i - _da, _j - _db))
+
+
+def evaluate_monomials(mono, st, order):
+    """Values and derivatives with respect to (s, t) of polynomial pieces.
+
+    Parameters
+    ----------
+    mono : (15, 3, P) float64
+        Coefficients of the pieces in ``MONOMIALS`` order.
+    st : (2, P) float64
+    order : int
+        0, 1 or 2.
+
+    Returns
+    -------
+    d : (1, 3 or 6, 3, P) float64
+        Rows [value, d/ds, d/dt, d2/ds2, d2/dsdt, d2/dt2].
+    """
+    s, t = st
+    P = s.shape[0]
+    ps = [np.ones(P), s, s * s]
+    ps += [ps[2] * s, ps[2] * ps[2]]
+    pt = [np.ones(P), t, t * t]
+    pt += [pt[2] * t, pt[2] * pt[2]]
+    rows = (1, 3, 6)[order]
+    out = np.zeros((rows, 3, P))
+    prod = {}
+    for r, mi, c, a, b in _TERMS:
+        if r >= rows:
+            continue
+        w = prod.get((a, b))
+        if w is None:
+            w = prod[(a, b)] = ps[a] * pt[b] if a and b else (ps[a] if b == 0 else pt[b])
+        out[r] += (w if c == 1.0 else c * w) * mono[mi]
+    return out
