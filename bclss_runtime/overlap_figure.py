@@ -17,7 +17,18 @@ of the limit surface around the pair before and after the local optimisation.
 
 import numpy as np
 
-from .curvature_figure import CLIP_PERCENTILE, _basis, _draw, _patch, _pyplot, limit_curvature, save_png
+from .curvature_figure import (
+    CLIP_PERCENTILE,
+    ZOOM_LEVEL,
+    _basis,
+    _draw,
+    _patch,
+    _pyplot,
+    corner_surface,
+    limit_curvature,
+    save_png,
+)
+from .limit import limit_positions
 from .mesh import Mesh
 
 __all__ = ["overlap_net", "overlap_figure", "PAIR"]
@@ -81,7 +92,9 @@ def overlap_figure(path, levels=4, tables=None, dpi=110):
     mesh = overlap_net()
     res = correct_optimize(mesh, tables=tables, isolation_steps=1)
     conn = mesh.connectivity
-    fig, axes = plt.subplots(1, 3, figsize=(10.5, 3.8), dpi=dpi, layout="constrained")
+    fig = plt.figure(figsize=(10.5, 7.6), dpi=dpi, layout="constrained")
+    top, bottom = fig.subfigures(2, 1, height_ratios=[1.0, 0.9])
+    axes = top.subplots(1, 3)
     ax = axes[0]
     E = conn.edges
     ax.add_collection(LineCollection(mesh.V[E][:, :, :2], colors="0.6", linewidths=0.6))
@@ -97,10 +110,12 @@ def overlap_figure(path, levels=4, tables=None, dpi=110):
     ax.set_axis_off()
     ax.legend(loc="lower left", fontsize=7, frameon=False)
     ax.set_title("control net: overlapping 1-rings", fontsize=9)
-    before = limit_curvature(mesh, levels=levels)
-    after = limit_curvature(res.V, res.F, levels=max(levels - res.level, 1))
+    before = limit_curvature(mesh, levels=levels, tables=tables)[:3]
+    after = limit_curvature(res.V, res.F, levels=max(levels - res.level, 1), tables=tables)[:3]
     basis = _basis([0.0, 0.0, 1.0])
     patches = [_patch(L, F, centre, 2.0) for L, F, _ in (before, after)]
+    marks = limit_positions(mesh, scheme="bclss")[list(PAIR)]
+    after_marks = limit_positions(res.V, res.F, scheme="bclss")[list(PAIR)]
     ks = np.concatenate([np.abs(s[2][np.unique(p)]) for s, p in zip((before, after), patches)])
     ks = ks[np.isfinite(ks)]
     scale = float(np.percentile(ks, CLIP_PERCENTILE)) if ks.size else 1.0
@@ -111,11 +126,29 @@ def overlap_figure(path, levels=4, tables=None, dpi=110):
     names_a = dict(zip(res.after.vertex.tolist(), res.after.names.tolist()))
     for ax, (L, F, K), p, label, nm in zip(axes[1:], (before, after), patches,
                                            ("before", "after local optimisation"), (names, names_a)):
-        _draw(ax, L, p, K, basis, scale, cmap, norm, list(PAIR))
+        _draw(ax, L, p, K, basis, scale, cmap, norm, marks)
         ax.set_title(f"{label}: {nm.get(PAIR[0], '?')} / {nm.get(PAIR[1], '?')}", fontsize=9)
-    cb = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[1:].tolist(), shrink=0.8)
+    cb = top.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[1:].tolist(), shrink=0.8)
     cb.set_label(f"Gauss curvature K (clipped at {CLIP_PERCENTILE:g}th pct of |K|)", fontsize=7)
     cb.ax.tick_params(labelsize=7)
+    # second row: each vertex within 2^-ZOOM_LEVEL, where its class has settled; K = 0 in black
+    zooms = bottom.subplots(1, 4)
+    bottom.suptitle(f"the limit surface within 2^-{ZOOM_LEVEL} of each vertex (K = 0 in black)", fontsize=9)
+    for k, v in enumerate(PAIR):
+        surf = [corner_surface(mesh, vertex=v, tables=tables),
+                corner_surface(res.V, res.F, vertex=v, size=2.0 ** (res.level - ZOOM_LEVEL), tables=tables)]
+        ks = np.abs(np.concatenate([K for _, _, K in surf]))
+        ks = ks[np.isfinite(ks)]
+        sc = float(np.percentile(ks, CLIP_PERCENTILE)) if ks.size else 1.0
+        nz = Normalize(-sc, sc)
+        centres = (marks[k], after_marks[k])
+        for j, ((P, T, K), label, nm) in enumerate(zip(surf, ("before", "after"), (names, names_a))):
+            ax = zooms[2 * k + j]
+            _draw(ax, P, T, K, basis, sc, cmap, nz, centres[j], zero=True)
+            ax.set_title(f"vertex {v} {label}: {nm.get(v, '?')}", fontsize=8)
+        cz = bottom.colorbar(plt.cm.ScalarMappable(norm=nz, cmap=cmap), ax=zooms[2 * k:2 * k + 2].tolist(),
+                             shrink=0.8)
+        cz.ax.tick_params(labelsize=7)
     save_png(fig, path)
     plt.close(fig)
     return res

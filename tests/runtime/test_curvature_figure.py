@@ -1,0 +1,73 @@
+"""The data behind the curvature figures: exact limit surfaces on face grids and at a vertex.
+
+Independent truths: the limit stencils of :mod:`bclss_runtime.limit` for the grid corners, the
+grid's own combinatorics, and the classification (eigencoefficients and the shape charts, not
+the evaluation tables) for the sign of K right at each corrected vertex.
+"""
+
+import numpy as np
+import pytest
+
+from bclss_runtime.classification import ELLIPTIC, HYBRID, HYPERBOLIC
+from bclss_runtime.correction import correct_mesh
+from bclss_runtime.curvature_figure import ZOOM_LEVEL, corner_surface, limit_curvature
+from bclss_runtime.limit import limit_positions
+from bclss_runtime.mesh import as_mesh
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    from bclss_runtime.bundled import bundled_mesh
+
+    return as_mesh(*bundled_mesh())
+
+
+@pytest.mark.parametrize("levels", [0, 1, 2])
+def test_face_grids_cover_each_face_once(mesh, levels):
+    P, T, K, faces = limit_curvature(mesh, levels=levels)
+    k = 2**levels
+    per = (k + 1) * (k + 2) // 2
+    assert faces.tolist() == list(range(mesh.F.shape[0]))  # the bunny is closed
+    assert P.shape == (faces.size * per, 3) and K.shape == (P.shape[0],)
+    assert T.shape == (faces.size * k * k, 3)
+    # each face's triangles use its own points, each point at least once
+    assert (T // per == np.repeat(np.arange(faces.size), k * k)[:, None]).all()
+    assert np.unique(T).size == P.shape[0]
+    # the triangles turn like their faces: a triangle's normal agrees with its control
+    # face's normal (measured: 99.7 % of the triangles; the rest sit where the limit surface
+    # turns away from the control face)
+    n = np.cross(P[T[:, 1]] - P[T[:, 0]], P[T[:, 2]] - P[T[:, 0]])
+    face_n = np.cross(mesh.V[mesh.F[:, 1]] - mesh.V[mesh.F[:, 0]], mesh.V[mesh.F[:, 2]] - mesh.V[mesh.F[:, 0]])
+    assert (np.einsum("ij,ij->i", n, np.repeat(face_n, k * k, axis=0)) > 0).mean() > 0.99
+
+
+def test_grid_corners_are_the_limit_points(mesh):
+    """Corners at valence-6 vertices are the limit stencil's points; extraordinary corners
+    are 2^-20 inside the face, so within lambda^20 of an edge length."""
+    P, T, K, faces = limit_curvature(mesh, levels=2)
+    per = 15
+    corner_points = P.reshape(faces.size, per, 3)[:, [0, 14, 4]]  # grid points (0,0), (1,0), (0,1)
+    L = limit_positions(mesh, scheme="bclss")[mesh.F]
+    d = np.linalg.norm(corner_points - L, axis=2)
+    regular = mesh.connectivity.valence[mesh.F] == 6
+    size = np.linalg.norm(np.ptp(mesh.V, axis=0))
+    assert d[regular].max() <= 1e-15 * size  # measured 1.3e-16 x size
+    assert d[~regular].max() <= 1e-5 * size  # measured 2.7e-6 x size (about lambda^20 x an edge)
+    assert np.isfinite(K).all()  # no corner on an extraordinary vertex itself
+
+
+@pytest.mark.parametrize("method", ["optimize", "symmetric"])
+def test_the_zooms_show_the_class(mesh, shipped_tables, method):
+    """Within 2^-ZOOM_LEVEL of each hybrid vertex K takes both signs before the correction,
+    and after it the one sign of the vertex's new class (K > 0 elliptic, K < 0 hyperbolic)."""
+    res = correct_mesh(mesh, method=method, tables=shipped_tables)
+    before = res.classification if method == "symmetric" else res.before
+    hybrid = before.vertex[before.code == HYBRID]
+    assert hybrid.size == 20
+    for v in hybrid:
+        _, _, K0 = corner_surface(mesh, vertex=int(v), tables=shipped_tables)
+        _, _, K1 = corner_surface(res.V, res.F, vertex=int(v), size=2.0 ** (res.level - ZOOM_LEVEL), tables=shipped_tables)
+        assert K0.min() < 0 < K0.max(), v
+        code = res.after.code[res.after.of([v])][0]
+        assert code in (ELLIPTIC, HYPERBOLIC), v
+        assert ((K1 > 0) if code == ELLIPTIC else (K1 < 0)).all(), v
