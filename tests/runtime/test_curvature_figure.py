@@ -71,3 +71,19 @@ def test_the_zooms_show_the_class(mesh, shipped_tables, method):
         code = res.after.code[res.after.of([v])][0]
         assert code in (ELLIPTIC, HYPERBOLIC), v
         assert ((K1 > 0) if code == ELLIPTIC else (K1 < 0)).all(), v
+
+
+def test_faces_at_a_boundary_are_left_out(mesh):
+    """A hole next to a vertex: its faces with a boundary corner are not evaluated (the crease
+    limit is not supported), the others are; the whole-model grid leaves out the same kind."""
+    v = 8
+    ring0 = mesh.connectivity.one_ring(v)[0]
+    hole = np.flatnonzero((mesh.F == ring0).any(axis=1) & ~(mesh.F == v).any(axis=1))[0]
+    holey = as_mesh(mesh.V, np.delete(mesh.F, hole, axis=0))
+    around = (holey.F == v).any(axis=1)
+    cut = holey.connectivity.is_boundary_vertex[holey.F].any(axis=1)
+    assert (around & cut).sum() == 3 and (around & ~cut).sum() == 2
+    P, T, K = corner_surface(holey, vertex=v, samples=4)
+    assert P.shape[0] == 2 * 15 and np.isfinite(K).all()
+    _, _, _, faces = limit_curvature(holey, levels=0)
+    assert faces.tolist() == np.flatnonzero(~cut).tolist()
