@@ -21,6 +21,7 @@ from .parameters import (
     argparse_type,
     check_int,
     check_margin,
+    check_output_size,
     check_positive,
     isolation_steps_type,
 )
@@ -174,8 +175,10 @@ def _cmd_figure(args):
     check_png_output(args.output)  # before any work: the output path, then the package
     require("matplotlib", "figures", "drawing figures")
     mesh = _read(args)
+    check_output_size(mesh.F.shape[0], args.levels, args.max_faces, what="the drawn limit surface")
     corrected = _corrections(mesh, args)
-    correction_figure(mesh, corrected, args.output, levels=args.levels, view=args.view, vertex=args.vertex)
+    correction_figure(mesh, corrected, args.output, levels=args.levels, view=args.view, vertex=args.vertex,
+                      tables=args.tables, max_faces=args.max_faces)
     print(f"{args.output}: Gauss curvature of the limit surface before / after each correction")
     return 0
 
@@ -209,6 +212,7 @@ def _cmd_demo(args):
     require("matplotlib", "figures", "drawing figures")
     mesh = Mesh(*bundled_mesh("bunny"))
     print(f"bundled bunny: {mesh.n_vertices} vertices, {mesh.n_faces} faces")
+    check_output_size(mesh.F.shape[0], args.levels, args.max_faces, what="the drawn limit surface")
     corrected = _corrections(mesh, args)
     os.makedirs(args.output, exist_ok=True)
     for method, res in corrected.items():
@@ -217,7 +221,8 @@ def _cmd_demo(args):
         before, after = _hybrid_counts(res)
         print(f"{res.summary()}\n  -> {out}; hybrid vertices {before} -> {after}")
     fig = os.path.join(args.output, "bunny_curvature.png")
-    correction_figure(mesh, corrected, fig, levels=args.levels, view=args.view, vertex=args.vertex)
+    correction_figure(mesh, corrected, fig, levels=args.levels, view=args.view, vertex=args.vertex,
+                      tables=args.tables, max_faces=args.max_faces)
     print(f"figure: {fig}")
     return 0
 
@@ -228,7 +233,7 @@ def _cmd_figure3(args):
 
     check_png_output(args.output)  # before any work: the path, then the package
     require("matplotlib", "figures", "drawing figures")
-    res = overlap_figure(args.output, levels=args.levels, tables=args.tables)
+    res = overlap_figure(args.output, levels=args.levels, tables=args.tables, max_faces=args.max_faces)
     before = dict(zip(res.before.vertex.tolist(), res.before.names.tolist()))
     after = dict(zip(res.after.vertex.tolist(), res.after.names.tolist()))
     print(f"{args.output}: paper Figure 3, vertices {PAIR[0]} (n = 5) and {PAIR[1]} (n = 7) with overlapping "

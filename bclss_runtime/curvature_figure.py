@@ -29,6 +29,7 @@ from .errors import ParameterError, require
 from .evaluation import evaluate
 from .limit import limit_normals, limit_positions
 from .mesh import as_mesh
+from .parameters import check_output_size
 
 __all__ = ["CLIP_PERCENTILE", "ZOOM_LEVEL", "corner_surface", "correction_figure", "limit_curvature"]
 
@@ -246,7 +247,8 @@ def _class_of(classification, v):
     return "regular"
 
 
-def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, zooms=3, dpi=110, tables=None):
+def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, zooms=3, dpi=110, tables=None,
+                      max_faces=None):
     """Paper Figure 2 for one mesh: hybrid vertices, and zooms before / after each correction.
 
     Parameters
@@ -267,14 +269,18 @@ def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, z
         Number of zoomed vertices by default.
     dpi : int
     tables : Tables or path, optional
+    max_faces : int, optional
+        Refuse to draw more than this many triangles for the whole model (its faces times
+        ``4**levels``; default :data:`~bclss_runtime.parameters.MAX_FACES`).
 
     Raises
     ------
     ParameterError
-        ``vertex`` is not a corrected vertex.
+        ``vertex`` is not a corrected vertex, or the drawing would exceed ``max_faces``.
     OptionalDependencyError
         matplotlib is missing.
     """
+    check_output_size(mesh.F.shape[0], levels, max_faces, what="the drawn limit surface")
     plt = _pyplot()
     from matplotlib.colors import Normalize
 

@@ -30,6 +30,7 @@ from .curvature_figure import (
 )
 from .limit import limit_positions
 from .mesh import Mesh
+from .parameters import check_output_size
 
 __all__ = ["overlap_net", "overlap_figure", "PAIR"]
 
@@ -67,7 +68,7 @@ def overlap_net():
     return Mesh(V, F)
 
 
-def overlap_figure(path, levels=4, tables=None, dpi=110):
+def overlap_figure(path, levels=4, tables=None, dpi=110, max_faces=None):
     """Draw Figure 3: the net, and the curvature before / after the local optimisation.
 
     Parameters
@@ -77,6 +78,9 @@ def overlap_figure(path, levels=4, tables=None, dpi=110):
     levels : int
         Subdivision level of the drawn limit surfaces.
     tables : Tables or path, optional
+    max_faces : int, optional
+        Refuse to draw (or refine) more than this many faces (default
+        :data:`~bclss_runtime.parameters.MAX_FACES`).
 
     Returns
     -------
@@ -85,12 +89,13 @@ def overlap_figure(path, levels=4, tables=None, dpi=110):
     """
     from .local_optimisation import correct_optimize
 
+    mesh = overlap_net()
+    check_output_size(mesh.F.shape[0], levels, max_faces, what="the drawn limit surface")
     plt = _pyplot()
     from matplotlib.collections import LineCollection
     from matplotlib.colors import Normalize
 
-    mesh = overlap_net()
-    res = correct_optimize(mesh, tables=tables, isolation_steps=1)
+    res = correct_optimize(mesh, tables=tables, isolation_steps=1, max_faces=max_faces)
     conn = mesh.connectivity
     fig = plt.figure(figsize=(10.5, 7.6), dpi=dpi, layout="constrained")
     top, bottom = fig.subfigures(2, 1, height_ratios=[1.0, 0.9])

@@ -164,8 +164,6 @@ def test_figure3_tables_and_max_faces(quad_bunny, tmp_path):
     assert np.array_equal(_png(a), _png(b))
 
 
-@pytest.mark.xfail(strict=True, reason="bclss figure3 ignores --max-faces (correction_commands._cmd_figure3 does "
-                   "not pass it on): it refines and draws whatever the limit")
 def test_figure3_refuses_beyond_max_faces(tmp_path, capsys):
     pytest.importorskip("matplotlib")
     assert main(["figure3", "-o", str(tmp_path / "c.png"), "--levels", "2", "--max-faces", "10"]) == 2
