@@ -158,6 +158,12 @@ def corner_surface(V, F=None, vertex=0, size=2.0**-ZOOM_LEVEL, samples=24, table
         without a boundary corner, in face order; an extraordinary ``vertex`` itself is taken 2^-20 inside each face.
     """
     mesh = as_mesh(V, F)
+    faces, u, v, per, tri = _corner_parameters(mesh, vertex, size, samples)
+    return _sampled(mesh, faces, u, v, per, tri, tables)
+
+
+def _corner_parameters(mesh, vertex, size, samples):
+    """(faces, u, v, points per face, grid triangles) of :func:`corner_surface`."""
     faces, corner = np.nonzero(mesh.F == vertex)
     interior = ~mesh.connectivity.is_boundary_vertex[mesh.F[faces]].any(axis=1)
     faces, corner = faces[interior], corner[interior]
@@ -169,7 +175,24 @@ def corner_surface(V, F=None, vertex=0, size=2.0**-ZOOM_LEVEL, samples=24, table
     # the next corner, b on the previous one; (u, v) are the weights of x1, x2
     u = np.select([c == 0, c == 1], [a, 1.0 - a - b], default=b)
     v = np.select([c == 0, c == 1], [b, a], default=1.0 - a - b)
-    return _sampled(mesh, faces, u, v, s.size, tri, tables)
+    return faces, u, v, s.size, tri
+
+
+def _zooms(mesh, vertices, size, tables, samples=24):
+    """:func:`corner_surface` of several vertices of one mesh from one evaluation."""
+    parts = [_corner_parameters(mesh, int(v), size, samples) for v in vertices]
+    faces = np.concatenate([p[0] for p in parts])
+    u = np.concatenate([p[1] for p in parts])
+    v = np.concatenate([p[2] for p in parts])
+    per, tri = parts[0][3], parts[0][4]
+    P, T, K = _sampled(mesh, faces, u, v, per, tri, tables)
+    out, f0 = [], 0
+    for p in parts:
+        nf = p[0].size
+        lo, hi = f0 * per, (f0 + nf) * per
+        out.append((P[lo:hi], T[f0 * tri.shape[0]:(f0 + nf) * tri.shape[0]] - lo, K[lo:hi]))
+        f0 += nf
+    return out
 
 
 def _basis(view):
@@ -325,11 +348,12 @@ def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, z
     # rows 1..: the limit surface within 2^-ZOOM_LEVEL of each shown vertex, centred on its
     # limit point in each surface (S_{a,b} moves it), seen along the input's limit normal
     limits = {name: limit_positions(m, scheme="bclss") for name, (m, _, _) in meshes.items()}
+    zooms = {name: _zooms(m, show, min(1.0, 2.0 ** (level - ZOOM_LEVEL)), tables)
+             for name, (m, level, _) in meshes.items()}
     normals = limit_normals(mesh, scheme="bclss")
     for row, v in enumerate(show, start=1):
         v = int(v)
-        zoom = {name: corner_surface(m, vertex=v, size=min(1.0, 2.0 ** (level - ZOOM_LEVEL)), tables=tables)
-                for name, (m, level, _) in meshes.items()}
+        zoom = {name: z[row - 1] for name, z in zooms.items()}
         basis = _basis(normals[v])
         ks = np.concatenate([np.abs(Kz) for _, _, Kz in zoom.values()])
         ks = ks[np.isfinite(ks)]

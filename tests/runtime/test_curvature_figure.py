@@ -87,3 +87,17 @@ def test_faces_at_a_boundary_are_left_out(mesh):
     assert P.shape[0] == 2 * 15 and np.isfinite(K).all()
     _, _, _, faces = limit_curvature(holey, levels=0)
     assert faces.tolist() == np.flatnonzero(~cut).tolist()
+
+
+def test_zooms_of_several_vertices_are_each_vertex_zoom(mesh, shipped_tables):
+    """The figure evaluates the zooms of all its vertices at once; each equals its own
+    corner_surface, bit for bit (each point's arithmetic does not depend on the batch)."""
+    from bclss_runtime.curvature_figure import _zooms
+
+    size = 2.0**-ZOOM_LEVEL
+    together = _zooms(mesh, [8, 15, 16], size, shipped_tables)
+    for v, (P, T, K) in zip([8, 15, 16], together):
+        P1, T1, K1 = corner_surface(mesh, vertex=v, size=size, tables=shipped_tables)
+        np.testing.assert_array_equal(T, T1)
+        np.testing.assert_array_equal(P, P1)
+        np.testing.assert_array_equal(K, K1)
