@@ -16,6 +16,7 @@ names the *target* path, never the temporary one.
 """
 
 import contextlib
+import functools
 import os
 import signal
 import stat
@@ -144,29 +145,59 @@ class _Terminated(BaseException):
     """Raised by the temporary SIGTERM handler of :func:`atomic_output`."""
 
 
-def _raise_terminated(signum, frame):
-    raise _Terminated(signum)
+_LIVE = set()
+"""Temporary files of the :func:`atomic_output` blocks in progress. The temporary signal
+handlers remove them before anything else, so an interrupt that lands anywhere, even inside
+``contextlib``'s ``__exit__`` before the generator resumes, leaves no temporary file."""
+
+
+def _remove_live():
+    for tmp in list(_LIVE):
+        _unlink_quietly(tmp)
+        _LIVE.discard(tmp)
+
+
+def _on_sigterm(old, signum, frame):
+    _remove_live()
+    if old is signal.SIG_DFL:  # end the process now, as the signal would have
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.raise_signal(signal.SIGTERM)
+    raise _Terminated(signum)  # a Python handler: atomic_output delivers the signal to it
+
+
+def _on_sigint(old, signum, frame):
+    if old is signal.SIG_DFL:
+        _remove_live()
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.raise_signal(signal.SIGINT)
+    try:
+        old(signum, frame)  # Python's default raises KeyboardInterrupt
+    except BaseException:
+        _remove_live()
+        raise
 
 
 @contextlib.contextmanager
-def _sigterm_raises():
-    """In the main thread, make SIGTERM raise :class:`_Terminated` for the block.
+def _cleanup_on_signals():
+    """In the main thread, make SIGTERM and SIGINT remove the live temporary files first.
 
-    Yields ``old``: the handler to restore (``None`` where none was installed: outside
-    the main thread, or where SIGTERM is ignored).
+    Yields ``old``: the SIGTERM handler to restore (``None`` where none was installed:
+    outside the main thread, or where SIGTERM is ignored). SIGINT keeps its own behaviour
+    (Python's default raises KeyboardInterrupt) after the files are removed; an ignored
+    SIGINT stays ignored.
     """
     if threading.current_thread() is not threading.main_thread():
         yield None
         return
-    old = signal.getsignal(signal.SIGTERM)
-    if old is signal.SIG_IGN or old is None:  # ignored, or set outside Python: leave it
-        yield None
-        return
-    signal.signal(signal.SIGTERM, _raise_terminated)
+    olds = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
+    installed = {sig: old for sig, old in olds.items() if old is not signal.SIG_IGN and old is not None}
+    for sig, old in installed.items():
+        signal.signal(sig, functools.partial(_on_sigterm if sig == signal.SIGTERM else _on_sigint, old))
     try:
-        yield old
+        yield installed.get(signal.SIGTERM)
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for sig, old in installed.items():
+            signal.signal(sig, old)
 
 
 @contextlib.contextmanager
@@ -182,6 +213,13 @@ def _signals_deferred():
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def _forget(tmp):
+    """Remove a temporary file (if any) and drop it from the live set."""
+    if tmp is not None:
+        _unlink_quietly(tmp)
+        _LIVE.discard(tmp)
 
 
 def _unlink_quietly(path):
@@ -226,11 +264,13 @@ def atomic_output(path, *, error=MeshError):
     * Mode: the new file gets the mode of the file it replaces (permission bits only;
       owner and group are the writer's), or ``0o666 & ~umask`` when the target is new,
       as ``open()`` would give (:func:`tempfile.mkstemp` alone would give ``0o600``).
-    * SIGTERM: in the main thread a temporary handler is installed for the duration of
-      the block; on SIGTERM the temporary file is removed, the previous handler is put
-      back and the signal is sent again, so the process ends as it would have (or the
-      previous Python handler runs; if that returns, ``error`` is raised). SIGTERM is not
-      caught outside the main thread or where it is ignored.
+    * SIGTERM and SIGINT: in the main thread temporary handlers are installed for the
+      duration of the block. They remove the temporary file first, wherever the signal lands
+      (also between the end of the block and the rename). Then SIGTERM is sent again with the
+      previous handler in place, so the process ends as it would have (or the previous Python
+      handler runs; if that returns, ``error`` is raised), and SIGINT does what it did before
+      (Python's default raises KeyboardInterrupt). Neither is caught outside the main thread
+      or where it is ignored.
     * SIGKILL or a power cut can still leave a temporary file named
       ``.<name>.<random>.tmp`` beside the target; the target itself is never partial.
     """
@@ -245,12 +285,13 @@ def atomic_output(path, *, error=MeshError):
     directory = os.path.dirname(target)
     tmp = None
     terminated = False
-    with _sigterm_raises() as old_handler:
+    with _cleanup_on_signals() as old_handler:
         try:
             try:
                 with _signals_deferred():  # no Ctrl-C between creating the file and knowing its name
                     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(target)}.", suffix=".tmp",
                                                dir=directory)
+                    _LIVE.add(tmp)
             except OSError as exc:
                 if not os.path.isdir(directory):
                     raise error(f"{path}: cannot write: directory {directory} does not exist") from None
@@ -263,18 +304,17 @@ def atomic_output(path, *, error=MeshError):
             finally:
                 os.close(fd)
             yield tmp
-            os.replace(tmp, target)
+            with _signals_deferred():  # the rename and forgetting the name go together
+                os.replace(tmp, target)
+                _LIVE.discard(tmp)
         except _Terminated:
             terminated = True
-            if tmp is not None:
-                _unlink_quietly(tmp)
+            _forget(tmp)
         except OSError as exc:
-            if tmp is not None:
-                _unlink_quietly(tmp)
+            _forget(tmp)
             raise error(f"{path}: cannot write: {exc.strerror or exc}") from exc
         except BaseException:
-            if tmp is not None:
-                _unlink_quietly(tmp)
+            _forget(tmp)
             raise
     if terminated:  # the old handler is back in place: deliver the signal to it
         if old_handler is not None:

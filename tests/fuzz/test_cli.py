@@ -237,18 +237,11 @@ if FULL:
                    ("generate", signal.SIGINT), ("demo", signal.SIGINT), ("demo", signal.SIGTERM)]
 
 
-# Since the children get default SIGINT / SIGTERM (a background session had them ignored, so
-# this test interrupted nothing), it fails now and then (about 1 run in 3 of the three CI
-# cases, on 2 busy cores): a temporary ``.x.obj.<random>.tmp`` is left behind. Likely cause:
-# the signal's exception lands in contextlib's __exit__ of atomic_write.atomic_output before
-# the generator resumes, so its cleanup runs only when the generator is collected, which an
-# exiting interpreter need not do. A defect of bclss_runtime/atomic_write.py, reported; not
-# strict because it is a race.
-_RACE = pytest.mark.xfail(strict=False, reason="race in atomic_output: an interrupt landing in contextlib's "
-                          "__exit__ can leave the temporary file (see the comment above)")
-
-
-@pytest.mark.parametrize("command,sig", [pytest.param(c, s, marks=_RACE) for c, s in INTERRUPTS],
+# The children get default SIGINT / SIGTERM (a background session would have them ignored
+# and this test would interrupt nothing). An interrupt that landed in contextlib's __exit__
+# of atomic_output, before its generator resumed, used to leave the temporary file (about
+# 1 run in 3 here); the signal handlers now remove the live temporary files themselves.
+@pytest.mark.parametrize("command,sig", INTERRUPTS,
                          ids=[f"{c}-{s.name}" for c, s in INTERRUPTS])
 def test_interrupted_write(command, sig, folder):
     """Interrupt while the output is being written: nothing but complete outputs remains."""

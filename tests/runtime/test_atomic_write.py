@@ -242,3 +242,30 @@ def test_interrupted_mesh_write_leaves_old_target(tmp_path, sig):
     assert proc.returncode == -sig, (proc.returncode, err[-2000:])  # ended by the signal itself
     assert target.read_text() == "old contents\n"
     assert leftovers(tmp_path, "big.obj") == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_outside_the_generator_still_removes_the_temporary(tmp_path, sig):
+    """The race a fuzz run found: the signal lands after the block, in contextlib's __exit__,
+    before the generator resumes (so no except clause of atomic_output runs). The handler
+    itself removes the temporary file. Simulated by calling the installed handler while the
+    generator is suspended at its yield."""
+    target = tmp_path / "f.txt"
+    target.write_text("old")
+    calls = []
+    previous = signal.signal(signal.SIGTERM, lambda s, f: calls.append(s))  # a Python handler
+    try:
+        cm = atomic_output(target)
+        tmp = cm.__enter__()
+        Path(tmp).write_text("new")
+        handler = signal.getsignal(sig)
+        with pytest.raises(KeyboardInterrupt if sig == signal.SIGINT else BaseException):
+            handler(sig, None)
+        assert not os.path.exists(tmp) and leftovers(tmp_path, "f.txt") == []
+        assert target.read_text() == "old"
+        # let the generator finish: it restores the handlers and does not swallow the interrupt
+        assert cm.__exit__(KeyboardInterrupt, KeyboardInterrupt(), None) is False
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert target.read_text() == "old" and leftovers(tmp_path, "f.txt") == []
+    finally:
+        signal.signal(signal.SIGTERM, previous)
