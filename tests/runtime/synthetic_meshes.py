@@ -81,3 +81,28 @@ def saddle_cone(n, height=1.0, wave=0.1):
     V, F = cone(n, height)
     V[1:n + 1, 2] += wave * np.cos(2 * (2 * np.pi * np.arange(n) / n))
     return V, F
+
+
+def two_ring_block(n, scheme):
+    """Rows and columns of the subdivision matrix S of :func:`sector_net` (3 rings) that form
+    the 2-ring map A: (block of S on the new 2-ring's rows, the old 2-ring's columns).
+
+    The orders are SCHEMA's [p0, p_1..p_n, q_1..q_n, r_1..r_n] on both sides.
+    """
+    from bclss_runtime.mesh import mesh_connectivity
+    from bclss_runtime.subdivision import subdivision_matrix
+
+    V, F, idx = sector_net(n, 3)
+    c = mesh_connectivity(V, F)
+    S, _ = subdivision_matrix(V, F, scheme)
+    edge_id = {tuple(e): k for k, e in enumerate(c.edges.tolist())}
+
+    def edge(a, b):
+        return c.n_vertices + edge_id[(min(a, b), max(a, b))]
+
+    p = [idx(1, 0, j) for j in range(n)]
+    q = [idx(2, 0, j) for j in range(n)]
+    r = [idx(1, 1, j) for j in range(n)]
+    cols = [0] + p + q + r
+    rows = [0] + [edge(0, pj) for pj in p] + p + [edge(p[j], p[(j + 1) % n]) for j in range(n)]
+    return S[rows].toarray(), cols

@@ -12,7 +12,7 @@ from bclss_runtime.mesh import mesh_connectivity
 from bclss_runtime.stencils import bclss_spoke_weights, loop_beta
 from bclss_runtime.subdivision import subdivide, subdivision_matrix
 
-from .synthetic_meshes import cone, grid, icosphere, sector_net
+from .synthetic_meshes import cone, grid, icosphere, sector_net, two_ring_block
 
 SCHEMES = ["bclss", "loop"]
 
@@ -234,20 +234,7 @@ def test_bad_arguments():
 @pytest.mark.parametrize("n", [5, 7, 8])
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_two_ring_block_stays_in_the_two_ring(n, scheme):
-    V, F, idx = sector_net(n, 3)
-    c = mesh_connectivity(V, F)
-    S, _ = subdivision_matrix(V, F, scheme)
-    edge_id = {tuple(e): k for k, e in enumerate(c.edges.tolist())}
-
-    def edge(a, b):
-        return c.n_vertices + edge_id[(min(a, b), max(a, b))]
-
-    p = [idx(1, 0, j) for j in range(n)]
-    q = [idx(2, 0, j) for j in range(n)]
-    r = [idx(1, 1, j) for j in range(n)]
-    cols = [0] + p + q + r
-    rows = [0] + [edge(0, pj) for pj in p] + p + [edge(p[j], p[(j + 1) % n]) for j in range(n)]
-    block = S[rows].toarray()
+    block, cols = two_ring_block(n, scheme)
     assert np.abs(np.delete(block, cols, axis=1)).max() == 0.0  # nothing outside the 2-ring
     # affine: every row sums to 1 (measured: to 2.2e-16); the generator's A: tests/parity
     np.testing.assert_allclose(block.sum(axis=1), 1.0, rtol=0, atol=1e-15)
