@@ -228,9 +228,11 @@ def level2_nets(n, scheme, basis=None):
     ar = mp_arithmetic(MP_DPS)
     tris, nets = ring_triangles(n, 0)
     points, inverse = np.unique(nets.ravel(), return_inverse=True)
-    ring3 = _apply(subdivision_rows(n, scheme, 3, ar), basis.right)
     rows5 = subdivision_rows(n, scheme, 5, ar)
-    values = _apply([{c: w for c, w in rows5[p].items()} for p in points], ring3)
+    needed = sorted({c for p in points for c in rows5[p]})  # level-1 rings 0..3 points they read
+    ring3 = _apply(subdivision_rows(n, scheme, 3, ar), basis.right, needed)
+    where = {c: r for r, c in enumerate(needed)}
+    values = _apply([{where[c]: w for c, w in rows5[p].items()} for p in points], ring3)
     return points, values, inverse.reshape(nets.shape).astype(np.int64), tris
 
 
