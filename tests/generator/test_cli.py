@@ -31,7 +31,9 @@ PAPER = {5: (0.403, 0.485), 7: (0.404, 0.455), 8: (0.385, 0.474), 9: (0.368, 0.4
 
 EIGEN_NAMES = {"beta", "kappa", "spoke_weights", "spoke_eigenvalues", "eigenvalues", "eigenvalue_fourier_index",
                "leading_eigenvalues", "right_eigenvectors", "right_eigenvectors_ring", "left_eigenvectors", "W",
-               "W_pinv", *(f"{m}/{p}" for m in ("A", "Abar") for p in ("indptr", "indices", "data", "shape"))}
+               "W_pinv", *(f"{m}/{p}" for m in ("A", "Abar") for p in ("indptr", "indices", "data", "shape")),
+               *(f"evaluation/{k}" for k in ("eigenvalues", "fourier_index", "jordan", "coefficients", "net_values",
+                                             "net_points", "net_index", "triangles"))}
 CHART_NAMES = {"chart", "chart_r", "chart_theta", "theta", "r_lo", "r_hi", "r_min", "r_max", "r_min_at",
                "r_max_at", "characteristic_map_regular", "psi3_elliptic", "psi45_hyperbolic", "rows_monotone",
                "elliptic_everywhere", "hyperbolic_everywhere"}
