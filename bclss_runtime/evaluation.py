@@ -38,7 +38,7 @@ from .rings import modified_vertices
 
 __all__ = ["evaluate", "LimitEvaluation", "CHUNK_POINTS", "MAX_LEVELS"]
 
-CHUNK_POINTS = 1 << 15
+CHUNK_POINTS = 1 << 13
 """Points evaluated at once (keeps the per-point temporaries in cache)."""
 MAX_LEVELS = 4
 """Subdivision steps allowed for isolation (three are always enough)."""
@@ -56,6 +56,8 @@ class LimitEvaluation:
     Attributes
     ----------
     position : (k,3) float64
+        Like all (k,3) arrays here, a column-major (Fortran-ordered) array: each coordinate
+        is contiguous.
     du, dv : (k,3) float64 or None
         First derivatives with respect to the face parameters u, v (``derivatives >= 1``).
     duu, duv, dvv : (k,3) float64 or None
@@ -328,12 +330,15 @@ def _eigen(lev, tables, scheme, order, rows, f, st, J, corner, sel, n, d, normal
             nv = np.cross(c[4].T, c[5].T)
             normal[:, rows[sel[w]]] = (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T
     w = np.flatnonzero(~at_vertex)
+    if w.size == 0:
+        return
+    m, up, i, j, stb, scale = spline_ring_pieces(a[w], b[w])
+    pieces, piece = eigen_mono(patch, coef_f, inv[w], m, up, i, j)
+    Jt = scale[:, None, None] * np.matmul(Js[w], J[sel[w]])
     for lo, hi in _chunks(w.size):
-        ww = w[lo:hi]
-        m, up, i, j, stb, scale = spline_ring_pieces(a[ww], b[ww])
-        mono = eigen_mono(patch, coef_f, inv[ww], m, up, i, j)
-        Jt = scale[:, None, None] * np.matmul(Js[ww], J[sel[ww]])
-        _store(d, normal, rows[sel[ww]], mono, stb, Jt, p0_f[inv[ww]], order)
+        c = slice(lo, hi)
+        mono = np.ascontiguousarray(pieces[piece[c]].T).reshape(15, 3, -1)
+        _store(d, normal, rows[sel[w[c]]], mono, stb[:, c], Jt[c], p0_f[inv[w[c]]], order)
 
 
 def _store(d, normal, rows, mono, st, J, offset, order):
@@ -370,23 +375,23 @@ def _store(d, normal, rows, mono, st, J, offset, order):
 
 
 def _result(d, normal, level, order):
-    d = np.ascontiguousarray(d.transpose(0, 2, 1))  # (rows, k, 3)
-    normal = None if normal is None else np.ascontiguousarray(normal.T)
-    position = d[0]
+    """The LimitEvaluation of component-major d (rows, 3, k): (k, 3) views, no copies."""
+    rows = [d[r].T for r in range(d.shape[0])]
+    position = rows[0]
     if order == 0:
         return LimitEvaluation(position, None, None, None, None, None, None, None, None, level)
-    du, dv = d[1], d[2]
+    nrm = normal.T
     if order == 1:
-        return LimitEvaluation(position, du, dv, None, None, None, normal, None, None, level)
-    duu, duv, dvv = d[3], d[4], d[5]
-    E = np.einsum("pc,pc->p", du, du)
-    Fm = np.einsum("pc,pc->p", du, dv)
-    G = np.einsum("pc,pc->p", dv, dv)
-    L = np.einsum("pc,pc->p", duu, normal)
-    M = np.einsum("pc,pc->p", duv, normal)
-    N = np.einsum("pc,pc->p", dvv, normal)
+        return LimitEvaluation(position, rows[1], rows[2], None, None, None, nrm, None, None, level)
+    du, dv, duu, duv, dvv = d[1], d[2], d[3], d[4], d[5]
+    E = np.einsum("cp,cp->p", du, du)
+    Fm = np.einsum("cp,cp->p", du, dv)
+    G = np.einsum("cp,cp->p", dv, dv)
+    L = np.einsum("cp,cp->p", duu, normal)
+    M = np.einsum("cp,cp->p", duv, normal)
+    N = np.einsum("cp,cp->p", dvv, normal)
     with np.errstate(invalid="ignore", divide="ignore"):
         det = E * G - Fm * Fm
         K = (L * N - M * M) / det
         H = -(E * N - 2 * Fm * M + G * L) / (2 * det)
-    return LimitEvaluation(position, du, dv, duu, duv, dvv, normal, K, H, level)
+    return LimitEvaluation(position, rows[1], rows[2], rows[3], rows[4], rows[5], nrm, K, H, level)

@@ -282,8 +282,10 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
 
     Returns
     -------
-    mono : (15, 3, P) float64
-        Monomial coefficients of each point's piece (translated by -p0).
+    pieces : (U, 45) float64
+        Monomial coefficients (15 x 3, translated by -p0) of the U distinct pieces.
+    inv : (P,) int64
+        Piece of each point.
     """
     t = patch.lut[np.where(up, 0, 1), i, j]
     if (t < 0).any():  # internal: the lookup covers 2 <= X + Y <= 4
@@ -307,7 +309,7 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
         for c, (src, dst) in enumerate(patch.chains):
             E[dst] += coef[src][:, uf[sel]] * jp[sel, c]
         pieces[sel] = (patch.T[tri] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
-    return np.ascontiguousarray(pieces.reshape(uk.size, 45)[inv].T).reshape(15, 3, -1)
+    return pieces.reshape(uk.size, 45), inv
 
 
 def ev_frame(corner):
