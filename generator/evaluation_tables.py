@@ -33,7 +33,7 @@ import numpy as np
 from .arithmetic import MP_DPS, mp_arithmetic
 from .eigenfunctions import ring_triangles
 from .eigen_tables import to_float
-from .local_net import net_size, point_index, subdivision_rows
+from .local_net import net_size, subdivision_rows
 from .stencils import scheme_weights
 
 __all__ = ["FACE_NET", "face_net_columns", "EigenBasis", "eigenbasis", "evaluation_datasets"]
@@ -112,7 +112,6 @@ def eigenbasis(n, scheme):
     # ---- index 0: (p0, P, Q, R) with P, Q, R the values on the whole orbit ----
     nb = n * w.beta
     mu0 = ar.rational(5, 8) - nb
-    one = [mpmath.mpf(1)] * n
     zero = [mpmath.mpf(0)] * n
     if n == 3:  # mu0 = 1/16 exactly (cos(2 pi/3) = -1/2): the defective block
         a = -nb / (1 - nb - R16)
