@@ -383,3 +383,17 @@ def test_cli_evaluate_refuses_bad_output_and_boundary_only_meshes(tmp_path, caps
     assert main(["evaluate", str(disc), "--samples", "5", "-o", str(tmp_path / "p.npz")]) == 2
     assert "every face has a corner on the boundary" in capsys.readouterr().err
     assert not (tmp_path / "p.npz").exists()
+
+
+def test_tables_without_the_evaluation_part_are_refused_by_name():
+    from bclss_runtime import TableError
+    from bclss_runtime.table_file import Tables
+
+    base = load_tables()
+    keep = ("valence_05/bclss", "valence_06/bclss")
+    data = {k: v for k, v in base.read_all().items()
+            if "/evaluation/" not in k and (k.startswith("bclss/box_spline/") or any(g in k for g in keep))}
+    old = Tables.from_datasets(data, path="old.h5")
+    V, F, _ = sector_net(5, 3)
+    with pytest.raises(TableError, match="old.h5.*no dataset 'evaluation/eigenvalues'.*regenerate"):
+        evaluate(V, F, 0, 0.2, 0.2, tables=old)
