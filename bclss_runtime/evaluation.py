@@ -33,7 +33,7 @@ from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, Le
                                  eigen_mono, eigen_patch, ev_frame, evaluate_monomials, face_coefficients,
                                  face_nets, regular_nets, spline_ring_pieces)
 from .mesh import as_mesh
-from .parameters import check_int, check_scheme, resolve_tables
+from .parameters import check_int, check_output_size, check_scheme, resolve_tables
 from .rings import modified_vertices
 
 __all__ = ["evaluate", "LimitEvaluation", "CHUNK_POINTS", "MAX_LEVELS"]
@@ -92,9 +92,10 @@ class LimitEvaluation:
 class _Levels:
     """Level data of the mesh and its refinements, built on demand."""
 
-    def __init__(self, mesh, scheme):
+    def __init__(self, mesh, scheme, max_faces=None):
         from .subdivision import Refiner
 
+        self.max_faces = max_faces
         conn = mesh.connectivity
         self.scheme = scheme
         self.modifies = scheme == "bclss"
@@ -108,6 +109,8 @@ class _Levels:
 
     def get(self, depth):
         while len(self.levels) <= depth:
+            check_output_size(self.levels[0].faces.shape[0], len(self.levels), self.max_faces,
+                              what="isolating faces for exact evaluation: subdivision")
             ref = self._refiner
             self._V = ref.step(self._V)
             mod = np.zeros(self._V.shape[0], dtype=bool)
@@ -168,7 +171,7 @@ def _points(mesh, face, u, v):
     return face.astype(np.int64), u, v
 
 
-def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
+def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_faces=None):
     """Limit surface of a control mesh at points given by face and parameters.
 
     Parameters
@@ -187,6 +190,10 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
     scheme : {"bclss", "loop"}
     tables : Tables, path or None
         Table file with the ``evaluation/`` datasets (default: the embedded tables).
+    max_faces : int, optional
+        Refuse to isolate faces by subdividing the mesh beyond this many faces (default
+        :data:`~bclss_runtime.parameters.MAX_FACES`); the whole mesh is refined, up to 4^3 times
+        its faces.
 
     Returns
     -------
@@ -200,7 +207,8 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
     ParameterError
         Bad ``face`` (not an integer, out of range), non-finite or out-of-triangle (u, v), unknown
         scheme or derivative order, or a face with a boundary corner (not supported); the message
-        names the index of the first offending point and its face.
+        names the index of the first offending point and its face. Also when isolating would
+        subdivide beyond ``max_faces``.
     UnsupportedValenceError
         An extraordinary corner whose valence the tables lack (they cover 3..64).
     TableError
@@ -235,7 +243,7 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
         raise ParameterError(f"face[{i}] = {int(face[i])} has a corner on the boundary; exact evaluation "
                              "supports interior faces only (all three corners interior)")
     tables = resolve_tables(tables)
-    levels = _Levels(mesh, scheme)
+    levels = _Levels(mesh, scheme, max_faces)
     depth, f, st, J = _route(levels, face, u, v)
     k = face.size
     rows = (1, 3, 6)[derivatives]

@@ -52,7 +52,7 @@ def _cmd_evaluate(args):
         raise MeshError(f"{os.fspath(args.mesh)}: every face has a corner on the boundary; exact evaluation "
                         "needs faces with three interior corners")
     f, u, v = sample_parameters(interior, args.samples, args.seed)
-    e = evaluate(mesh, None, f, u, v, scheme=args.scheme, tables=args.tables)
+    e = evaluate(mesh, None, f, u, v, scheme=args.scheme, tables=args.tables, max_faces=args.max_faces)
     data = {"face": f, "u": u, "v": v}
     data.update({k: getattr(e, k) for k in FIELDS[3:]})
     with atomic_output(out, error=UsageError) as tmp:

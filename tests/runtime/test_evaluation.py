@@ -397,3 +397,10 @@ def test_tables_without_the_evaluation_part_are_refused_by_name():
     V, F, _ = sector_net(5, 3)
     with pytest.raises(TableError, match="old.h5.*no dataset 'evaluation/eigenvalues'.*regenerate"):
         evaluate(V, F, 0, 0.2, 0.2, tables=old)
+
+
+def test_isolation_respects_max_faces():
+    V, F = bundled_mesh("bunny")
+    with pytest.raises(ParameterError, match="isolating faces for exact evaluation.*max_faces"):
+        evaluate(V, F, np.arange(len(F)), 0.2, 0.2, max_faces=10_000)  # level 2 needs 14,432
+    assert evaluate(V, F, 5, 0.2, 0.2, max_faces=10_000, scheme="loop").level[0] <= 1
