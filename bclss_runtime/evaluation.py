@@ -33,12 +33,12 @@ from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, Le
                                  eigen_mono, eigen_patch, ev_frame, evaluate_monomials, face_coefficients,
                                  face_nets, regular_nets, spline_ring_pieces)
 from .mesh import as_mesh
-from .parameters import check_int, check_scheme, resolve_tables
+from .parameters import check_int, check_output_size, check_scheme, resolve_tables
 from .rings import modified_vertices
 
 __all__ = ["evaluate", "LimitEvaluation", "CHUNK_POINTS", "MAX_LEVELS"]
 
-CHUNK_POINTS = 1 << 15
+CHUNK_POINTS = 1 << 13
 """Points evaluated at once (keeps the per-point temporaries in cache)."""
 MAX_LEVELS = 4
 """Subdivision steps allowed for isolation (three are always enough)."""
@@ -56,6 +56,8 @@ class LimitEvaluation:
     Attributes
     ----------
     position : (k,3) float64
+        Like all (k,3) arrays here, a column-major (Fortran-ordered) array: each coordinate
+        is contiguous.
     du, dv : (k,3) float64 or None
         First derivatives with respect to the face parameters u, v (``derivatives >= 1``).
     duu, duv, dvv : (k,3) float64 or None
@@ -90,9 +92,10 @@ class LimitEvaluation:
 class _Levels:
     """Level data of the mesh and its refinements, built on demand."""
 
-    def __init__(self, mesh, scheme):
+    def __init__(self, mesh, scheme, max_faces=None):
         from .subdivision import Refiner
 
+        self.max_faces = max_faces
         conn = mesh.connectivity
         self.scheme = scheme
         self.modifies = scheme == "bclss"
@@ -106,6 +109,8 @@ class _Levels:
 
     def get(self, depth):
         while len(self.levels) <= depth:
+            check_output_size(self.levels[0].faces.shape[0], len(self.levels), self.max_faces,
+                              what="isolating faces for exact evaluation: subdivision")
             ref = self._refiner
             self._V = ref.step(self._V)
             mod = np.zeros(self._V.shape[0], dtype=bool)
@@ -166,7 +171,7 @@ def _points(mesh, face, u, v):
     return face.astype(np.int64), u, v
 
 
-def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
+def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_faces=None):
     """Limit surface of a control mesh at points given by face and parameters.
 
     Parameters
@@ -185,6 +190,10 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
     scheme : {"bclss", "loop"}
     tables : Tables, path or None
         Table file with the ``evaluation/`` datasets (default: the embedded tables).
+    max_faces : int, optional
+        Refuse to isolate faces by subdividing the mesh beyond this many faces (default
+        :data:`~bclss_runtime.parameters.MAX_FACES`); the whole mesh is refined, up to 4^3 times
+        its faces.
 
     Returns
     -------
@@ -198,7 +207,8 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
     ParameterError
         Bad ``face`` (not an integer, out of range), non-finite or out-of-triangle (u, v), unknown
         scheme or derivative order, or a face with a boundary corner (not supported); the message
-        names the index of the first offending point and its face.
+        names the index of the first offending point and its face. Also when isolating would
+        subdivide beyond ``max_faces``.
     UnsupportedValenceError
         An extraordinary corner whose valence the tables lack (they cover 3..64).
     TableError
@@ -233,7 +243,7 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None):
         raise ParameterError(f"face[{i}] = {int(face[i])} has a corner on the boundary; exact evaluation "
                              "supports interior faces only (all three corners interior)")
     tables = resolve_tables(tables)
-    levels = _Levels(mesh, scheme)
+    levels = _Levels(mesh, scheme, max_faces)
     depth, f, st, J = _route(levels, face, u, v)
     k = face.size
     rows = (1, 3, 6)[derivatives]
@@ -328,12 +338,15 @@ def _eigen(lev, tables, scheme, order, rows, f, st, J, corner, sel, n, d, normal
             nv = np.cross(c[4].T, c[5].T)
             normal[:, rows[sel[w]]] = (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T
     w = np.flatnonzero(~at_vertex)
+    if w.size == 0:
+        return
+    m, up, i, j, stb, scale = spline_ring_pieces(a[w], b[w])
+    pieces, piece = eigen_mono(patch, coef_f, inv[w], m, up, i, j)
+    Jt = scale[:, None, None] * np.matmul(Js[w], J[sel[w]])
     for lo, hi in _chunks(w.size):
-        ww = w[lo:hi]
-        m, up, i, j, stb, scale = spline_ring_pieces(a[ww], b[ww])
-        mono = eigen_mono(patch, coef_f, inv[ww], m, up, i, j)
-        Jt = scale[:, None, None] * np.matmul(Js[ww], J[sel[ww]])
-        _store(d, normal, rows[sel[ww]], mono, stb, Jt, p0_f[inv[ww]], order)
+        c = slice(lo, hi)
+        mono = np.ascontiguousarray(pieces[piece[c]].T).reshape(15, 3, -1)
+        _store(d, normal, rows[sel[w[c]]], mono, stb[:, c], Jt[c], p0_f[inv[w[c]]], order)
 
 
 def _store(d, normal, rows, mono, st, J, offset, order):
@@ -370,23 +383,23 @@ def _store(d, normal, rows, mono, st, J, offset, order):
 
 
 def _result(d, normal, level, order):
-    d = np.ascontiguousarray(d.transpose(0, 2, 1))  # (rows, k, 3)
-    normal = None if normal is None else np.ascontiguousarray(normal.T)
-    position = d[0]
+    """The LimitEvaluation of component-major d (rows, 3, k): (k, 3) views, no copies."""
+    rows = [d[r].T for r in range(d.shape[0])]
+    position = rows[0]
     if order == 0:
         return LimitEvaluation(position, None, None, None, None, None, None, None, None, level)
-    du, dv = d[1], d[2]
+    nrm = normal.T
     if order == 1:
-        return LimitEvaluation(position, du, dv, None, None, None, normal, None, None, level)
-    duu, duv, dvv = d[3], d[4], d[5]
-    E = np.einsum("pc,pc->p", du, du)
-    Fm = np.einsum("pc,pc->p", du, dv)
-    G = np.einsum("pc,pc->p", dv, dv)
-    L = np.einsum("pc,pc->p", duu, normal)
-    M = np.einsum("pc,pc->p", duv, normal)
-    N = np.einsum("pc,pc->p", dvv, normal)
+        return LimitEvaluation(position, rows[1], rows[2], None, None, None, nrm, None, None, level)
+    du, dv, duu, duv, dvv = d[1], d[2], d[3], d[4], d[5]
+    E = np.einsum("cp,cp->p", du, du)
+    Fm = np.einsum("cp,cp->p", du, dv)
+    G = np.einsum("cp,cp->p", dv, dv)
+    L = np.einsum("cp,cp->p", duu, normal)
+    M = np.einsum("cp,cp->p", duv, normal)
+    N = np.einsum("cp,cp->p", dvv, normal)
     with np.errstate(invalid="ignore", divide="ignore"):
         det = E * G - Fm * Fm
         K = (L * N - M * M) / det
         H = -(E * N - 2 * Fm * M + G * L) / (2 * det)
-    return LimitEvaluation(position, du, dv, duu, duv, dvv, normal, K, H, level)
+    return LimitEvaluation(position, rows[1], rows[2], rows[3], rows[4], rows[5], nrm, K, H, level)
