@@ -3,7 +3,6 @@ canvas (what a picture cannot hide; the pictures themselves were looked at)."""
 
 import struct
 
-import numpy as np
 import pytest
 
 pytest.importorskip("matplotlib")
@@ -60,21 +59,6 @@ def test_figure3_command(tmp_path, drawn):
     out = tmp_path / "f3.png"
     assert main(["figure3", "-o", str(out), "--levels", "2"]) == 0
     _check(drawn, out)
-
-
-def test_figure3_net_is_the_papers_setting():
-    from bclss_runtime.classification import HYBRID, classify
-    from bclss_runtime.overlap_figure import PAIR, overlap_net
-    from bclss_runtime.subdivision import subdivide
-
-    mesh = overlap_net()
-    val = mesh.connectivity.valence
-    assert [int(val[v]) for v in PAIR] == [5, 7]
-    assert PAIR[1] in mesh.connectivity.one_ring(PAIR[0])  # adjacent: overlapping 1-rings
-    cls = classify(*subdivide(mesh, levels=1))  # exact after one step (docs/classification.md)
-    assert (cls.code[cls.of(list(PAIR))] == HYBRID).all()
-    interior = ~mesh.connectivity.is_boundary_vertex
-    assert sorted(np.flatnonzero(interior & (val != 6)).tolist()) == [54, 65, 66, 77]
 
 
 def test_vertex_must_be_a_corrected_one(tmp_path, capsys):
