@@ -1,24 +1,25 @@
-"""Optional compiled kernel (numba) for the rings-only fan connectivity of large meshes.
+"""Optional compiled kernel (numba) for the fan connectivity, rings only or full.
 
-The same computation as :func:`bclss_runtime.corner_fans.fan_connectivity` with
-``rings_only=True`` -- corners grouped by vertex in ascending corner order (a counting
-sort), each vertex's heads matched against its thirds, the fan walked from the first
-outgoing half-edge (interior vertex) or from the boundary one -- one vertex at a time in
-compiled code instead of as blocks of numpy arrays. It gives the same arrays bit for bit
-and declines (returns None) whenever the numpy path would: an edge used twice in one
-direction, a vertex whose corners form more than one fan, an interior vertex of valence
-< 3, a vertex without faces or with more than
+The same computation as :func:`bclss_runtime.corner_fans.fan_connectivity` -- corners
+grouped by vertex in ascending corner order (a counting sort), each vertex's heads
+matched against its thirds, the fan walked from the first outgoing half-edge (interior
+vertex) or from the boundary one, and for the full connectivity each edge numbered by its
+place among the smaller end's larger neighbours -- one vertex at a time in compiled code
+instead of as blocks of numpy arrays. It gives the same arrays bit for bit, in the same
+layout, and declines (returns None) whenever the numpy path would: an edge used twice in
+one direction, a vertex whose corners form more than one fan, an interior vertex of
+valence < 3, a vertex without faces or with more than
 :data:`~bclss_runtime.corner_fans.MAX_CORNERS` faces. A declined mesh goes to the
 checked path of :mod:`bclss_runtime.connectivity`, which names the fault.
 ``tests/runtime/test_compiled_fans.py`` compares both paths on valid and invalid meshes.
 
 It is used only when numba is installed (``pip install "bclss[fast]"``) and the
-environment variable ``BCLSS_COMPILED`` is not ``0``, for meshes of at least
+environment variable ``BCLSS_COMPILED`` is not ``0``: for meshes of at least
 :data:`MIN_CORNERS` corners (below that, importing numba costs more than it saves) and,
-once the kernel is loaded in the process (:func:`loaded`), for every mesh. Without numba the numpy
-path runs, with the same results. The kernel is compiled on first use and cached by
-numba beside this module (``cache=True``); the first call after installing takes a few
-seconds longer.
+once the kernel is loaded in the process (:func:`loaded`), for every mesh. Without numba
+the numpy path runs, with the same results. The kernel is compiled on first use and
+cached by numba (beside this module, or in the user's cache directory); the first call
+after installing takes a few seconds longer.
 """
 
 import os
@@ -61,7 +62,7 @@ def _kernel():
         except ImportError:
             _KERNEL.append(None)
         else:
-            _KERNEL.append(numba.njit(cache=True, nogil=True)(_ring_fans))
+            _KERNEL.append(numba.njit(cache=True, nogil=True)(_fans_kernel))
     return _KERNEL[0]
 
 
@@ -104,8 +105,8 @@ def ring_fans(F, n, force=False, full=False):
     spoke = np.empty(size, dtype=np.int64)  # a half-edge of each spoke, then its edge
     start = np.empty(n if full else 0, dtype=np.int64)
     face_edges = np.empty(3 * m if full else 0, dtype=np.int64)
-    edges = np.empty((2, size), dtype=np.int64)  # at most one edge per ring slot
-    edge_half = np.empty((2, size), dtype=np.int64)
+    edges = np.empty((2, size), dtype=np.int32)  # at most one edge per ring slot (E unknown)
+    edge_half = np.empty((2, size), dtype=np.int32)
     E = _kernel()(F, int(n), MAX_CORNERS, full, valence, boundary, offsets, ring, spoke, start,
                   face_edges, edges, edge_half)
     if E < 0:
@@ -113,14 +114,14 @@ def ring_fans(F, n, force=False, full=False):
     R = int(offsets[n])
     arrays = dict(valence=valence, is_boundary_vertex=boundary, ring_offsets=offsets, ring=ring[:R])
     if full:
-        arrays.update(edges=np.ascontiguousarray(edges[:, :E]).T,  # (E, 2) views of (2, E), as there
+        arrays.update(edges=edges[:, :E].astype(np.int64).T,  # (E, 2) views of (2, E), as there
                       face_edges=face_edges.reshape(m, 3),
-                      edge_halfedges=np.ascontiguousarray(edge_half[:, :E]).T,
+                      edge_halfedges=edge_half[:, :E].astype(np.int64).T,
                       ring_edges=spoke[:R], start=start, boundary_half=np.sort(start[boundary]))
     return arrays
 
 
-def _ring_fans(F, n, max_corners, full, valence, boundary, offsets, ring, spoke, start,
+def _fans_kernel(F, n, max_corners, full, valence, boundary, offsets, ring, spoke, start,
                face_edges, edges, edge_half):  # pragma: no cover - compiled
     """The kernel: fills the outputs and returns the number of edges (0 for rings only), or -1.
 
