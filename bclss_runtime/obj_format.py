@@ -19,8 +19,8 @@ import numpy as np
 
 from .errors import MeshError
 from .raw_mesh import FileNumbering, RawMesh, faces_from_polygons, first_index
-from .text_tokens import (BadToken, line_of_token, line_ranges, parse_floats, parse_ints, parse_line_block,
-                          token_text, tokenize, write_rows)
+from .text_tokens import (PLAIN_FLOAT_BYTES, PLAIN_INT_BYTES, BadToken, LineNumbers, line_of_token,
+                          line_ranges, parse_floats, parse_ints, parse_line_block, token_text, tokenize, write_rows)
 
 __all__ = ["read_obj", "write_obj"]
 
@@ -60,6 +60,9 @@ def read_obj(path, data, triangulate=False):
         raise MeshError(f"{path}: not a text OBJ file (it contains NUL bytes: binary, or UTF-16 text)")
     if data.startswith(b"\xef\xbb\xbf"):
         data = b"   " + data[3:]
+    raw = _read_plain(path, data, triangulate)
+    if raw is not None:
+        return raw
     tok = tokenize(data, comments=b"#", continuation=True)
     first = tok.line_first
     kw = tok.buf[tok.start[first]]
@@ -134,6 +137,88 @@ def read_obj(path, data, triangulate=False):
             f"file), but the file has only {n} vertices ({int(over.sum())} out-of-range references in all)", face=j)
     F, tri_face, n_tri = faces_from_polygons(path, R, counts, numbering, triangulate)
     return RawMesh(V, F, tri_face, n_tri, numbering)
+
+
+_SPACE, _ZERO = 32, 48
+
+
+def _read_plain(path, data, triangulate):
+    """The common plain layout, read line by line without tokenising the file, or None.
+
+    Plain: no backslash, ``\n`` line ends, every line starting at its first column, the
+    ``v`` lines one run of ``v x y z`` (plain decimals), the ``f`` lines one run of ``f i j
+    k ...`` (positive integers, no ``/``); any other line (``vt``, ``#``, ``g``, ...) only
+    outside those runs. Each run's bytes are copied with the keywords blanked (``v``) or
+    made ``0`` (``f``: a marker no OBJ index can be, so the zeros give each face's count)
+    and parsed in one ``np.fromstring`` call; the ``v`` lines' token counts come from the
+    whitespace transitions of the copy. Anything else returns None and
+    :func:`read_obj` reads the file the general way (which names what is wrong).
+    """
+    if b"\\" in data or b"\n" not in data:
+        return None
+    buf = np.frombuffer(data, dtype=np.uint8)
+    nl = np.flatnonzero(buf == 10)
+    starts = np.concatenate([[0], nl + 1])
+    ends = np.append(nl, buf.size)  # one past each line's last byte
+    if starts[-1] == buf.size:  # the file ends with a newline
+        starts, ends = starts[:-1], ends[:-1]
+    first = buf[starts]
+    second = buf[np.minimum(starts + 1, buf.size - 1)]
+    second[ends - starts < 2] = 10
+    if ((first == _SPACE) | (first == 9)).any():
+        return None  # a line indented: the general path
+    kw_v, kw_f = first == _V, first == _F
+    if ((kw_v | kw_f) & (second <= 32) & (second != _SPACE)).any():
+        return None  # 'v' / 'f' followed by a tab, or alone on its line
+    vl = np.flatnonzero(kw_v & (second == _SPACE))
+    fl = np.flatnonzero(kw_f & (second == _SPACE))
+    if (vl.size == 0 or fl.size == 0 or vl[-1] - vl[0] + 1 != vl.size
+            or fl[-1] - fl[0] + 1 != fl.size):
+        return None
+    a, b = int(starts[vl[0]]), int(ends[vl[-1]])
+    block = buf[a:b].copy()
+    block[starts[vl] - a] = _SPACE
+    text = block.tobytes()
+    if text.translate(None, PLAIN_FLOAT_BYTES):
+        return None
+    ws = block <= 32
+    tok = np.flatnonzero(ws[:-1] > ws[1:])  # before each token (every line begins with a blank)
+    del block, ws
+    line = starts[vl] - a
+    if tok.size != 3 * vl.size or (tok[0::3] < line).any() or (tok[2::3] >= np.append(line[1:], b - a)).any():
+        return None  # not three numbers on every line (w, colours, too few)
+    del tok
+    try:
+        V = np.fromstring(text, dtype=np.float64, sep=" ")
+    except ValueError:
+        return None
+    if V.size != 3 * vl.size:
+        return None
+    a, b = int(starts[fl[0]]), int(ends[fl[-1]])
+    block = buf[a:b].copy()
+    block[starts[fl] - a] = _ZERO
+    text = block.tobytes()
+    del block
+    if text.translate(None, PLAIN_INT_BYTES):
+        return None
+    try:
+        R = np.fromstring(text, dtype=np.int64, sep=" ")
+    except ValueError:
+        return None
+    marks = np.flatnonzero(R == 0)
+    n = vl.size
+    if marks.size != fl.size or marks.size == 0 or marks[0] != 0:
+        return None  # an index 0 of the file's own: the general path says so
+    counts = np.diff(np.append(marks, R.size)) - 1
+    keep = np.ones(R.size, dtype=bool)
+    keep[marks] = False
+    R = R[keep]
+    if R.size and (int(R.min()) < 0 or int(R.max()) > n):
+        return None  # relative or out-of-range indices: the general path
+    R -= 1
+    numbering = FileNumbering(1, LineNumbers(nl, starts[vl]), LineNumbers(nl, starts[fl]))
+    F, tri_face, n_tri = faces_from_polygons(path, R, counts, numbering, triangulate)
+    return RawMesh(V.reshape(-1, 3), F, tri_face, n_tri, numbering)
 
 
 def _face_of(counts, k):

@@ -19,7 +19,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 __all__ = ["Tokens", "BadToken", "tokenize", "token_text", "parse_floats", "parse_ints",
            "line_ranges", "keyword_is", "token_lengths", "quick_lengths", "line_of_token", "write_rows",
-           "parse_line_block"]
+           "parse_line_block", "PLAIN_INT_BYTES", "PLAIN_FLOAT_BYTES"]
 
 _PAD = 64  # bytes of zeros after the data: room for fixed-width token windows
 _MAX_FLOAT_CHARS = 40  # longer float tokens go the slow (Python float) way
@@ -387,8 +387,10 @@ def parse_ints(tokens, index, what="integer", stop_at_slash=False):
 
 
 _SPACES = b"\t\n\x0b\x0c\r "  # the whitespace both parsers agree on
-_INT_CHARS = _SPACES + b"0123456789+-"
-_FLOAT_CHARS = _INT_CHARS + b".eE"
+PLAIN_INT_BYTES = _SPACES + b"0123456789+-"
+"""The bytes of a run of plain decimal integers (and whitespace)."""
+PLAIN_FLOAT_BYTES = PLAIN_INT_BYTES + b".eE"
+"""The bytes of a run of plain decimal numbers (and whitespace)."""
 
 
 def parse_line_block(tokens, lines, n_values, dtype):
@@ -435,7 +437,7 @@ def parse_line_block(tokens, lines, n_values, dtype):
     is_float = np.dtype(dtype).kind == "f"
     text = block.tobytes()
     del block
-    if text.translate(None, _FLOAT_CHARS if is_float else _INT_CHARS):
+    if text.translate(None, PLAIN_FLOAT_BYTES if is_float else PLAIN_INT_BYTES):
         return None  # some other byte: a comment, '/', a letter, ...
     try:
         values = np.fromstring(text, dtype=dtype, sep=" ")

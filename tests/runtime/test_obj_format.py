@@ -276,3 +276,68 @@ def test_one_pass_blocks_and_the_general_path_read_the_same(tmp_path):
         V1, F1 = read_mesh(p)
         assert np.array_equal(V1.view(np.int64), V.view(np.int64))  # bit for bit
         np.testing.assert_array_equal(F1, F)
+
+
+_PLAIN_BASE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+_VARIANTS = {  # name -> (text, plain layout?)
+    "plain": (_PLAIN_BASE, True),
+    "crlf": (_PLAIN_BASE.replace("\n", "\r\n"), True),
+    "no final newline": (_PLAIN_BASE[:-1], True),
+    "spaces": (_PLAIN_BASE.replace(" ", "   ").replace("\n", "  \n"), True),
+    "comments and other statements outside the runs": (
+        "# made by hand\nmtllib x.mtl\no thing\n" + _PLAIN_BASE.replace("f 1 3", "vt 0 0\nvn 0 0 1\nusemtl a\nf 1 3")
+        + "# end\n", True),
+    "exponents and signs": (_PLAIN_BASE.replace("v 1 0 0", "v 1e0 -0.0 +.5E-3"), True),
+    "a quad": ("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nf 1 4 3 2\nf 1 2 5\nf 2 3 5\nf 3 4 5\nf 4 1 5\n", True),
+    "a face of two": (_PLAIN_BASE.replace("f 2 3 4", "f 2 3"), True),
+    "an empty face": (_PLAIN_BASE.replace("f 2 3 4", "f "), True),
+    "out of range": (_PLAIN_BASE.replace("f 2 3 4", "f 2 3 9"), False),
+    "index 0": (_PLAIN_BASE.replace("f 2 3 4", "f 2 3 0"), False),
+    "relative indices": (_PLAIN_BASE.replace("f 2 3 4", "f -3 -2 -1"), False),
+    "four coordinates": (_PLAIN_BASE.replace("v 1 0 0", "v 1 0 0 1"), False),
+    "two coordinates": (_PLAIN_BASE.replace("v 1 0 0", "v 1 0"), False),
+    "four and two": (_PLAIN_BASE.replace("v 1 0 0\nv 0 1 0", "v 1 0\nv 0 0 1 0"), False),
+    "a tab after the keyword": (_PLAIN_BASE.replace("v 1 0 0", "v\t1 0 0"), False),
+    "indented": (_PLAIN_BASE.replace("v 1 0 0", "  v 1 0 0"), False),
+    "comment in a run": (_PLAIN_BASE.replace("v 1 0 0", "v 1 0 0 # x"), False),
+    "comment line in a run": (_PLAIN_BASE.replace("f 1 2 4", "# x\nf 1 2 4"), False),
+    "nan": (_PLAIN_BASE.replace("v 1 0 0", "v nan 0 0"), False),
+    "slashes": (_PLAIN_BASE.replace("f 1 3 2", "f 1/1 3/2 2/3"), False),
+    "continuation": (_PLAIN_BASE.replace("f 1 3 2", "f 1 3 \\\n2"), False),
+    "runs split": (_PLAIN_BASE.replace("f 1 4 3", "s 1\nf 1 4 3"), False),
+}
+
+
+@pytest.mark.parametrize("triangulate", [False, True])
+@pytest.mark.parametrize("name", list(_VARIANTS))
+def test_plain_layout_reads_as_the_general_path(name, triangulate, monkeypatch):
+    """The line-by-line reading of plain files gives what the tokenising reader gives, errors too."""
+    from bclss_runtime import obj_format
+
+    text, plain = _VARIANTS[name]
+    data = text.encode()
+
+    def outcome():
+        try:
+            return obj_format.read_obj("x.obj", data, triangulate=triangulate)
+        except MeshError as exc:
+            return exc
+
+    taken = []
+    real = obj_format._read_plain
+    monkeypatch.setattr(obj_format, "_read_plain", lambda *a: taken.append(real(*a) is not None) or real(*a))
+    got = outcome()
+    assert taken == [plain] or (isinstance(got, MeshError) and plain)
+    monkeypatch.setattr(obj_format, "_read_plain", lambda *a: None)
+    ref = outcome()
+    if isinstance(ref, MeshError):
+        assert isinstance(got, MeshError) and str(got) == str(ref) and got.face == ref.face
+        return
+    assert not isinstance(got, MeshError), got
+    assert np.array_equal(got.V.view(np.int64), ref.V.view(np.int64))
+    assert got.F.dtype == ref.F.dtype and np.array_equal(got.F, ref.F)
+    assert (got.tri_face is None) == (ref.tri_face is None) and got.n_triangulated == ref.n_triangulated
+    if got.tri_face is not None:
+        assert np.array_equal(got.tri_face, ref.tri_face)
+    assert np.asarray(got.numbering.vertex_lines).tolist() == np.asarray(ref.numbering.vertex_lines).tolist()
+    assert np.asarray(got.numbering.face_lines).tolist() == np.asarray(ref.numbering.face_lines).tolist()
