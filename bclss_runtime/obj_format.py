@@ -20,7 +20,8 @@ import numpy as np
 from .errors import MeshError
 from .raw_mesh import FileNumbering, RawMesh, faces_from_polygons, first_index
 from .text_tokens import (PLAIN_FLOAT_BYTES, PLAIN_INT_BYTES, BadToken, LineNumbers, line_of_token,
-                          line_ranges, parse_floats, parse_ints, parse_line_block, token_text, tokenize, write_rows)
+                          line_ranges, parse_floats, parse_ints, parse_line_block, token_text, tokenize,
+                          write_rows)
 
 __all__ = ["read_obj", "write_obj"]
 
