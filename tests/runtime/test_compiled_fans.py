@@ -18,6 +18,13 @@ from .test_corner_fans import FIELDS, _invalid, _open, _shuffled, _valid_meshes,
 from .synthetic_meshes import icosphere
 
 
+def _needs_kernel():
+    """Skip unless numba is installed and the kernel is not switched off (``BCLSS_COMPILED=0``)."""
+    pytest.importorskip("numba")
+    if not compiled_fans.enabled():
+        pytest.skip("the compiled kernel is switched off (BCLSS_COMPILED=0)")
+
+
 def test_without_numba_the_numpy_path_runs(monkeypatch):
     monkeypatch.setattr(compiled_fans, "_KERNEL", [None])  # as if numba were absent
     V, F = coerce_mesh(*icosphere(6))
@@ -43,7 +50,7 @@ FULL_KEYS = FIELDS + ("edges", "face_edges", "edge_halfedges", "ring_edges", "st
 
 
 def test_once_loaded_the_kernel_serves_small_meshes_too():
-    pytest.importorskip("numba")
+    _needs_kernel()
     V, F = coerce_mesh(*icosphere(2))
     assert 3 * F.shape[0] < compiled_fans.MIN_CORNERS
     compiled_fans.ring_fans(F, V.shape[0], force=True)  # loads (compiles) it
@@ -55,7 +62,7 @@ def test_once_loaded_the_kernel_serves_small_meshes_too():
 
 def assert_same_rings(F, n):
     """The kernel's arrays equal the numpy path's (or both decline), rings only and full."""
-    pytest.importorskip("numba")
+    _needs_kernel()
     for full in (False, True):
         got = compiled_fans.ring_fans(F, n, force=True, full=full)
         ref = corner_fans.fan_connectivity(F, n, not full)
@@ -88,7 +95,7 @@ def test_kernel_declines_a_vertex_without_faces():
     V, F = coerce_mesh(*icosphere(1))
     F = np.where(F == 3, 2, F)  # vertex 3 unused (and the faces around it degenerate: not coerced)
     F = F[(F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])]
-    pytest.importorskip("numba")
+    _needs_kernel()
     assert compiled_fans.ring_fans(F, V.shape[0], force=True) is None
 
 
@@ -111,7 +118,7 @@ def test_kernel_on_holed_shuffled_spheres():
 
 def test_classification_is_the_same_with_and_without_the_kernel(monkeypatch):
     """A hull large enough for the kernel: every field of the result bit for bit."""
-    pytest.importorskip("numba")
+    _needs_kernel()
     from scipy.spatial import ConvexHull
 
     from bclss_runtime.classification import classify
@@ -150,7 +157,7 @@ def test_classification_is_the_same_with_and_without_the_kernel(monkeypatch):
 
 def test_subdivision_and_limits_are_the_same_with_and_without_the_kernel(monkeypatch):
     """The full connectivity by the kernel: subdivide two levels (bclss) and limit normals, bits."""
-    pytest.importorskip("numba")
+    _needs_kernel()
     from bclss_runtime.limit import limit_normals
     from bclss_runtime.subdivision import subdivide
 
