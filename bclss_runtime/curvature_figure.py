@@ -39,7 +39,8 @@ CLIP_PERCENTILE = 98.0
 ZOOM_LEVEL = 8
 """A zoom shows the limit surface within ``2**-ZOOM_LEVEL`` of the vertex (in the parameters of
 the input's faces): there the vertex's shape class has settled (the terms beyond the shape
-chart's decay like (lambda_next / mu)^ZOOM_LEVEL, below 2 % for every valence)."""
+chart's decay like (lambda_next / mu)^ZOOM_LEVEL relative to the chart's: at most 1.9 %, at
+n = 5, among the valences with a chart, 5 and 7..64; 0.15 % at n = 7)."""
 
 _CORNER_INSET = 2.0**-20
 
