@@ -1,0 +1,395 @@
+"""Certified bounds: branch and bound over (patch box x theta x r) and rigorous witnesses.
+
+What is proven (docs/certified_bounds.md). One sector's 12 patches with theta over the
+whole circle stand for the whole spline ring (segment j is segment 0 with Psi turned by
+2 pi j/n and (psi4, psi5) by 4 pi j/n, an exact identity of the Fourier eigenvectors),
+and one ring for the whole neighbourhood (mu = lambda^2, BCLSS). Then
+
+- r_min >= lower: D > 0 for every theta, every point of the ring and every
+  r in [0, lower], i.e. h(t) = D(alpha + t beta) > 0 for t = r/(1 - r) in [0, T]
+  (:func:`prove`, kind "min");
+- r_min <= upper: a witness (patch, u, v, theta) where D < 0 at r = upper, evaluated in
+  arb balls (:func:`witness`), so r = upper is not elliptic at that theta;
+- r_max <= upper: D < 0 for every theta, point and r in [upper, 1], i.e.
+  -D(beta + s alpha) > 0 for s = (1 - r)/r in [0, S] (kind "max");
+- r_max >= lower: a witness with D > 0 at r = lower.
+
+The search: boxes are dyadic in (s, tau) of the collapsed square of each patch
+(:mod:`generator.curvature_enclosure`), in theta (2 pi i / 2^L) and in t (T i / 2^L); the
+roots are the 12 patches times the four quarters of the circle. A box is proven by one of
+
+- natural: the lower bounds of A, B, C over the box give a quadratic positive on the
+  box's t-interval;
+- monotone or concave in t (from the natural enclosures of B + t C and C) and the mean
+  value form of h at the deciding t-end(s) positive.
+
+Otherwise it is bisected (the dimension with the largest mean-value error term, or t
+when h is not monotone on the box). A box whose centre violates the claim refutes it.
+The certificate is the bisection tree in preorder (one byte per node: 0 leaf, 1 + dim
+split), replayed by :mod:`generator.certificates` without any search.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from flint import arb, ctx
+
+from .curvature_enclosure import (box_forms, e_forms, jacobian_lower, mvf_lower, quadratic_parts,
+                                  theta_free_parts)
+from .enclosures import ARB_PREC, evaluate_point_arb, patch_polynomials
+from .interval_arrays import point
+
+__all__ = ["ROOTS", "Boxes", "root_boxes", "test_boxes", "test_jacobian", "prove", "ProofResult",
+           "d_at_arb", "witness", "certify_bound", "BoundCertificate"]
+
+ROOTS = 12
+"""Root boxes: patch t (0..11) x the whole square x the whole circle x the whole t range."""
+
+DIMS = 4  # s, tau, theta, t
+
+
+@dataclass
+class Boxes:
+    """A batch of boxes: patch index and (level, index) per dimension (int64 arrays)."""
+
+    tri: np.ndarray
+    L: np.ndarray  # (N, 4) levels of s, tau, theta, t
+    i: np.ndarray  # (N, 4) indices
+
+    def __len__(self):
+        return len(self.tri)
+
+    def take(self, sel):
+        return Boxes(self.tri[sel], self.L[sel], self.i[sel])
+
+    def split(self, dim):
+        """The two halves of every box along its ``dim`` (lower halves first)."""
+        L, i = self.L.copy(), self.i.copy()
+        rows = np.arange(len(self))
+        L[rows, dim] += 1
+        i[rows, dim] *= 2
+        i2 = i.copy()
+        i2[rows, dim] += 1
+        return Boxes(self.tri, L, i), Boxes(self.tri.copy(), L.copy(), i2)
+
+
+def root_boxes():
+    """The 12 root boxes (one per patch)."""
+    return Boxes(np.arange(12), np.zeros((12, DIMS), np.int64), np.zeros((12, DIMS), np.int64))
+
+
+def _t_ends(T, L, i):
+    w = 2.0 ** -L.astype(np.float64)
+    return T * (i * w), T * ((i + 1) * w)  # the same float for the same dyadic point
+
+
+def test_boxes(poly, boxes, kind, T):
+    """Try to prove the claim of ``kind`` on each box.
+
+    Parameters
+    ----------
+    poly : generator.enclosures.PatchPolynomials
+    boxes : Boxes
+    kind : {"min", "max"}
+        "min": D(alpha + t beta) > 0 on the box, t in T [i, i+1]/2^L; "max":
+        -D(beta + s alpha) > 0, s likewise.
+    T : float
+
+    Returns
+    -------
+    proven, refuted : (N,) bool
+        Refuted: the box's centre violates the claim at its t-end (rigorously).
+    split : (N,) int64
+        Suggested bisection dimension for unproven boxes.
+    """
+    f = box_forms(poly, boxes.tri, boxes.L[:, 0], boxes.i[:, 0], boxes.L[:, 1], boxes.i[:, 1],
+                  boxes.L[:, 2], boxes.i[:, 2])
+    f.alpha_v = [x.v for x in f.alpha]
+    A, B, C = quadratic_parts(f.alpha_v, [x.v for x in f.beta])
+    swap = kind == "max"
+    sign = -1.0 if swap else 1.0
+    if swap:
+        A, B, C = -C, -B, -A
+    t1, t2 = _t_ends(T, boxes.L[:, 3], boxes.i[:, 3])
+    p1, p2 = point(t1), point(t2)
+    # natural: q(t) = A_lo + 2 B_lo t + C_lo t^2 <= h(t) for t >= 0
+    natural = _quadratic_positive(point(A.lo), point(B.lo), point(C.lo), p1, p2)
+    d1, d2 = B + C * p1, B + C * p2  # h'(t)/2 at the ends, over the box
+    dec = (d1.hi <= 0) & (d2.hi <= 0)
+    inc = (d1.lo >= 0) & (d2.lo >= 0)
+    cav = C.hi <= 0
+    # theta-free: valid for the whole circle (proves coarse boxes before any theta split)
+    A0, Bm, lam_lo, lam_hi = theta_free_parts(f.alpha_v, f.E4, f.E5)
+    if swap:
+        fa, fb, fc = point(-lam_hi), point(-Bm), point(-A0.hi)
+    else:
+        fa, fb, fc = point(A0.lo), point(-Bm), point(lam_lo)
+    free = _quadratic_positive(fa, fb, fc, p1, p2)
+    m1, terms1 = mvf_lower(f, t1, sign, swap)
+    m2, terms2 = mvf_lower(f, t2, sign, swap)
+    proven = free | natural | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0))
+    refuted = _centre_negative(f, t2, sign, swap)
+    split = np.argmax(np.where(inc[:, None], terms1, terms2), axis=1)
+    lx = boxes.L[:, :3].sum(axis=1) / 3.0
+    nonmono = ~(dec | inc | cav)
+    split = np.where(nonmono & (boxes.L[:, 3] < lx), 3, split)
+    split = np.where(boxes.L[:, 2] < 2, 2, split)  # theta into quarters first
+    return proven, refuted, split
+
+
+def _quadratic_positive(qa, qb, qc, p1, p2):
+    """q(t) = qa + 2 qb t + qc t^2 > 0 on [t1, t2] (point Intervals in, bool out)."""
+    q1 = qa + (qb * p1) * 2.0 + qc * p1 * p1
+    q2 = qa + (qb * p2) * 2.0 + qc * p2 * p2
+    g1, g2 = qb + qc * p1, qb + qc * p2
+    vertex_ok = (qc.hi <= 0) | (g1.lo >= 0) | (g2.hi <= 0) | ((qa * qc - qb.square()).lo > 0)
+    return (q1.lo > 0) & (q2.lo > 0) & vertex_ok
+
+
+def _centre_negative(f, t, sign, swap):
+    a, b = (f.beta_c, f.alpha_c) if swap else (f.alpha_c, f.beta_c)
+    tp = point(t)
+    z = [x + y * tp for x, y in zip(a, b)]
+    h = (z[0] * z[2] - z[1].square()) * sign
+    return h.hi < 0
+
+
+def test_jacobian(poly, boxes, sign):
+    """Prove sign * J > 0 on each box (s, tau only; theta and t ignored).
+
+    Returns proven, refuted (the centre has sign * J < 0), split (0 or 1).
+    """
+    f = box_forms(poly, boxes.tri, boxes.L[:, 0], boxes.i[:, 0], boxes.L[:, 1], boxes.i[:, 1],
+                  boxes.L[:, 2], boxes.i[:, 2])
+    lower, terms = jacobian_lower(f, sign)
+    refuted = (f.Jc * float(sign)).hi < 0
+    return lower > 0, refuted, np.argmax(terms, axis=1)
+
+
+@dataclass
+class ProofResult:
+    """Outcome of :func:`prove`.
+
+    Attributes
+    ----------
+    ok : bool
+        Every box proven.
+    tree : (nodes,) uint8
+        Preorder codes per root (0 leaf, 1 + dim split), roots in :func:`root_boxes` order
+        (for the Jacobian: one root per patch).
+    leaves, depth : int
+        Number of proven boxes; largest sum of levels.
+    failure : str
+        Why the proof stopped (empty when ok).
+    cpu : float
+        CPU seconds.
+    """
+
+    ok: bool
+    tree: np.ndarray
+    leaves: int
+    depth: int
+    failure: str = ""
+    cpu: float = 0.0
+    failed_box: tuple = field(default=None)
+
+
+def prove(poly, kind, T=0.0, max_depth=90, batch=4096, max_boxes=2_000_000, sign=1, log=None):
+    """Branch and bound for one claim (kind "min", "max" or "jacobian").
+
+    Returns
+    -------
+    ProofResult
+    """
+    t0 = time.process_time()
+    if kind == "jacobian":
+        roots = Boxes(np.arange(12), np.zeros((12, DIMS), np.int64), np.zeros((12, DIMS), np.int64))
+        roots.L[:, 2] = 2  # theta is unused; a valid level for the trigonometric tables
+    else:
+        roots = root_boxes()
+    n_roots = len(roots)
+    # node table: code per node, children of split nodes
+    left = {}
+    queue_boxes = [roots]
+    queue_ids = [np.arange(n_roots)]
+    next_id = n_roots
+    leaves, depth, processed = 0, 0, 0
+    while queue_boxes:
+        if len(queue_boxes) > 1:  # breadth first, in full batches
+            bx = Boxes(np.concatenate([b.tri for b in queue_boxes]), np.concatenate([b.L for b in queue_boxes]),
+                       np.concatenate([b.i for b in queue_boxes]))
+            ids = np.concatenate(queue_ids)
+            queue_boxes, queue_ids = [bx], [ids]
+        bx = queue_boxes.pop()
+        ids = queue_ids.pop()
+        if len(bx) > batch:
+            queue_boxes.append(bx.take(slice(batch, None)))
+            queue_ids.append(ids[batch:])
+            bx, ids = bx.take(slice(0, batch)), ids[:batch]
+        processed += len(bx)
+        if kind == "jacobian":
+            proven, refuted, split = test_jacobian(poly, bx, sign)
+        else:
+            proven, refuted, split = test_boxes(poly, bx, kind, T)
+        depth = max(depth, int(bx.L.sum(axis=1).max()))
+        if refuted.any():
+            k = int(np.flatnonzero(refuted)[0])
+            return _fail(f"refuted: the centre of box {_box_str(bx, k)} violates the claim", t0, bx, k)
+        leaves += int(proven.sum())
+        if log is not None:
+            log(f"{processed} boxes, {leaves} proven, batch {len(bx)} proven {proven.mean():.2f}, depth {depth}, "
+                f"levels {bx.L.max(axis=0).tolist()}, {time.process_time() - t0:.1f} s")
+        todo = np.flatnonzero(~proven)
+        if todo.size == 0:
+            continue
+        sub = bx.take(todo)
+        if int(sub.L.sum(axis=1).max()) >= max_depth or processed > max_boxes:
+            k = int(np.argmax(sub.L.sum(axis=1)))
+            return _fail(f"undecided at depth {max_depth} or {max_boxes} boxes: box {_box_str(sub, k)}", t0, sub, k)
+        dims = split[todo]
+        all_ids = ids[todo]
+        for dim in np.unique(dims):
+            sel = dims == dim
+            part = sub.take(sel)
+            lo, hi = part.split(int(dim))
+            m = len(part)
+            lid = np.arange(next_id, next_id + m)
+            rid = np.arange(next_id + m, next_id + 2 * m)
+            next_id += 2 * m
+            for a, b, c in zip(all_ids[sel].tolist(), lid.tolist(), rid.tolist()):
+                left[a] = (b, c, int(dim))
+            queue_boxes.insert(0, hi)
+            queue_ids.insert(0, rid)
+            queue_boxes.insert(0, lo)
+            queue_ids.insert(0, lid)
+    tree = _preorder(n_roots, left)
+    return ProofResult(True, tree, leaves, depth, "", time.process_time() - t0)
+
+
+def _preorder(n_roots, children):
+    out = []
+    for r in range(n_roots):
+        stack = [r]
+        while stack:
+            node = stack.pop()
+            ch = children.get(node)
+            if ch is None:
+                out.append(0)
+            else:
+                out.append(1 + ch[2])
+                stack.append(ch[1])
+                stack.append(ch[0])
+    return np.array(out, np.uint8)
+
+
+def _box_str(bx, k):
+    return f"patch {int(bx.tri[k])} levels {bx.L[k].tolist()} indices {bx.i[k].tolist()}"
+
+
+def _fail(msg, t0, bx, k):
+    return ProofResult(False, np.zeros(0, np.uint8), 0, int(bx.L[k].sum()), msg, time.process_time() - t0,
+                       (int(bx.tri[k]), bx.L[k].tolist(), bx.i[k].tolist()))
+
+
+def d_at_arb(poly, tri, u, v, theta, r):
+    """D at one point, angle and r, as an arb ball (c = (1 - r, r cos theta, r sin theta)).
+
+    ``u``, ``v``, ``theta``, ``r`` are floats (exact binary values).
+    """
+    ctx.prec = ARB_PREC
+    d = evaluate_point_arb(poly, tri, u, v)
+    th, rr = arb(theta), arb(r)
+    c = (1 - rr, rr * th.cos(), rr * th.sin())
+    Z = {k: c[0] * d[2][k] + c[1] * d[3][k] + c[2] * d[4][k] for k in d[0]}
+    e, _ = e_forms(d[0], d[1], Z)
+    return e[0] * e[2] - e[1] * e[1]
+
+
+def witness(poly, tri, u, v, theta, r0, kind, max_tries=60):
+    """The nearest float r beyond ``r0`` with the witness sign, proven in arb.
+
+    kind "min": smallest tried r >= r0 with D(r) < 0 (so r_min <= r); kind "max":
+    largest tried r <= r0 with D(r) > 0 (so r_max >= r). Steps double from 1e-16.
+
+    Returns
+    -------
+    r : float or None
+    ball : arb
+        D at r (None when no step up to ``max_tries`` doublings gives the sign).
+    """
+    step = 1e-16
+    for _ in range(max_tries):
+        r = r0 + step if kind == "min" else r0 - step
+        D = d_at_arb(poly, tri, u, v, theta, r)
+        if (kind == "min" and D < 0) or (kind == "max" and D > 0):
+            return float(r), D
+        step *= 2
+    return None, None
+
+
+@dataclass
+class BoundCertificate:
+    """Certified enclosure of one bound (r_min or r_max) of one valence and scheme."""
+
+    n: int
+    scheme: str
+    kind: str  # "min" or "max"
+    lower: float
+    upper: float
+    T: float  # t (kind min) or s (kind max) range of the proof
+    witness: tuple  # (patch, u, v, theta, r)
+    proof: ProofResult
+    shipped: float
+
+
+def _uv(poly, at):
+    t, x1, x2 = int(at[0]), float(at[1]), float(at[2])
+    if poly.tris[t][0] == "down":
+        return t, 1.0 - x1, 1.0 - x2
+    return t, x1, x2
+
+
+def certify_bound(n, scheme, kind, shipped, at, widths=(4e-9, 4e-8, 4e-7, 4e-6), **kw):
+    """Enclose r_min (kind "min") or r_max ("max") of valence ``n``.
+
+    Parameters
+    ----------
+    shipped : float
+        The table's value; ``at`` its attaining point (tri, x1, x2, theta, s, t).
+    widths : sequence of float
+        Target enclosure widths tried in turn until the proof succeeds.
+
+    Returns
+    -------
+    BoundCertificate or None
+        None when no witness or no proof was found (with the last failure printed
+        by the caller from the returned attempts).
+    """
+    poly = patch_polynomials(n, scheme)
+    tri, u, v = _uv(poly, at)
+    theta = float(at[3])
+    r_w, _ = witness(poly, tri, u, v, theta, shipped, kind)
+    if r_w is None:
+        raise ArithmeticError(f"n = {n} {scheme}: no witness near the shipped r_{kind} = {shipped!r}")
+    ctx.prec = ARB_PREC
+    last = None
+    for w in widths:
+        if kind == "min":
+            r_b = r_w - w
+            T = float(r_b / (1 - r_b))
+            res = prove(poly, "min", T, **kw)
+            if res.ok:
+                t = arb(T)
+                lower = float(np.nextafter(float((t / (1 + t)).lower()), -np.inf))
+                return BoundCertificate(n, scheme, kind, lower, r_w, T, (tri, u, v, theta, r_w), res, shipped)
+        else:
+            r_b = r_w + w
+            S = float((1 - r_b) / r_b)
+            res = prove(poly, "max", S, **kw)
+            if res.ok:
+                s = arb(S)
+                upper = float(np.nextafter(float((1 / (1 + s)).upper()), np.inf))
+                return BoundCertificate(n, scheme, kind, r_w, upper, S, (tri, u, v, theta, r_w), res, shipped)
+        last = res
+    raise ArithmeticError(f"n = {n} {scheme}: no proof of r_{kind} for widths {widths}: {last.failure}")

@@ -1,0 +1,381 @@
+"""Enclosures of the curvature sign D and of the characteristic map's Jacobian over boxes.
+
+Boxes live in the *collapsed square* of a patch: (s, tau) in [0, 1]^2 maps onto the
+patch's triangle u, v >= 0, u + v <= 1 by u = s, v = (1 - s) tau, so a box never leaves
+its patch (a box straddling a patch edge would see the neighbouring polynomial's
+continuation, which differs at third order and spoils the margins near an extreme on an
+edge). The chain rule gives d/ds = d/du - tau d/dv, d/dtau = (1 - s) d/dv.
+
+For the central surface (psi1, psi2, z), z = c3 psi3 + c4 psi4 + c5 psi5, the sign of the
+Gauss curvature is that of D = e_uu e_vv - e_uv^2 with
+e_a = z_a J + z_u (a2 c1 - a1 c2) + z_v (a1 b2 - a2 b1), (a1, a2) = Psi_a,
+(b1, b2) = Psi_u, (c1, c2) = Psi_v, J = b1 c2 - b2 c1 (generator.shape_chart.curvature_form,
+whose Q satisfies D = c^T Q c). e_a is linear in z: with E_a,i = e_a(psi_i),
+alpha_a = E_a,3 and beta_a = cos(theta) E_a,4 + sin(theta) E_a,5,
+D(c) = (1 - r)^2 D(alpha + t beta), t = r / (1 - r), and also r^2 D(beta + s alpha),
+s = (1 - r) / r. So for a fixed point and angle h(t) = A + 2 B t + C t^2 with
+A = D(alpha), C = D(beta), B the mixed term.
+
+Two enclosures per box (all in :class:`generator.interval_arrays.Intervals` or, for the
+same code on single points, arb balls):
+
+- natural: A, B, C over the box by plain interval evaluation (first-order tight);
+- mean value form of h at a fixed t over (s, tau, theta): h(centre) plus the box's
+  gradient enclosure times the half-widths (second-order tight: what makes boxes of
+  width 1e-4 enough for margins of 1e-8 near an extreme).
+"""
+
+import numpy as np
+from flint import arb, fmpq
+
+from .enclosures import DERIV_INDEX, MONOMIALS
+from .interval_arrays import Intervals, point
+
+__all__ = [
+    "Dual",
+    "mode_derivatives",
+    "e_forms",
+    "quadratic_parts",
+    "trig_box",
+    "trig_point",
+    "box_geometry",
+    "BoxForms",
+    "box_forms",
+    "mvf_lower",
+    "jacobian_lower",
+]
+
+_MONO = [tuple(int(e) for e in m) for m in MONOMIALS]
+
+
+class Dual:
+    """A value with partial derivatives (forward mode), over Intervals or arb.
+
+    ``d`` is a tuple of partials (None = exactly zero).
+    """
+
+    __slots__ = ("v", "d")
+
+    def __init__(self, v, d):
+        self.v = v
+        self.d = tuple(d)
+
+    def __add__(self, o):
+        if not isinstance(o, Dual):
+            return Dual(self.v + o, self.d)
+        return Dual(self.v + o.v, tuple(_add(a, b) for a, b in zip(self.d, o.d)))
+
+    def __sub__(self, o):
+        if not isinstance(o, Dual):
+            return Dual(self.v - o, self.d)
+        return Dual(self.v - o.v, tuple(_sub(a, b) for a, b in zip(self.d, o.d)))
+
+    def __neg__(self):
+        return Dual(-self.v, tuple(None if a is None else -a for a in self.d))
+
+    def __mul__(self, o):
+        if not isinstance(o, Dual):
+            return Dual(self.v * o, tuple(None if a is None else a * o for a in self.d))
+        return Dual(self.v * o.v, tuple(_add(None if a is None else a * o.v, None if b is None else self.v * b)
+                                        for a, b in zip(self.d, o.d)))
+
+    __rmul__ = __mul__
+
+    def square(self):
+        v2 = self.v * 2
+        return Dual(_square(self.v), tuple(None if a is None else a * v2 for a in self.d))
+
+
+def _add(a, b):
+    return b if a is None else a if b is None else a + b
+
+
+def _sub(a, b):
+    return (None if b is None else -b) if a is None else a if b is None else a - b
+
+
+def _square(x):
+    return x.square() if isinstance(x, (Intervals, Dual)) else x * x
+
+
+def _split_coeffs(coeffs, nd):
+    """Per patch: midpoints (12, 15, 5 nd) and radii of the coefficient intervals."""
+    key = (id(coeffs), nd)
+    if key not in _SPLIT:
+        lo = np.moveaxis(coeffs.lo[:, :, :nd, :], -1, 1).reshape(coeffs.lo.shape[0], 15, -1)
+        hi = np.moveaxis(coeffs.hi[:, :, :nd, :], -1, 1).reshape(coeffs.hi.shape[0], 15, -1)
+        mid = 0.5 * lo + 0.5 * hi
+        rad = np.nextafter(np.maximum(hi - mid, mid - lo), np.inf)
+        rad = np.nextafter(rad * (1 + 2.0 ** -50), np.inf)
+        _SPLIT[key] = (coeffs, mid, rad, np.maximum(mid, 0.0), np.minimum(mid, 0.0), np.abs(mid))
+    return _SPLIT[key][1:]
+
+
+_SPLIT = {}
+_GAMMA = 2.0 * 40 * 2.0 ** -53  # matrix products of 15 + 15 terms, their sum, doubled
+_UNDER = 64 * np.nextafter(0.0, 1.0)
+
+
+def mode_derivatives(coeffs, tri, u, v, orders=3):
+    """Derivatives of psi1..psi5 over (u, v) intervals: Intervals (N, 5, nd).
+
+    Parameters
+    ----------
+    coeffs : Intervals (12, 5, 10, 15)
+        :attr:`generator.enclosures.PatchPolynomials.coeffs`.
+    tri : (N,) int
+    u, v : Intervals (N,)
+        Non-negative (the patch triangle); lower bounds below 0 are raised to 0.
+    orders : int
+        Highest derivative order (2: nd = 6 entries of DERIVS, 3: all 10).
+
+    Notes
+    -----
+    With the monomials m >= 0 over the box and a coefficient c = mid +- rad,
+    sum c m lies in [m_lo.pos + m_hi.neg, m_hi.pos + m_lo.neg] +- m_hi.rad (pos, neg: the
+    positive and negative parts of mid): matrix products per patch. Their rounding error
+    is at most gamma_k sum |mid| m_hi (k = 31 terms, any order of summation, fused or
+    not), added with a factor 2 and an underflow allowance, then rounded outwards.
+    """
+    u = Intervals(np.maximum(u.lo, 0.0), u.hi)
+    v = Intervals(np.maximum(v.lo, 0.0), v.hi)
+    pu, pv = [point(np.ones(u.shape))], [point(np.ones(v.shape))]
+    for _ in range(4):
+        pu.append(pu[-1] * u)
+        pv.append(pv[-1] * v)
+    monos = [pu[i] * pv[j] for i, j in _MONO]
+    ml = np.maximum(np.stack([m.lo for m in monos], axis=-1), 0.0)
+    mh = np.stack([m.hi for m in monos], axis=-1)
+    nd = 6 if orders <= 2 else 10
+    mid, rad, pos, neg, absm = _split_coeffs(coeffs, nd)
+    tri = np.asarray(tri)
+    N = len(tri)
+    lo = np.empty((N, 5 * nd))
+    hi = np.empty((N, 5 * nd))
+    for t in np.unique(tri):
+        sel = np.flatnonzero(tri == t)
+        a, b = ml[sel], mh[sel]
+        l_ = a @ pos[t] + b @ neg[t]
+        h_ = b @ pos[t] + a @ neg[t]
+        err = np.nextafter(_GAMMA * (b @ absm[t]) + (1 + _GAMMA) * (b @ rad[t]) + _UNDER, np.inf)
+        lo[sel] = np.nextafter(l_ - err, -np.inf)
+        hi[sel] = np.nextafter(h_ + err, np.inf)
+    return Intervals(lo.reshape(N, 5, nd), hi.reshape(N, 5, nd))
+
+
+def e_forms(P1, P2, Z):
+    """(e_uu, e_uv, e_vv) of the surface (P1, P2, Z), each a dict of derivatives.
+
+    Returns also J. Works on Intervals, arb and :class:`Dual` entries.
+    """
+    b1, b2, c1, c2 = P1[(1, 0)], P2[(1, 0)], P1[(0, 1)], P2[(0, 1)]
+    J = b1 * c2 - b2 * c1
+    out = []
+    for a in ((2, 0), (1, 1), (0, 2)):
+        a1, a2 = P1[a], P2[a]
+        out.append(Z[a] * J + Z[(1, 0)] * (a2 * c1 - a1 * c2) + Z[(0, 1)] * (a1 * b2 - a2 * b1))
+    return out, J
+
+
+def quadratic_parts(alpha, beta):
+    """A = D(alpha), B (mixed), C = D(beta) of h(t) = D(alpha + t beta)."""
+    A = alpha[0] * alpha[2] - _square(alpha[1])
+    C = beta[0] * beta[2] - _square(beta[1])
+    B = (alpha[0] * beta[2] + beta[0] * alpha[2]) * 0.5 - alpha[1] * beta[1]
+    return A, B, C
+
+
+def _sqrt_up(x):
+    """Upper bound of sqrt(x) for float x >= 0 (IEEE sqrt is correctly rounded)."""
+    return np.nextafter(np.sqrt(np.maximum(x, 0.0)), np.inf)
+
+
+def theta_free_parts(alpha, E4, E5):
+    """Bounds valid for every theta: A, the bound Bm >= |B(theta)|, lam_lo <= C(theta) <= lam_hi.
+
+    B(theta) = cos B4 + sin B5 and C(theta) = (cos, sin) M (cos, sin)^T, M the 2x2 matrix of
+    D's bilinear form on (E4, E5): |B| <= sqrt(B4^2 + B5^2) and C lies between M's
+    eigenvalues (M + -) sqrt(((M11 - M22)/2)^2 + M12^2), M + = (M11 + M22)/2.
+
+    Returns
+    -------
+    A : Intervals; Bm, lam_lo, lam_hi : (N,) float64
+    """
+    A, B4, M11 = quadratic_parts(alpha, E4)
+    _, B5, M22 = quadratic_parts(alpha, E5)
+    _, M12, _ = quadratic_parts(E4, E5)
+    Bm = _sqrt_up(np.nextafter(B4.square().hi + B5.square().hi, np.inf))
+    half = (M11 - M22) * 0.5
+    rad = _sqrt_up(np.nextafter(half.square().hi + M12.square().hi, np.inf))
+    mean = (M11 + M22) * 0.5
+    return A, Bm, np.nextafter(mean.lo - rad, -np.inf), np.nextafter(mean.hi + rad, np.inf)
+
+
+_TRIG = {}
+
+
+def _cos_sin(num, den):
+    """Outward float bounds of cos(pi num/den), sin(pi num/den) (arb, cached)."""
+    key = (num, den)
+    if key not in _TRIG:
+        x = arb(fmpq(num, den))
+        c, s = x.cos_pi(), x.sin_pi()
+        _TRIG[key] = tuple(np.nextafter(float(f(b)), d) for b in (c, s)
+                           for f, d in ((arb.lower, -np.inf), (arb.upper, np.inf)))
+    return _TRIG[key]
+
+
+def _trig_arrays(nums, dens):
+    out = np.empty((len(nums), 4))
+    for k, (a, b) in enumerate(zip(nums.tolist(), dens.tolist())):
+        out[k] = _cos_sin(a, b)
+    return out
+
+
+def trig_point(k2, L):
+    """cos, sin at theta = pi k2 / 2^L (Intervals), for integer arrays k2, L."""
+    t = _trig_arrays(np.asarray(k2, dtype=np.int64), 2 ** np.asarray(L, dtype=np.int64))
+    return Intervals(t[:, 0], t[:, 1]), Intervals(t[:, 2], t[:, 3])
+
+
+def trig_box(i, L):
+    """cos, sin over theta in 2 pi [i, i + 1] / 2^L.
+
+    For L >= 2 the box lies in one quarter of the circle, where both are monotone: the
+    hull of the end values. For L < 2: [-1, 1].
+    """
+    i, L = np.asarray(i), np.asarray(L)
+    c0, s0 = trig_point(2 * i, L)
+    c1, s1 = trig_point(2 * (i + 1), L)
+    coarse = L < 2
+    return (Intervals(np.where(coarse, -1.0, np.minimum(c0.lo, c1.lo)), np.where(coarse, 1.0, np.maximum(c0.hi, c1.hi))),
+            Intervals(np.where(coarse, -1.0, np.minimum(s0.lo, s1.lo)), np.where(coarse, 1.0, np.maximum(s0.hi, s1.hi))))
+
+
+def box_geometry(Ls, i_s, Lt, i_t):
+    """(u, v) over the boxes and at their centres, with the Duffy factors.
+
+    Returns
+    -------
+    u, v : Intervals (N,)   the box's image
+    uc, vc : Intervals (N,) the centre's image
+    s, tau : Intervals (N,) the box in (s, tau)
+    hs, ht : (N,) float64   half-widths (exact)
+    """
+    ws, wt = 2.0 ** -np.asarray(Ls, np.float64), 2.0 ** -np.asarray(Lt, np.float64)
+    s1, t1 = i_s * ws, i_t * wt
+    s = Intervals(s1, s1 + ws)
+    tau = Intervals(t1, t1 + wt)
+    one = point(np.ones(s1.shape))
+    v = (one - s) * tau
+    sc, tc = s1 + ws / 2, t1 + wt / 2
+    vc = (one - point(sc)) * point(tc)
+    return s, v, point(sc), vc, s, tau, ws / 2, wt / 2
+
+
+class BoxForms:
+    """alpha_a, beta_a over boxes (Dual: d/du, d/dv, d/dtheta) and at the centres."""
+
+    __slots__ = ("alpha", "beta", "alpha_c", "beta_c", "s", "tau", "hs", "ht", "hth", "J", "Jc", "E4", "E5", "alpha_v")
+
+    def __init__(self, **kw):
+        for k, v in kw.items():
+            setattr(self, k, v)
+
+
+def _dual_mode(vals, i):
+    """Dict (du, dv) -> Dual of mode i's derivatives of order 1, 2 with their gradients."""
+    out = {}
+    for du, dv in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2)):
+        out[(du, dv)] = Dual(vals[:, i, DERIV_INDEX[(du, dv)]],
+                             (vals[:, i, DERIV_INDEX[(du + 1, dv)]], vals[:, i, DERIV_INDEX[(du, dv + 1)]], None))
+    return out
+
+
+def _plain_mode(vals, i):
+    return {k: vals[:, i, DERIV_INDEX[k]] for k in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))}
+
+
+def box_forms(poly, tri, Ls, i_s, Lt, i_t, Lth, i_th):
+    """:class:`BoxForms` of a batch of boxes (patch, s, tau, theta)."""
+    u, v, uc, vc, s, tau, hs, ht = box_geometry(Ls, i_s, Lt, i_t)
+    vals = mode_derivatives(poly.coeffs, tri, u, v, 3)
+    valc = mode_derivatives(poly.coeffs, tri, uc, vc, 2)
+    C, S = trig_box(i_th, Lth)
+    Cc, Sc = trig_point(2 * np.asarray(i_th) + 1, np.asarray(Lth))
+    Cd, Sd = Dual(C, (None, None, -S)), Dual(S, (None, None, C))
+    P = [_dual_mode(vals, i) for i in range(5)]
+    E3, J = e_forms(P[0], P[1], P[2])
+    E4, _ = e_forms(P[0], P[1], P[3])
+    E5, _ = e_forms(P[0], P[1], P[4])
+    beta = [Cd * a + Sd * b for a, b in zip(E4, E5)]
+    Pc = [_plain_mode(valc, i) for i in range(5)]
+    E3c, Jc = e_forms(Pc[0], Pc[1], Pc[2])
+    E4c, _ = e_forms(Pc[0], Pc[1], Pc[3])
+    E5c, _ = e_forms(Pc[0], Pc[1], Pc[4])
+    beta_c = [Cc * a + Sc * b for a, b in zip(E4c, E5c)]
+    hth = np.nextafter(np.pi, np.inf) * 2.0 ** -np.asarray(Lth, np.float64)
+    return BoxForms(alpha=E3, beta=beta, alpha_c=E3c, beta_c=beta_c, s=s, tau=tau, hs=hs, ht=ht, hth=hth, J=J, Jc=Jc,
+                    E4=[x.v for x in E4], E5=[x.v for x in E5])
+
+
+def _up(x):
+    return np.nextafter(x, np.inf)
+
+
+def mvf_lower(f, t, sign=1.0, swap=False):
+    """Lower bound of sign * D(alpha + t beta) over each box (mean value form at fixed t).
+
+    Parameters
+    ----------
+    f : BoxForms
+    t : (N,) float64
+        The fixed t of each box (exact floats).
+    sign : float
+        +1 (prove D > 0) or -1 (prove D < 0).
+    swap : bool
+        Use D(beta + t alpha) instead (the r_max side: t plays s = (1 - r)/r).
+
+    Returns
+    -------
+    lower : (N,) float64
+        ``sign * D >= lower`` at every point of the box at this t.
+    terms : (N, 3) float64
+        The three error terms (s, tau, theta), to choose the split.
+    """
+    a, b = (f.beta, f.alpha) if swap else (f.alpha, f.beta)
+    ac, bc = (f.beta_c, f.alpha_c) if swap else (f.alpha_c, f.beta_c)
+    tp = point(t)
+    z = [x + y * tp for x, y in zip(a, b)]
+    h = (z[0] * z[2] - z[1].square()) * sign
+    zc = [x + y * tp for x, y in zip(ac, bc)]
+    hc = (zc[0] * zc[2] - zc[1].square()) * sign
+    hu, hv, hth = h.d
+    zero = point(np.zeros(len(t)))
+    hu = zero if hu is None else hu
+    hv = zero if hv is None else hv
+    hth = zero if hth is None else hth
+    one = point(np.ones(len(t)))
+    gs = hu - f.tau * hv
+    gt = (one - f.s) * hv
+    terms = np.stack([_up(f.hs * gs.magnitude()), _up(f.ht * gt.magnitude()), _up(f.hth * hth.magnitude())], axis=1)
+    err = _up(_up(terms[:, 0] + terms[:, 1]) + terms[:, 2])
+    return np.nextafter(hc.lo - err, -np.inf), terms
+
+
+def jacobian_lower(f, sign):
+    """Lower bound of sign * J over each box (mean value form in (s, tau)).
+
+    Returns
+    -------
+    lower : (N,) float64
+    terms : (N, 2) float64
+        The error terms in s and tau.
+    """
+    ju, jv = f.J.d[0], f.J.d[1]
+    one = point(np.ones(len(f.hs)))
+    gs = ju - f.tau * jv
+    gt = (one - f.s) * jv
+    terms = np.stack([_up(f.hs * gs.magnitude()), _up(f.ht * gt.magnitude())], axis=1)
+    jc = f.Jc * float(sign)
+    return np.nextafter(jc.lo - _up(terms[:, 0] + terms[:, 1]), -np.inf), terms
