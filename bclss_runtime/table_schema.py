@@ -163,6 +163,30 @@ _OTHER_SPECS = {
 }
 
 
+_CERT_ITEMS = {
+    "r_min": _Spec("f8", (2,), **_UNIT), "r_max": _Spec("f8", (2,), **_UNIT),
+    "r_min_T": _Spec("f8", (), lo=0.0), "r_max_S": _Spec("f8", (), lo=0.0),
+    "r_min_tree": _Spec("u1", ("K1",), hi=4), "r_max_tree": _Spec("u1", ("K2",), hi=4),
+    "r_min_witness": _Spec("f8", (5,)), "r_max_witness": _Spec("f8", (5,)),
+    "jacobian_tree": _Spec("u1", ("K3",), hi=4), "jacobian_sign": _Spec("i8", (), lo=-1, hi=1),
+    "r_max_one_witness": _Spec("f8", (4,)), "r_min_zero_witness": _Spec("f8", (3,)),
+}
+
+
+def _certificate_specs(datasets):
+    """Specs of the certificates group (generator.certificate_tables): valence_NN/<scheme>/<item>."""
+    specs = {}
+    for name in datasets:
+        parts = name.split("/")
+        if (len(parts) == 3 and parts[0].startswith(_VALENCE) and parts[0][len(_VALENCE):].isdigit()
+                and parts[1] in ("bclss", "loop") and parts[2] in _CERT_ITEMS):
+            spec = _CERT_ITEMS[parts[2]]
+            if parts[2].endswith("_tree"):  # its own length
+                spec = spec._replace(shape=(f"{name}.size",))
+            specs[name] = spec
+    return specs
+
+
 def check_group(source, group, datasets):
     """Check the datasets of one group against the schema.
 
@@ -194,6 +218,8 @@ def check_group(source, group, datasets):
     if n is not None:
         specs = _valence_specs(n)
         where = f" for n = {n}"
+    elif kind == "certificates":
+        specs = _certificate_specs(datasets)
     elif kind in _OTHER_SPECS:
         specs = _OTHER_SPECS[kind]
     else:

@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from flint import arb, ctx
 
-from .curvature_enclosure import (box_forms, e_forms, jacobian_lower, mvf_lower, quadratic_parts,
-                                  theta_free_parts)
+from .curvature_enclosure import (box_forms, e_forms, jacobian_lower, quadratic_parts, split_dimension,
+                                  taylor_lower, theta_free_parts)
 from .enclosures import ARB_PREC, evaluate_point_arb, patch_polynomials
 from .interval_arrays import point
 
@@ -126,11 +126,11 @@ def test_boxes(poly, boxes, kind, T):
     else:
         fa, fb, fc = point(A0.lo), point(-Bm), point(lam_lo)
     free = _quadratic_positive(fa, fb, fc, p1, p2)
-    m1, terms1 = mvf_lower(f, t1, sign, swap)
-    m2, terms2 = mvf_lower(f, t2, sign, swap)
+    m1, terms1 = taylor_lower(f, t1, sign, swap)
+    m2, terms2 = taylor_lower(f, t2, sign, swap)
     proven = free | natural | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0))
     refuted = _centre_negative(f, t2, sign, swap)
-    split = np.argmax(np.where(inc[:, None], terms1, terms2), axis=1)
+    split = split_dimension(f, np.where(inc[:, None], terms1, terms2))
     lx = boxes.L[:, :3].sum(axis=1) / 3.0
     nonmono = ~(dec | inc | cav)
     split = np.where(nonmono & (boxes.L[:, 3] < lx), 3, split)
@@ -150,7 +150,7 @@ def _quadratic_positive(qa, qb, qc, p1, p2):
 def _centre_negative(f, t, sign, swap):
     a, b = (f.beta_c, f.alpha_c) if swap else (f.alpha_c, f.beta_c)
     tp = point(t)
-    z = [x + y * tp for x, y in zip(a, b)]
+    z = [x.v + y.v * tp for x, y in zip(a, b)]
     h = (z[0] * z[2] - z[1].square()) * sign
     return h.hi < 0
 
@@ -163,8 +163,8 @@ def test_jacobian(poly, boxes, sign):
     f = box_forms(poly, boxes.tri, boxes.L[:, 0], boxes.i[:, 0], boxes.L[:, 1], boxes.i[:, 1],
                   boxes.L[:, 2], boxes.i[:, 2])
     lower, terms = jacobian_lower(f, sign)
-    refuted = (f.Jc * float(sign)).hi < 0
-    return lower > 0, refuted, np.argmax(terms, axis=1)
+    refuted = (f.Jc.v * float(sign)).hi < 0
+    return lower > 0, refuted, split_dimension(f, terms)
 
 
 @dataclass

@@ -129,10 +129,63 @@ def _cmd_generate(args):
     return 0
 
 
+def _cmd_certify(args):
+    from bclss_runtime.table_file import load_tables
+
+    from .certificate_tables import certify_datasets, rewrite_with
+
+    valences = parse_valences(args.valence, minimum=5)
+    if 6 in valences:
+        valences.remove(6)
+    out = check_output(args.tables, (".h5", ".hdf5")) if args.tables else default_output()
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    tables = load_tables(out)  # refuses a damaged file before any work
+    schemes = ("bclss", "loop") if args.scheme == "both" else (args.scheme,)
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    datasets = certify_datasets(valences, schemes, tables.path, workers=args.workers, log=print)
+    command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
+    try:
+        digest = rewrite_with(out, datasets, command)
+    except (OSError, RuntimeError) as exc:
+        return _write_failed(out, exc)
+    print(f"wrote {len(datasets)} certificate datasets to {out} ({time.perf_counter() - t0:.1f} s wall, "
+          f"{time.process_time() - c0:.1f} s CPU in this process, digest {digest[:16]})")
+    return 0
+
+
+def _cmd_verify_certificates(args):
+    from bclss_runtime.table_file import load_tables
+
+    from .certificate_tables import verify_certificates
+    from .certificates import CertificateError
+
+    tables = load_tables(args.tables)
+    t0 = time.process_time()
+    try:
+        count = verify_certificates(tables, log=(lambda s: None) if args.quiet else print)
+    except CertificateError as exc:
+        print(f"bclss-tables: certificate REJECTED: {exc}", file=sys.stderr)
+        return 1
+    if count == 0:
+        print(f"bclss-tables: {tables.path} holds no certificates (run bclss-tables certify)", file=sys.stderr)
+        return 1
+    print(f"{count} certified claims verified in {tables.path} ({time.process_time() - t0:.1f} s CPU)")
+    return 0
+
+
 def _cmd_table1(args):
     from .table1 import format_table1, table1_from_scratch, table1_from_tables
 
     t0 = time.perf_counter()
+    if args.certified:
+        from bclss_runtime.table_file import load_tables
+
+        from .table1 import format_certified_table1
+
+        print(format_certified_table1(load_tables(args.tables)))
+        return 0
     if args.from_tables:
         from bclss_runtime.table_file import load_tables
 
@@ -249,7 +302,20 @@ def build_parser():
     t.add_argument("--from-tables", action="store_true", help="read the shipped tables instead (fast)")
     t.add_argument("--tables", default=None, help="table file for --from-tables (default: embedded)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--certified", action="store_true",
+                   help="print the proven enclosures stored by bclss-tables certify beside the paper")
     t.set_defaults(func=_cmd_table1)
+    k = sub.add_parser("certify", help="prove r_min / r_max (n = 5, 7..18), regularity and structure; "
+                                       "store the certificates in the table file")
+    k.add_argument("--valence", default="5-64", help="valences (default 5-64; enclosures for 5..18 only)")
+    k.add_argument("--scheme", choices=("bclss", "loop", "both"), default="both")
+    k.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    k.add_argument("--tables", default=None, help="table file to add them to (default tables/bclss_tables.h5)")
+    k.set_defaults(func=_cmd_certify)
+    vc = sub.add_parser("verify-certificates", help="re-prove every stored certificate (no search)")
+    vc.add_argument("--tables", default=None, help="table file (default: embedded)")
+    vc.add_argument("--quiet", action="store_true", help="summary line only")
+    vc.set_defaults(func=_cmd_verify_certificates)
     c = sub.add_parser("chart", help="draw shape charts (polar: radius r, angle theta)")
     c.add_argument("--valence", required=True,
                    help="valence, range or list, e.g. 7, 5-14 or 5,7-14 (one valence: large chart with r_lo, r_hi)")

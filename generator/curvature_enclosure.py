@@ -41,7 +41,9 @@ __all__ = [
     "box_geometry",
     "BoxForms",
     "box_forms",
-    "mvf_lower",
+    "taylor_lower",
+    "split_dimension",
+    "Dual2",
     "jacobian_lower",
 ]
 
@@ -86,6 +88,50 @@ class Dual:
         return Dual(_square(self.v), tuple(None if a is None else a * v2 for a in self.d))
 
 
+class Dual2:
+    """A value with gradient and Hessian in (u, v, theta), over Intervals.
+
+    ``g``: 3 partials, ``H``: dict (j, k), j <= k, of second partials (None = zero).
+    """
+
+    __slots__ = ("v", "g", "H")
+
+    def __init__(self, v, g, H):
+        self.v, self.g, self.H = v, tuple(g), dict(H)
+
+    def __add__(self, o):
+        return Dual2(self.v + o.v, tuple(_add(a, b) for a, b in zip(self.g, o.g)),
+                     {k: _add(self.H.get(k), o.H.get(k)) for k in _HK})
+
+    def __sub__(self, o):
+        return Dual2(self.v - o.v, tuple(_sub(a, b) for a, b in zip(self.g, o.g)),
+                     {k: _sub(self.H.get(k), o.H.get(k)) for k in _HK})
+
+    def __mul__(self, o):
+        if not isinstance(o, Dual2):  # a constant (float or Intervals)
+            return Dual2(self.v * o, tuple(_mul(a, o) for a in self.g), {k: _mul(h, o) for k, h in self.H.items()})
+        g = tuple(_add(_mul(a, o.v), _mul(b, self.v)) for a, b in zip(self.g, o.g))
+        H = {}
+        for j, k in _HK:
+            h = _add(_mul(self.H.get((j, k)), o.v), _mul(o.H.get((j, k)), self.v))
+            h = _add(h, _mul(self.g[j], o.g[k]))
+            h = _add(h, _mul(self.g[k], o.g[j]))
+            H[(j, k)] = h
+        return Dual2(self.v * o.v, g, H)
+
+    __rmul__ = __mul__
+
+    def square(self):
+        return self * self
+
+
+_HK = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def _mul(a, b):
+    return None if a is None or b is None else a * b
+
+
 def _add(a, b):
     return b if a is None else a if b is None else a + b
 
@@ -121,13 +167,13 @@ def mode_derivatives(coeffs, tri, u, v, orders=3):
 
     Parameters
     ----------
-    coeffs : Intervals (12, 5, 10, 15)
+    coeffs : Intervals (12, 5, 15, 15)
         :attr:`generator.enclosures.PatchPolynomials.coeffs`.
     tri : (N,) int
     u, v : Intervals (N,)
         Non-negative (the patch triangle); lower bounds below 0 are raised to 0.
     orders : int
-        Highest derivative order (2: nd = 6 entries of DERIVS, 3: all 10).
+        Highest derivative order (2, 3 or 4: the first 6, 10 or 15 entries of DERIVS).
 
     Notes
     -----
@@ -146,7 +192,7 @@ def mode_derivatives(coeffs, tri, u, v, orders=3):
     monos = [pu[i] * pv[j] for i, j in _MONO]
     ml = np.maximum(np.stack([m.lo for m in monos], axis=-1), 0.0)
     mh = np.stack([m.hi for m in monos], axis=-1)
-    nd = 6 if orders <= 2 else 10
+    nd = {2: 6, 3: 10, 4: 15}[orders]
     mid, rad, pos, neg, absm = _split_coeffs(coeffs, nd)
     tri = np.asarray(tri)
     N = len(tri)
@@ -253,78 +299,100 @@ def trig_box(i, L):
 
 
 def box_geometry(Ls, i_s, Lt, i_t):
-    """(u, v) over the boxes and at their centres, with the Duffy factors.
+    """The (u, v) Taylor boxes of collapsed-square boxes and their centres.
+
+    The image of [s1, s2] x [t1, t2] under u = s, v = (1 - s) tau lies in the rectangle
+    u in [s1, s2], |v - vc| <= (1 - sc) ht + hs t2 around the centre's image (uc, vc)
+    (v - vc = (1 - sc)(tau - tc) - (s - sc) tau); the rectangle is convex, so Taylor
+    remainders along segments from the centre stay in it. Its points outside the patch
+    only enter through the patch's own polynomial (bounds of derivatives).
 
     Returns
     -------
-    u, v : Intervals (N,)   the box's image
+    u, v : Intervals (N,)   the rectangle
     uc, vc : Intervals (N,) the centre's image
-    s, tau : Intervals (N,) the box in (s, tau)
-    hs, ht : (N,) float64   half-widths (exact)
+    hu, hv : (N,) float64   half-widths of the rectangle about the centre (upper bounds)
+    v_by_s : (N,) bool      hv is mostly due to the width in s (split s, not tau, to shrink it)
     """
     ws, wt = 2.0 ** -np.asarray(Ls, np.float64), 2.0 ** -np.asarray(Lt, np.float64)
     s1, t1 = i_s * ws, i_t * wt
-    s = Intervals(s1, s1 + ws)
-    tau = Intervals(t1, t1 + wt)
-    one = point(np.ones(s1.shape))
-    v = (one - s) * tau
     sc, tc = s1 + ws / 2, t1 + wt / 2
-    vc = (one - point(sc)) * point(tc)
-    return s, v, point(sc), vc, s, tau, ws / 2, wt / 2
+    hs, ht = ws / 2, wt / 2
+    vc = (point(1.0 - sc)) * point(tc)  # 1 - sc is exact (dyadic, in [0, 1])
+    hv = _up(_up((1.0 - sc) * ht) + _up(hs * (t1 + wt)))
+    v = Intervals(np.nextafter(vc.lo - hv, -np.inf), np.nextafter(vc.hi + hv, np.inf))
+    return Intervals(s1, s1 + ws), v, point(sc), vc, hs, hv, hs * (t1 + wt) >= (1.0 - sc) * ht
 
 
 class BoxForms:
-    """alpha_a, beta_a over boxes (Dual: d/du, d/dv, d/dtheta) and at the centres."""
+    """alpha_a, beta_a over the Taylor boxes (Dual2 in u, v, theta) and at the centres (Dual)."""
 
-    __slots__ = ("alpha", "beta", "alpha_c", "beta_c", "s", "tau", "hs", "ht", "hth", "J", "Jc", "E4", "E5", "alpha_v")
+    __slots__ = ("alpha", "beta", "alpha_c", "beta_c", "hu", "hv", "hth", "J", "Jc", "E4", "E5", "alpha_v", "v_by_s")
 
     def __init__(self, **kw):
         for k, v in kw.items():
             setattr(self, k, v)
 
 
+_KEYS2 = ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
+
+
+def _dual2_mode(vals, i):
+    """Dict (du, dv) -> Dual2 of mode i's derivatives of order 1, 2 (gradient, Hessian in u, v)."""
+    D = lambda p, q: vals[:, i, DERIV_INDEX[(p, q)]]  # noqa: E731
+    return {(p, q): Dual2(D(p, q), (D(p + 1, q), D(p, q + 1), None),
+                          {(0, 0): D(p + 2, q), (0, 1): D(p + 1, q + 1), (1, 1): D(p, q + 2)})
+            for p, q in _KEYS2}
+
+
 def _dual_mode(vals, i):
-    """Dict (du, dv) -> Dual of mode i's derivatives of order 1, 2 with their gradients."""
-    out = {}
-    for du, dv in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2)):
-        out[(du, dv)] = Dual(vals[:, i, DERIV_INDEX[(du, dv)]],
-                             (vals[:, i, DERIV_INDEX[(du + 1, dv)]], vals[:, i, DERIV_INDEX[(du, dv + 1)]], None))
-    return out
-
-
-def _plain_mode(vals, i):
-    return {k: vals[:, i, DERIV_INDEX[k]] for k in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))}
+    """Dict (du, dv) -> Dual (gradient in u, v, theta) of mode i's derivatives of order 1, 2."""
+    return {(p, q): Dual(vals[:, i, DERIV_INDEX[(p, q)]],
+                         (vals[:, i, DERIV_INDEX[(p + 1, q)]], vals[:, i, DERIV_INDEX[(p, q + 1)]], None))
+            for p, q in _KEYS2}
 
 
 def box_forms(poly, tri, Ls, i_s, Lt, i_t, Lth, i_th):
     """:class:`BoxForms` of a batch of boxes (patch, s, tau, theta)."""
-    u, v, uc, vc, s, tau, hs, ht = box_geometry(Ls, i_s, Lt, i_t)
-    vals = mode_derivatives(poly.coeffs, tri, u, v, 3)
-    valc = mode_derivatives(poly.coeffs, tri, uc, vc, 2)
+    u, v, uc, vc, hu, hv, v_by_s = box_geometry(Ls, i_s, Lt, i_t)
+    vals = mode_derivatives(poly.coeffs, tri, u, v, 4)
+    valc = mode_derivatives(poly.coeffs, tri, uc, vc, 3)
     C, S = trig_box(i_th, Lth)
     Cc, Sc = trig_point(2 * np.asarray(i_th) + 1, np.asarray(Lth))
-    Cd, Sd = Dual(C, (None, None, -S)), Dual(S, (None, None, C))
-    P = [_dual_mode(vals, i) for i in range(5)]
-    E3, J = e_forms(P[0], P[1], P[2])
+    C2 = Dual2(C, (None, None, -S), {(2, 2): -C})
+    S2 = Dual2(S, (None, None, C), {(2, 2): -S})
+    P = [_dual2_mode(vals, i) for i in range(5)]
+    E3, _ = e_forms(P[0], P[1], P[2])
     E4, _ = e_forms(P[0], P[1], P[3])
     E5, _ = e_forms(P[0], P[1], P[4])
-    beta = [Cd * a + Sd * b for a, b in zip(E4, E5)]
-    Pc = [_plain_mode(valc, i) for i in range(5)]
+    beta = [C2 * a + S2 * b for a, b in zip(E4, E5)]
+    Pj = [_dual_mode(vals, i) for i in range(2)]
+    J = Pj[0][(1, 0)] * Pj[1][(0, 1)] - Pj[1][(1, 0)] * Pj[0][(0, 1)]
+    Pc = [_dual_mode(valc, i) for i in range(5)]
     E3c, Jc = e_forms(Pc[0], Pc[1], Pc[2])
     E4c, _ = e_forms(Pc[0], Pc[1], Pc[3])
     E5c, _ = e_forms(Pc[0], Pc[1], Pc[4])
-    beta_c = [Cc * a + Sc * b for a, b in zip(E4c, E5c)]
+    Cd, Sd = Dual(Cc, (None, None, -Sc)), Dual(Sc, (None, None, Cc))
+    beta_c = [Cd * a + Sd * b for a, b in zip(E4c, E5c)]
     hth = np.nextafter(np.pi, np.inf) * 2.0 ** -np.asarray(Lth, np.float64)
-    return BoxForms(alpha=E3, beta=beta, alpha_c=E3c, beta_c=beta_c, s=s, tau=tau, hs=hs, ht=ht, hth=hth, J=J, Jc=Jc,
-                    E4=[x.v for x in E4], E5=[x.v for x in E5])
+    return BoxForms(alpha=E3, beta=beta, alpha_c=E3c, beta_c=beta_c, hu=hu, hv=hv, hth=hth, J=J, Jc=Jc,
+                    E4=[x.v for x in E4], E5=[x.v for x in E5], alpha_v=[x.v for x in E3], v_by_s=v_by_s)
 
 
 def _up(x):
     return np.nextafter(x, np.inf)
 
 
-def mvf_lower(f, t, sign=1.0, swap=False):
-    """Lower bound of sign * D(alpha + t beta) over each box (mean value form at fixed t).
+def _mag(x, n):
+    return np.zeros(n) if x is None else x.magnitude()
+
+
+def taylor_lower(f, t, sign=1.0, swap=False):
+    """Lower bound of sign * D(alpha + t beta) over each box (second-order Taylor form at fixed t).
+
+    h(x) >= h(c) - sum_k |g_k(c)| w_k - 1/2 sum_jk |H_jk(box)| w_j w_k, with the exact
+    gradient g at the centre c and the Hessian H enclosed over the Taylor box,
+    w = (hu, hv, htheta).
 
     Parameters
     ----------
@@ -339,43 +407,48 @@ def mvf_lower(f, t, sign=1.0, swap=False):
     Returns
     -------
     lower : (N,) float64
-        ``sign * D >= lower`` at every point of the box at this t.
     terms : (N, 3) float64
-        The three error terms (s, tau, theta), to choose the split.
+        Each dimension's share of the error, to choose the split.
     """
     a, b = (f.beta, f.alpha) if swap else (f.alpha, f.beta)
     ac, bc = (f.beta_c, f.alpha_c) if swap else (f.alpha_c, f.beta_c)
     tp = point(t)
     z = [x + y * tp for x, y in zip(a, b)]
-    h = (z[0] * z[2] - z[1].square()) * sign
+    h = (z[0] * z[2] - z[1] * z[1]) * sign
     zc = [x + y * tp for x, y in zip(ac, bc)]
-    hc = (zc[0] * zc[2] - zc[1].square()) * sign
-    hu, hv, hth = h.d
-    zero = point(np.zeros(len(t)))
-    hu = zero if hu is None else hu
-    hv = zero if hv is None else hv
-    hth = zero if hth is None else hth
-    one = point(np.ones(len(t)))
-    gs = hu - f.tau * hv
-    gt = (one - f.s) * hv
-    terms = np.stack([_up(f.hs * gs.magnitude()), _up(f.ht * gt.magnitude()), _up(f.hth * hth.magnitude())], axis=1)
+    hc = (zc[0] * zc[2] - zc[1] * zc[1]) * sign
+    n = len(t)
+    w = (f.hu, f.hv, f.hth)
+    terms = np.zeros((n, 3))
+    for k in range(3):
+        terms[:, k] = _up(_mag(hc.d[k], n) * w[k])
+    for j, k in _HK:
+        e = _up(_up(0.5 * _mag(h.H.get((j, k)), n)) * _up(w[j] * w[k]))
+        if j == k:
+            terms[:, k] = _up(terms[:, k] + e)
+        else:  # H_jk and H_kj: half to each dimension
+            terms[:, j] = _up(terms[:, j] + e)
+            terms[:, k] = _up(terms[:, k] + e)
     err = _up(_up(terms[:, 0] + terms[:, 1]) + terms[:, 2])
-    return np.nextafter(hc.lo - err, -np.inf), terms
+    return np.nextafter(hc.v.lo - err, -np.inf), terms
+
+
+def split_dimension(f, terms):
+    """Box dimension (0 s, 1 tau, 2 theta) to bisect, from error terms in (u, v[, theta])."""
+    k = np.argmax(terms, axis=1)
+    return np.where((k == 1) & f.v_by_s, 0, k)
+
 
 
 def jacobian_lower(f, sign):
-    """Lower bound of sign * J over each box (mean value form in (s, tau)).
+    """Lower bound of sign * J over each box (mean value form in (u, v) over the Taylor box).
 
     Returns
     -------
     lower : (N,) float64
     terms : (N, 2) float64
-        The error terms in s and tau.
+        The error terms in u and v.
     """
-    ju, jv = f.J.d[0], f.J.d[1]
-    one = point(np.ones(len(f.hs)))
-    gs = ju - f.tau * jv
-    gt = (one - f.s) * jv
-    terms = np.stack([_up(f.hs * gs.magnitude()), _up(f.ht * gt.magnitude())], axis=1)
-    jc = f.Jc * float(sign)
+    terms = np.stack([_up(f.hu * f.J.d[0].magnitude()), _up(f.hv * f.J.d[1].magnitude())], axis=1)
+    jc = f.Jc.v * float(sign) if isinstance(f.Jc, Dual) else f.Jc * float(sign)
     return np.nextafter(jc.lo - _up(terms[:, 0] + terms[:, 1]), -np.inf), terms

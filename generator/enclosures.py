@@ -11,7 +11,7 @@ Everything the shape charts are built from, enclosed with rigorous error bounds:
   level) and the 12 box-spline patches per sector of
   :func:`generator.eigenfunctions.ring_triangles`;
 - per patch and mode psi1..psi5 the quartic polynomial in the patch's own coordinates
-  (u, v) and its derivatives of order <= 3, as ball coefficients and as outward-rounded
+  (u, v) and its derivatives of order <= 4, as ball coefficients and as outward-rounded
   float64 intervals (:class:`PatchPolynomials`), from which
   :mod:`generator.curvature_enclosure` encloses the curvature form Q, D and the Jacobian
   of the characteristic map over boxes.
@@ -67,7 +67,8 @@ ARB_PREC = 200
 """Working precision (bits) of the ball computations."""
 
 #: Derivative multi-indices (order in u, order in v) stored per polynomial, in this order.
-DERIVS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3))
+DERIVS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2), (3, 0), (2, 1), (1, 2), (0, 3),
+          (4, 0), (3, 1), (2, 2), (1, 3), (0, 4))
 DERIV_INDEX = {d: i for i, d in enumerate(DERIVS)}
 _MONO = [tuple(int(e) for e in m) for m in MONOMIALS]
 _MONO_INDEX = {m: i for i, m in enumerate(_MONO)}
@@ -233,7 +234,7 @@ class PatchPolynomials:
     balls : list
         ``balls[t][i][d]``: 15 arb coefficients (MONOMIALS order) of derivative DERIVS[d]
         of mode psi_{i+1} on patch t, in the patch's (u, v).
-    coeffs : Intervals, shape (12, 5, 10, 15)
+    coeffs : Intervals, shape (12, 5, 15, 15)
         The same, outward-rounded to float64 intervals.
     tris : list of (kind, X, Y)
         The patches (:func:`generator.eigenfunctions.ring_triangles`).

@@ -69,3 +69,33 @@ def format_table1(rows):
     worst = max(max(abs(r.d_min), abs(r.d_max)) for r in rows)
     lines.append(f"  largest |difference|: {worst:.4f} (paper values are rounded to 0.001 from sampled charts)")
     return "\n".join(lines)
+
+
+def format_certified_table1(tables, valences=(5,) + tuple(range(7, 19))):
+    """Proven enclosures of r_min / r_max (bclss-tables certify) beside the paper's values.
+
+    Raises
+    ------
+    bclss_runtime.errors.TableError
+        The file holds no certificates.
+    """
+    from bclss_runtime.errors import TableError
+
+    lines = ["  n   r_min proven enclosure          paper   r_max proven enclosure          paper",
+             "  --  ------------------------------  -----   ------------------------------  -----"]
+    found = 0
+    for n in valences:
+        p = f"bclss/certificates/valence_{n:02d}/bclss"
+        try:
+            lo1, hi1 = (float(x) for x in tables.dataset(f"{p}/r_min"))
+            lo2, hi2 = (float(x) for x in tables.dataset(f"{p}/r_max"))
+        except (KeyError, TableError):
+            continue
+        found += 1
+        pm, px = PAPER_TABLE1.get(n, (None, None))
+        fmt = (lambda x: f"{x:.3f}") if pm is not None else (lambda x: "  -  ")
+        lines.append(f"  {n:2d}  [{lo1:.12f}, {hi1:.12f}]  {fmt(pm)}   [{lo2:.12f}, {hi2:.12f}]  {fmt(px)}")
+    if not found:
+        raise TableError(f"{tables.path} holds no certificates: run bclss-tables certify")
+    lines.append("  (enclosures proven by interval arithmetic; verify with bclss-tables verify-certificates)")
+    return "\n".join(lines)

@@ -34,7 +34,13 @@ def library_versions():
     import scipy
     import sympy
 
-    return {
+    try:
+        import flint
+
+        extra = {"python-flint": flint.__version__}
+    except ImportError:  # the certificates need it; plain tables do not
+        extra = {}
+    return {**extra,
         "sympy": sympy.__version__,
         "mpmath": mpmath.__version__,
         "numpy": numpy.__version__,

@@ -1,0 +1,240 @@
+"""Certificates in the table file: ``bclss-tables certify`` and ``verify-certificates``.
+
+One digest group ``bclss/certificates`` (tables/SCHEMA.md), per valence and scheme
+``valence_NN/<scheme>/...``:
+
+- ``r_min``, ``r_max`` (2,) f8: the proven enclosure [lower, upper];
+- ``r_min_T`` / ``r_max_S`` () f8: the t- (s-) range of the box proof, ``r_min_tree`` /
+  ``r_max_tree`` (K,) u1 its bisection tree, ``r_min_witness`` / ``r_max_witness`` (5,) f8
+  (patch, u, v, theta, r) the witness point;
+- ``jacobian_tree`` (K,) u1 and ``jacobian_sign`` () i8: the characteristic map's
+  Jacobian has this sign on the whole ring;
+- where r_max = 1 (or r_min = 0) is the claim: ``r_max_one_witness`` (4,) f8
+  (patch, u, v, theta) with D > 0 at r = 1, ``r_min_zero_witness`` (3,) f8 (patch, u, v)
+  with D < 0 at r = 0.
+
+:func:`certify_datasets` computes them (deterministic: same inputs, same bytes);
+:func:`verify_certificates` re-proves every stored box without a search, re-evaluates
+every witness in arb and checks that the table's own r_min / r_max lie in the enclosures.
+"""
+
+import time
+
+import numpy as np
+
+from .certificates import CertificateError, check_leaves, decode, roots_for
+from .certify import certify_bound, d_at_arb, prove
+from .enclosures import ARB_PREC, patch_polynomials
+
+__all__ = ["GROUP", "certify_valence", "certify_datasets", "verify_certificates", "structure_witness"]
+
+GROUP = "bclss/certificates"
+CERTIFIED_RANGE = (5, 18)  # enclosures of r_min / r_max; regularity and structure for all
+
+
+def _prefix(n, scheme):
+    return f"{GROUP}/valence_{n:02d}/{scheme}"
+
+
+def structure_witness(n, scheme, at, kind):
+    """Witness that r_max = 1 (kind "max": D > 0 at r = 1) or r_min = 0 ("min": D < 0 at r = 0).
+
+    ``at`` is the table's attaining point (tri, x1, x2, theta, s, t). Returns the witness
+    array, or None when the sign is not proven there.
+    """
+    from .certify import _uv
+
+    poly = patch_polynomials(n, scheme)
+    tri, u, v = _uv(poly, at)
+    theta = float(at[3])
+    D = d_at_arb(poly, tri, u, v, theta, 1.0 if kind == "max" else 0.0)
+    if kind == "max" and D > 0:
+        return np.array([tri, u, v, theta])
+    if kind == "min" and D < 0:
+        return np.array([tri, u, v])
+    return None
+
+
+def certify_valence(n, scheme, tables, bounds=True):
+    """Datasets and a summary line of one valence and scheme."""
+    t0 = time.process_time()
+    p = _prefix(n, scheme)
+    out, notes = {}, []
+    poly = patch_polynomials(n, scheme)
+    from .certify import _uv
+
+    t_, u_, v_ = _uv(poly, [0, 0.25, 0.25])
+    sign = 1 if d_jacobian_sign(poly, t_, u_, v_) > 0 else -1
+    jac = prove(poly, "jacobian", sign=sign)
+    if not jac.ok:
+        notes.append(f"Jacobian: NOT CERTIFIED ({jac.failure})")
+    else:
+        notes.append(f"Jacobian sign {sign:+d} ({jac.leaves} boxes)")
+        out[f"{p}/jacobian_tree"] = (jac.tree, {"meaning": f"bisection tree: sign {sign} * J > 0 on every box",
+                                                "leaves": jac.leaves, "depth": jac.depth})
+        out[f"{p}/jacobian_sign"] = (np.int64(sign), {"meaning": "sign of the Jacobian of the characteristic map"})
+    for kind in ("min", "max"):
+        name = f"r_{kind}"
+        val = float(tables.get(n, scheme, name))
+        at = np.asarray(tables.get(n, scheme, name + "_at"), dtype=np.float64)
+        trivial = (kind == "min" and val == 0.0) or (kind == "max" and val == 1.0)
+        if trivial:
+            w = structure_witness(n, scheme, at, kind)
+            if w is None:
+                notes.append(f"{name} = {val}: no witness at the stored point")
+            else:
+                key = "r_max_one_witness" if kind == "max" else "r_min_zero_witness"
+                out[f"{p}/{key}"] = (w, {"meaning": "D > 0 at r = 1 here" if kind == "max" else "D < 0 at r = 0 here"})
+                notes.append(f"{name} = {val:g} witnessed")
+            continue
+        if not bounds or not CERTIFIED_RANGE[0] <= n <= CERTIFIED_RANGE[1]:
+            continue
+        try:
+            c = certify_bound(n, scheme, kind, val, at)
+        except ArithmeticError as exc:
+            notes.append(f"{name}: NOT CERTIFIED ({exc})")
+            continue
+        rng = "r_min_T" if kind == "min" else "r_max_S"
+        claim = ("D > 0 for t = r/(1-r) in [0, T]" if kind == "min" else "D < 0 for s = (1-r)/r in [0, S]")
+        out[f"{p}/{name}"] = (np.array([c.lower, c.upper]), {"meaning": f"proven enclosure of {name}"})
+        out[f"{p}/{rng}"] = (np.float64(c.T), {"meaning": claim})
+        out[f"{p}/{name}_tree"] = (c.proof.tree, {"meaning": f"bisection tree of: {claim}", "leaves": c.proof.leaves,
+                                                  "depth": c.proof.depth, "cpu_seconds": round(c.proof.cpu, 1)})
+        out[f"{p}/{name}_witness"] = (np.array(c.witness, dtype=np.float64),
+                                      {"meaning": "(patch, u, v, theta, r): D < 0" if kind == "min" else
+                                       "(patch, u, v, theta, r): D > 0"})
+        notes.append(f"{name} in [{c.lower:.12f}, {c.upper:.12f}] (width {c.upper - c.lower:.1e}, "
+                     f"{c.proof.leaves} boxes, depth {c.proof.depth}, {c.proof.cpu:.1f} s)")
+    return out, f"n = {n:2d} {scheme}: " + "; ".join(notes) + f" [{time.process_time() - t0:.1f} s]"
+
+
+def d_jacobian_sign(poly, tri, u, v):
+    """The Jacobian of (psi1, psi2) at one point, as an arb ball."""
+    from .enclosures import evaluate_point_arb
+
+    d = evaluate_point_arb(poly, tri, u, v)
+    return d[0][(1, 0)] * d[1][(0, 1)] - d[1][(1, 0)] * d[0][(0, 1)]
+
+
+def _one(job):
+    n, scheme, path, bounds = job
+    from bclss_runtime.table_file import load_tables
+
+    return certify_valence(n, scheme, load_tables(path), bounds)
+
+
+def certify_datasets(valences, schemes, path, workers=1, bounds=True, log=print):
+    """Certificates of all valences and schemes (process pool with ``workers`` > 1)."""
+    jobs = [(n, s, str(path), bounds) for s in schemes for n in valences]
+    datasets = {}
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as ex:
+            results = list(ex.map(_one, jobs))
+    else:
+        results = map(_one, jobs)
+    for out, line in results:
+        datasets.update(out)
+        log(line)
+    return datasets
+
+
+def verify_certificates(tables, log=print):
+    """Re-prove every certificate in ``tables`` (no search) and check the table's bounds.
+
+    Returns
+    -------
+    count : int
+        Claims checked.
+
+    Raises
+    ------
+    CertificateError
+        The first claim that fails, named.
+    """
+    from flint import arb, ctx
+
+    names = [k for k in tables.dataset_names() if k.startswith(GROUP + "/")]
+    keys = sorted({tuple(k[len(GROUP) + 1:].split("/")[:2]) for k in names})
+    checked = 0
+    for vkey, scheme in keys:
+        n = int(vkey.split("_")[1])
+        p = f"{GROUP}/{vkey}/{scheme}"
+        have = {k[len(p) + 1:] for k in names if k.startswith(p + "/")}
+        poly = patch_polynomials(n, scheme)
+        t0 = time.process_time()
+        where = f"n = {n} {scheme}"
+        if "jacobian_tree" in have:
+            sign = int(tables.dataset(f"{p}/jacobian_sign"))
+            roots = roots_for("jacobian")
+            check_leaves(poly, decode(tables.dataset(f"{p}/jacobian_tree"), roots), "jacobian", sign=sign)
+            checked += 1
+        for kind in ("min", "max"):
+            name = f"r_{kind}"
+            if name not in have:
+                continue
+            lower, upper = (float(x) for x in tables.dataset(f"{p}/{name}"))
+            T = float(tables.dataset(f"{p}/{'r_min_T' if kind == 'min' else 'r_max_S'}"))
+            ctx.prec = ARB_PREC
+            t = arb(T)
+            proven = (t / (1 + t)) if kind == "min" else (1 / (1 + t))
+            if (kind == "min" and not proven >= lower) or (kind == "max" and not proven <= upper):
+                raise CertificateError(f"{where}: the stored {name} bound is not what the box proof's range gives")
+            check_leaves(poly, decode(tables.dataset(f"{p}/{name}_tree"), roots_for(kind)), kind, T)
+            tri, u, v, theta, r = (float(x) for x in tables.dataset(f"{p}/{name}_witness"))
+            D = d_at_arb(poly, int(tri), u, v, theta, r)
+            wit = upper if kind == "min" else lower
+            if r != wit or not ((kind == "min" and D < 0) or (kind == "max" and D > 0)):
+                raise CertificateError(f"{where}: the {name} witness does not have the claimed sign at r = {wit}")
+            shipped = float(tables.get(n, scheme, name))
+            if not lower <= shipped <= upper:
+                raise CertificateError(f"{where}: the table's {name} = {shipped!r} lies outside the proven "
+                                       f"[{lower!r}, {upper!r}]")
+            checked += 1
+        for key, kind in (("r_max_one_witness", "max"), ("r_min_zero_witness", "min")):
+            if key in have:
+                w = [float(x) for x in tables.dataset(f"{p}/{key}")]
+                theta = w[3] if kind == "max" else 0.0
+                D = d_at_arb(poly, int(w[0]), w[1], w[2], theta, 1.0 if kind == "max" else 0.0)
+                if not ((kind == "max" and D > 0) or (kind == "min" and D < 0)):
+                    raise CertificateError(f"{where}: {key} does not have the claimed sign")
+                shipped = float(tables.get(n, scheme, f"r_{kind}"))
+                if shipped != (1.0 if kind == "max" else 0.0):
+                    raise CertificateError(f"{where}: the table's r_{kind} = {shipped!r} contradicts {key}")
+                checked += 1
+        log(f"{where}: {', '.join(sorted(h for h in have if not h.endswith(('_T', '_S', '_sign'))))} "
+            f"verified ({time.process_time() - t0:.1f} s)")
+    return checked
+
+
+def rewrite_with(path, new, command):
+    """Rewrite the table file at ``path`` with the certificates group replaced by ``new``.
+
+    Every other dataset keeps its data and attributes; the root attribute ``command``
+    becomes the file's old command followed by ``command``; the write is atomic
+    (:func:`generator.table_writer.write_tables`).
+    """
+    import h5py
+
+    from bclss_runtime.table_schema import CONTENTS
+
+    from .table_writer import write_tables
+
+    datasets, extra = {}, {}
+    skip = {"format", "format_version", "generator_version", "library_versions", "command", "created",
+            "content_digest", "schema"}
+    with h5py.File(path, "r") as f:
+        old_command = str(f.attrs.get("command", ""))
+        for k, v in f.attrs.items():
+            if k not in skip:
+                extra[k] = v
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and name != CONTENTS and not name.startswith(GROUP + "/"):
+                datasets[name] = (obj[()], dict(obj.attrs))
+
+        f.visititems(visit)
+    datasets.update(new)
+    base = old_command.split(" && bclss-tables certify")[0]
+    return write_tables(path, datasets, f"{base} && {command}" if base else command, extra_attrs=extra)

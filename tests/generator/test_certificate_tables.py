@@ -1,0 +1,74 @@
+"""bclss-tables certify / verify-certificates on a copy of the shipped table file."""
+
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from bclss_runtime.table_file import load_tables
+from generator.certificate_tables import certify_datasets, rewrite_with, verify_certificates
+from generator.certificates import CertificateError
+from generator.cli import main
+
+
+@pytest.fixture(scope="module")
+def certified_file(tmp_path_factory, shipped_tables):
+    path = tmp_path_factory.mktemp("cert") / "t.h5"
+    shutil.copy(shipped_tables.path, path)
+    assert main(["certify", "--valence", "5,22,30", "--scheme", "bclss", "--tables", str(path)]) == 0
+    return path
+
+
+def test_certify_then_verify_and_table1(certified_file, capsys):
+    assert main(["verify-certificates", "--tables", str(certified_file)]) == 0
+    out = capsys.readouterr().out
+    assert "certified claims verified" in out
+    assert main(["table1", "--certified", "--tables", str(certified_file)]) == 0
+    out = capsys.readouterr().out
+    assert "0.403" in out and "[0.40365" in out
+    # the other datasets are unchanged
+    a, b = load_tables(certified_file), load_tables()
+    assert np.array_equal(a.get(7, "bclss", "W"), b.get(7, "bclss", "W"))
+
+
+def _edited(src, dst, path, change):
+    datasets = {}
+    with h5py.File(src, "r") as f:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and name != "contents":
+                datasets[name] = (obj[()], dict(obj.attrs))
+        f.visititems(visit)
+    data, attrs = datasets[path]
+    datasets[path] = (change(data), attrs)
+    from generator.table_writer import write_tables
+
+    write_tables(dst, datasets, "edited copy")
+
+
+def test_an_injected_wrong_r_min_is_caught(certified_file, tmp_path):
+    bad = tmp_path / "bad.h5"
+    _edited(certified_file, bad, "bclss/valence_05/bclss/r_min", lambda x: np.float64(x + 1e-3))
+    with pytest.raises(CertificateError, match="outside the proven"):
+        verify_certificates(load_tables(bad), log=lambda s: None)
+    assert main(["verify-certificates", "--tables", str(bad)]) == 1
+
+
+def test_a_raised_stored_bound_is_caught(certified_file, tmp_path):
+    bad = tmp_path / "bad2.h5"
+    _edited(certified_file, bad, "bclss/certificates/valence_05/bclss/r_min", lambda x: x + np.array([1e-6, 0]))
+    with pytest.raises(CertificateError, match="not what the box proof"):
+        verify_certificates(load_tables(bad), log=lambda s: None)
+
+
+def test_a_flipped_tree_byte_is_caught(certified_file, tmp_path):
+    bad = tmp_path / "bad3.h5"
+
+    def flip(t):
+        t = t.copy()
+        t[np.flatnonzero(t == 0)[5]] = 3
+        return t
+
+    _edited(certified_file, bad, "bclss/certificates/valence_05/bclss/r_min_tree", flip)
+    with pytest.raises(CertificateError):
+        verify_certificates(load_tables(bad), log=lambda s: None)
