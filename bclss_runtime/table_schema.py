@@ -170,6 +170,7 @@ _CERT_ITEMS = {
     "r_min_witness": _Spec("f8", (5,)), "r_max_witness": _Spec("f8", (5,)),
     "jacobian_tree": _Spec("u1", ("K3",), hi=4), "jacobian_sign": _Spec("i8", (), lo=-1, hi=1),
     "r_max_one_witness": _Spec("f8", (4,)), "r_min_zero_witness": _Spec("f8", (3,)),
+    "psi3_elliptic_tree": _Spec("u1", ("K4",), hi=4), "psi45_hyperbolic_tree": _Spec("u1", ("K5",), hi=4),
 }
 
 

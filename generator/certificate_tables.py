@@ -9,6 +9,10 @@ One digest group ``bclss/certificates`` (tables/SCHEMA.md), per valence and sche
   (patch, u, v, theta, r) the witness point;
 - ``jacobian_tree`` (K,) u1 and ``jacobian_sign`` () i8: the characteristic map's
   Jacobian has this sign on the whole ring;
+- ``psi3_elliptic_tree`` / ``psi45_hyperbolic_tree`` (K,) u1 where the table sets those
+  flags: D > 0 at r = 0 (D < 0 at r = 1 for every theta) on the whole ring; both together
+  prove ``rows_monotone`` (a quadratic in r positive at 0 and negative at 1 has exactly
+  one root in (0, 1));
 - where r_max = 1 (or r_min = 0) is the claim: ``r_max_one_witness`` (4,) f8
   (patch, u, v, theta) with D > 0 at r = 1, ``r_min_zero_witness`` (3,) f8 (patch, u, v)
   with D < 0 at r = 0.
@@ -30,6 +34,8 @@ __all__ = ["GROUP", "certify_valence", "certify_datasets", "verify_certificates"
 
 GROUP = "bclss/certificates"
 CERTIFIED_RANGE = (5, 18)  # enclosures of r_min / r_max; regularity and structure for all
+WIDTHS = (4e-9, 1e-7, 4e-6)  # enclosure widths tried in turn
+MAX_BOXES = 300_000  # per attempt
 
 
 def _prefix(n, scheme):
@@ -73,6 +79,18 @@ def certify_valence(n, scheme, tables, bounds=True):
         out[f"{p}/jacobian_tree"] = (jac.tree, {"meaning": f"bisection tree: sign {sign} * J > 0 on every box",
                                                 "leaves": jac.leaves, "depth": jac.depth})
         out[f"{p}/jacobian_sign"] = (np.int64(sign), {"meaning": "sign of the Jacobian of the characteristic map"})
+    for flag, kind in (("psi3_elliptic", "min"), ("psi45_hyperbolic", "max")):
+        # the table claims it (D > 0 at r = 0 / D < 0 at r = 1): tried where bounds are certified,
+        # with a small budget (near the valences where a flag flips the margins are tiny)
+        if bounds and n <= CERTIFIED_RANGE[1] and int(tables.get(n, scheme, flag)):
+            res = prove(poly, kind, 0.0, max_boxes=20_000)
+            if res.ok:
+                out[f"{p}/{flag}_tree"] = (res.tree, {"meaning": "bisection tree of: D > 0 at r = 0" if kind == "min"
+                                                      else "bisection tree of: D < 0 at r = 1, every theta",
+                                                      "leaves": res.leaves, "depth": res.depth})
+                notes.append(f"{flag} ({res.leaves} boxes)")
+            else:
+                notes.append(f"{flag}: NOT CERTIFIED ({res.failure})")
     for kind in ("min", "max"):
         name = f"r_{kind}"
         val = float(tables.get(n, scheme, name))
@@ -90,7 +108,7 @@ def certify_valence(n, scheme, tables, bounds=True):
         if not bounds or not CERTIFIED_RANGE[0] <= n <= CERTIFIED_RANGE[1]:
             continue
         try:
-            c = certify_bound(n, scheme, kind, val, at)
+            c = certify_bound(n, scheme, kind, val, at, widths=WIDTHS, max_boxes=MAX_BOXES)
         except ArithmeticError as exc:
             notes.append(f"{name}: NOT CERTIFIED ({exc})")
             continue
@@ -123,9 +141,13 @@ def _one(job):
     return certify_valence(n, scheme, load_tables(path), bounds)
 
 
-def certify_datasets(valences, schemes, path, workers=1, bounds=True, log=print):
-    """Certificates of all valences and schemes (process pool with ``workers`` > 1)."""
-    jobs = [(n, s, str(path), bounds) for s in schemes for n in valences]
+def certify_datasets(valences, schemes, path, workers=1, bounds=("bclss",), log=print):
+    """Certificates of all valences and schemes (process pool with ``workers`` > 1).
+
+    ``bounds``: the schemes whose r_min / r_max enclosures are computed (the others get
+    regularity and structure only).
+    """
+    jobs = [(n, s, str(path), s in bounds) for s in schemes for n in valences]
     datasets = {}
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
@@ -192,6 +214,12 @@ def verify_certificates(tables, log=print):
                 raise CertificateError(f"{where}: the table's {name} = {shipped!r} lies outside the proven "
                                        f"[{lower!r}, {upper!r}]")
             checked += 1
+        for flag, kind in (("psi3_elliptic", "min"), ("psi45_hyperbolic", "max")):
+            if f"{flag}_tree" in have:
+                check_leaves(poly, decode(tables.dataset(f"{p}/{flag}_tree"), roots_for(kind)), kind, 0.0)
+                if not int(tables.get(n, scheme, flag)):
+                    raise CertificateError(f"{where}: the table's {flag} = 0 contradicts its certificate")
+                checked += 1
         for key, kind in (("r_max_one_witness", "max"), ("r_min_zero_witness", "min")):
             if key in have:
                 w = [float(x) for x in tables.dataset(f"{p}/{key}")]

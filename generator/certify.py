@@ -133,7 +133,8 @@ def test_boxes(poly, boxes, kind, T):
     split = split_dimension(f, np.where(inc[:, None], terms1, terms2))
     lx = boxes.L[:, :3].sum(axis=1) / 3.0
     nonmono = ~(dec | inc | cav)
-    split = np.where(nonmono & (boxes.L[:, 3] < lx), 3, split)
+    if T > 0:  # a t-range of one point is never split
+        split = np.where(nonmono & (boxes.L[:, 3] < lx), 3, split)
     split = np.where(boxes.L[:, 2] < 2, 2, split)  # theta into quarters first
     return proven, refuted, split
 

@@ -144,7 +144,8 @@ def _cmd_certify(args):
     schemes = ("bclss", "loop") if args.scheme == "both" else (args.scheme,)
     t0 = time.perf_counter()
     c0 = time.process_time()
-    datasets = certify_datasets(valences, schemes, tables.path, workers=args.workers, log=print)
+    bounds = ("bclss", "loop") if args.loop_bounds else ("bclss",)
+    datasets = certify_datasets(valences, schemes, tables.path, workers=args.workers, bounds=bounds, log=print)
     command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
     try:
         digest = rewrite_with(out, datasets, command)
@@ -310,6 +311,8 @@ def build_parser():
     k.add_argument("--valence", default="5-64", help="valences (default 5-64; enclosures for 5..18 only)")
     k.add_argument("--scheme", choices=("bclss", "loop", "both"), default="both")
     k.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    k.add_argument("--loop-bounds", action="store_true",
+                   help="also enclose Loop's r_min / r_max (default: Loop gets regularity and structure only)")
     k.add_argument("--tables", default=None, help="table file to add them to (default tables/bclss_tables.h5)")
     k.set_defaults(func=_cmd_certify)
     vc = sub.add_parser("verify-certificates", help="re-prove every stored certificate (no search)")

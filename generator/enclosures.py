@@ -21,18 +21,18 @@ Coordinates. For an up patch (u, v) = (x1, x2), for a down patch (u, v) = (1 - x
 the Jacobian of (psi1, psi2) and the curvature sign D are the same in (u, v) as in the
 lattice coordinates of :mod:`generator.shape_chart`.
 
-Choice of library (measured on this machine, CPU time, one core): one box evaluation
-of D with its gradient (the mean-value test of :mod:`generator.certify`, about 2000
-scalar operations) takes about 0.6 ms in python-flint's arb balls (0.11 us per ball
-operation at 200 bits), about 20 ms in mpmath's ``iv`` intervals (3 us per operation,
-pure Python) and about 10 us per box in the vectorised float64 interval arrays of
-:mod:`generator.interval_arrays` over batches of 4096 boxes
-(``benchmarks/bench_certify.py`` prints the three figures). arb is therefore used for
-everything that is computed once (constants, eigenvectors, patch coefficients) and for
-the witnesses, where its arbitrary precision and proven radii matter; the branch and
-bound evaluates batches of boxes in outward-rounded float64 interval arrays whose
-inputs are these arb enclosures rounded outwards. mpmath's ``iv`` offers nothing arb
-does not, at thirty times the cost.
+Choice of library (``benchmarks/bench_certify.py``, CPU time on a loaded shared machine):
+one box evaluation of D at the centre with its gradient over the box (the mean-value
+test, a few thousand scalar operations) took 1.1 ms in python-flint's arb balls and
+9.8 ms in mpmath's ``iv`` intervals (pure Python), while the full box test of
+:mod:`generator.certify` (second-order Taylor form at two t-ends, natural and
+theta-free tests: about three times the work) took 0.075 ms per box in the vectorised
+float64 interval arrays of :mod:`generator.interval_arrays` over a batch of 4096 boxes.
+arb is therefore used for everything computed once (constants, eigenvectors, patch
+coefficients) and for the witnesses, where its arbitrary precision and proven radii
+matter; the branch and bound evaluates batches of boxes in outward-rounded float64
+interval arrays whose inputs are these arb enclosures rounded outwards. mpmath's ``iv``
+offers nothing arb does not, at nine times the cost.
 """
 
 from dataclasses import dataclass
