@@ -11,6 +11,8 @@ from generator.certificate_tables import certify_datasets, rewrite_with, verify_
 from generator.certificates import CertificateError
 from generator.cli import main
 
+# the certify fixture: one certify run of n = 5, 22, 30 (about 20 s) shared by the module
+
 
 @pytest.fixture(scope="module")
 def certified_file(tmp_path_factory, shipped_tables):
@@ -20,6 +22,7 @@ def certified_file(tmp_path_factory, shipped_tables):
     return path
 
 
+@pytest.mark.slow
 def test_certify_then_verify_and_table1(certified_file, capsys):
     assert main(["verify-certificates", "--tables", str(certified_file)]) == 0
     out = capsys.readouterr().out
@@ -46,6 +49,7 @@ def _edited(src, dst, path, change):
     write_tables(dst, datasets, "edited copy")
 
 
+@pytest.mark.slow
 def test_an_injected_wrong_r_min_is_caught(certified_file, tmp_path):
     bad = tmp_path / "bad.h5"
     _edited(certified_file, bad, "bclss/valence_05/bclss/r_min", lambda x: np.float64(x + 1e-3))
@@ -54,6 +58,7 @@ def test_an_injected_wrong_r_min_is_caught(certified_file, tmp_path):
     assert main(["verify-certificates", "--tables", str(bad)]) == 1
 
 
+@pytest.mark.slow
 def test_a_raised_stored_bound_is_caught(certified_file, tmp_path):
     bad = tmp_path / "bad2.h5"
     _edited(certified_file, bad, "bclss/certificates/valence_05/bclss/r_min", lambda x: x + np.array([1e-6, 0]))
@@ -61,6 +66,7 @@ def test_a_raised_stored_bound_is_caught(certified_file, tmp_path):
         verify_certificates(load_tables(bad), log=lambda s: None)
 
 
+@pytest.mark.slow
 def test_a_flipped_tree_byte_is_caught(certified_file, tmp_path):
     bad = tmp_path / "bad3.h5"
 
@@ -72,3 +78,33 @@ def test_a_flipped_tree_byte_is_caught(certified_file, tmp_path):
     _edited(certified_file, bad, "bclss/certificates/valence_05/bclss/r_min_tree", flip)
     with pytest.raises(CertificateError):
         verify_certificates(load_tables(bad), log=lambda s: None)
+
+
+def _shipped_certificates(tables):
+    names = [k for k in tables.dataset_names() if k.startswith("bclss/certificates/") and
+             k.endswith(("/r_min", "/r_max"))]
+    if not names:
+        pytest.skip("the shipped table file holds no certificates (bclss-tables certify adds them)")
+    return names
+
+
+@pytest.mark.exhaustive
+def test_shipped_enclosures_contain_the_shipped_bounds(shipped_tables):
+    for name in _shipped_certificates(shipped_tables):
+        _, _, vkey, scheme, item = name.split("/")
+        n = int(vkey.split("_")[1])
+        lower, upper = (float(x) for x in shipped_tables.dataset(name))
+        value = float(shipped_tables.get(n, scheme, item))
+        assert lower <= value <= upper, name
+        assert upper - lower <= 4e-6, name
+
+
+@pytest.mark.exhaustive
+def test_shipped_certificates_verify(shipped_tables):
+    """Every stored certificate re-proven (the reduced-size twin: test_certify_then_verify_and_table1)."""
+    from tests.conftest import FULL
+
+    if not FULL:
+        pytest.skip("full size only (BCLSS_EXHAUSTIVE=full); the default run verifies n = 5, 22, 30")
+    _shipped_certificates(shipped_tables)
+    assert verify_certificates(shipped_tables, log=lambda s: None) > 0

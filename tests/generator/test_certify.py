@@ -68,6 +68,7 @@ def test_enclosures_contain_the_shipped_bounds(n, kind, shipped_tables):
     _check(n, "bclss", kind, shipped_tables)
 
 
+@pytest.mark.slow
 def test_a_claim_beyond_the_true_bound_is_refuted(shipped_tables):
     """T for an r just above the table's r_min: the box search finds the counterexample."""
     n = 5
@@ -85,6 +86,7 @@ def small_proof(shipped_tables):
     return c
 
 
+@pytest.mark.slow
 def test_a_perturbed_certificate_is_rejected(small_proof):
     poly = patch_polynomials(5, "bclss")
     roots = roots_for("max")
