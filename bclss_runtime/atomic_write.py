@@ -16,6 +16,7 @@ names the *target* path, never the temporary one.
 """
 
 import contextlib
+import errno
 import functools
 import os
 import signal
@@ -200,19 +201,28 @@ def _cleanup_on_signals():
             signal.signal(sig, old)
 
 
-@contextlib.contextmanager
-def _signals_deferred():
-    """Hold SIGINT and SIGTERM back for a few statements (main thread, POSIX); a signal that
-    arrives meanwhile is delivered when the block ends."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    held = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+def _create_temporary(directory, name):
+    """Create ``directory/.name.<random>.tmp`` exclusively; return (fd, path).
+
+    The path is entered in the live set *before* the file is created, so a signal that lands
+    anywhere, even between the creation and this function's return, finds the file there and
+    removes it. (Holding the signals back with a thread mask cannot give this: a signal sent
+    to the process is delivered to any thread that does not block it, such as a BLAS thread,
+    and the main thread then runs the Python handler at its next instruction.)
+    """
+    flags = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
+    names = tempfile._get_candidate_names()  # mkstemp's own name source
+    for _ in range(tempfile.TMP_MAX):
+        path = os.path.join(directory, f".{name}.{next(names)}.tmp")
+        _LIVE.add(path)
+        try:
+            return os.open(path, flags, 0o600), path
+        except FileExistsError:
+            _LIVE.discard(path)
+        except BaseException:
+            _forget(path)  # O_EXCL: if it exists, it is ours
+            raise
+    raise FileExistsError(errno.EEXIST, "no usable temporary name")
 
 
 def _forget(tmp):
@@ -288,10 +298,7 @@ def atomic_output(path, *, error=MeshError):
     with _cleanup_on_signals() as old_handler:
         try:
             try:
-                with _signals_deferred():  # no Ctrl-C between creating the file and knowing its name
-                    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(target)}.", suffix=".tmp",
-                                               dir=directory)
-                    _LIVE.add(tmp)
+                fd, tmp = _create_temporary(directory, os.path.basename(target))
             except OSError as exc:
                 if not os.path.isdir(directory):
                     raise error(f"{path}: cannot write: directory {directory} does not exist") from None
@@ -304,9 +311,8 @@ def atomic_output(path, *, error=MeshError):
             finally:
                 os.close(fd)
             yield tmp
-            with _signals_deferred():  # the rename and forgetting the name go together
-                os.replace(tmp, target)
-                _LIVE.discard(tmp)
+            os.replace(tmp, target)  # a signal from here on finds the name gone: harmless
+            _LIVE.discard(tmp)
         except _Terminated:
             terminated = True
             _forget(tmp)

@@ -89,12 +89,12 @@ def test_symlink_target_is_followed(tmp_path):
 
 
 def test_errors_name_the_target_not_the_temporary(tmp_path, monkeypatch):
-    import tempfile
+    import bclss_runtime.atomic_write as aw
 
     def refuse(*a, **k):
         raise PermissionError(13, "Permission denied", str(tmp_path / ".x.obj.abc123.tmp"))
 
-    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    monkeypatch.setattr(aw, "_create_temporary", refuse)
     with pytest.raises(MeshError) as info:
         with atomic_output(tmp_path / "x.obj"):
             pass
@@ -269,3 +269,28 @@ def test_an_interrupt_outside_the_generator_still_removes_the_temporary(tmp_path
         assert target.read_text() == "old" and leftovers(tmp_path, "f.txt") == []
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def test_the_temporary_is_live_before_it_exists(tmp_path, monkeypatch):
+    """A signal may land between the creation of the temporary file and the moment its name is
+    returned (a process-directed signal goes to any thread; the main thread then runs the
+    handler at its next instruction). The name is in the live set before the file exists, so
+    the handler finds and removes it: simulated by a handler call right after the creation."""
+    import bclss_runtime.atomic_write as aw
+
+    real_open = os.open
+    seen = []
+
+    def open_then_interrupt(path, flags, mode=0o777):
+        fd = real_open(path, flags, mode)
+        seen.append((path, path in aw._LIVE))
+        os.close(fd)
+        signal.getsignal(signal.SIGINT)(signal.SIGINT, None)  # the interrupt lands here
+
+    monkeypatch.setattr(aw.os, "open", open_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_output(tmp_path / "x.obj"):
+            pass
+    monkeypatch.undo()
+    assert seen and seen[0][1]  # live before the call returned
+    assert leftovers(tmp_path, "x.obj") == [] and not aw._LIVE
