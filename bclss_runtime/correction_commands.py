@@ -202,6 +202,7 @@ def _hybrid_counts(result):
 
 def _cmd_demo(args):
     from .atomic_write import check_output_dir
+    from .correction import relative_limit_move
     from .bundled import bundled_mesh
     from .curvature_figure import correction_figure
     from .errors import UsageError, require
@@ -219,7 +220,9 @@ def _cmd_demo(args):
         out = os.path.join(args.output, f"bunny_{method}.obj")
         write_mesh(out, res.V, res.F, validate=False)
         before, after = _hybrid_counts(res)
-        print(f"{res.summary()}\n  -> {out}; hybrid vertices {before} -> {after}")
+        move = relative_limit_move(res, mesh.V)
+        print(f"{res.summary()}\n  -> {out}; hybrid vertices {before} -> {after}; largest predicted "
+              f"limit-point move {move:.2g} of the bounding-box diagonal")
     fig = os.path.join(args.output, "bunny_curvature.png")
     correction_figure(mesh, corrected, fig, levels=args.levels, view=args.view, vertex=args.vertex,
                       tables=args.tables, max_faces=args.max_faces)
