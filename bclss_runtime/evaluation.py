@@ -29,17 +29,16 @@ from typing import Optional
 import numpy as np
 
 from .errors import ParameterError
+from .evaluation_kernels import CHUNK_POINTS, PERM, Workspace, evaluate_pieces, n_outputs
 from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, LevelData, classify_faces,
-                                 eigen_mono, eigen_patch, ev_frame, evaluate_monomials, face_coefficients,
-                                 face_nets, regular_nets, spline_ring_pieces)
+                                 eigen_mono, eigen_patch, ev_frame, face_coefficients, face_nets, regular_nets,
+                                 spline_ring_pieces)
 from .mesh import as_mesh
 from .parameters import check_int, check_output_size, check_scheme, resolve_tables
 from .rings import modified_vertices
 
 __all__ = ["evaluate", "LimitEvaluation", "CHUNK_POINTS", "MAX_LEVELS"]
 
-CHUNK_POINTS = 1 << 13
-"""Points evaluated at once (keeps the per-point temporaries in cache)."""
 MAX_LEVELS = 4
 """Subdivision steps allowed for isolation (three are always enough)."""
 PARAMETER_TOLERANCE = 1e-12
@@ -237,46 +236,57 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     mesh = as_mesh(V, F)
     face, u, v = _points(mesh, face, u, v)
     conn = mesh.connectivity
-    bnd = np.asarray(conn.is_boundary_vertex)[mesh.F[face]].any(axis=1)
+    bnd = np.asarray(conn.is_boundary_vertex)[mesh.F].any(axis=1)[face]
     if bnd.any():
         i = int(np.flatnonzero(bnd)[0])
         raise ParameterError(f"face[{i}] = {int(face[i])} has a corner on the boundary; exact evaluation "
                              "supports interior faces only (all three corners interior)")
     tables = resolve_tables(tables)
     levels = _Levels(mesh, scheme, max_faces)
-    depth, f, st, J = _route(levels, face, u, v)
-    k = face.size
-    rows = (1, 3, 6)[derivatives]
-    d = np.empty((rows, 3, k))  # component-major while filling: contiguous scatters
-    normal = np.empty((3, k)) if derivatives >= 1 else None
+    depth, f, s, t = _route(levels, face, u, v)
+    out = np.empty((n_outputs(derivatives), face.size))  # component-major rows (see evaluate_pieces)
+    workspaces = {}
     for dep in np.unique(depth).tolist():
-        at = np.flatnonzero(depth == dep)
-        _evaluate_level(levels, tables, scheme, derivatives, dep, at, f[at], st[:, at], J[at], d, normal)
-    return _result(d, normal, depth, derivatives)
+        at = np.flatnonzero(depth == dep) if dep or depth.any() else np.arange(face.size)
+        _evaluate_level(levels, tables, derivatives, dep, at, f[at], s[at], t[at], out, workspaces)
+    return _result(out, depth, derivatives)
+
+
+def _child(s, t):
+    """Child (0..3) of the points (s, t) and their parameters on it (children ``4f + c``)."""
+    c = np.full(s.shape, 3, dtype=np.int64)
+    c[t >= 0.5] = 2
+    c[s >= 0.5] = 1
+    c[(1.0 - s - t) >= 0.5] = 0
+    # _CHILD_J[c] (s, t) + _CHILD_SHIFT[c], with the same roundings: 2 s, 2 t, 2 - 2 (s + t),
+    # 2 (s + t) - 1 and 1 - 2 s are all its rows give (scaling by 2 is exact)
+    s2, t2 = s * 2.0, t * 2.0
+    sig = s + t
+    sig *= 2.0
+    two = 2.0 - sig
+    sig -= 1.0
+    one = 1.0 - s2
+    s_new = np.choose(c, (s2, t2, two, sig))
+    t_new = np.choose(c, (t2, two, s2, one))
+    np.clip(s_new, 0.0, 1.0, out=s_new)
+    np.clip(t_new, 0.0, 1.0, out=t_new)
+    return c, s_new, t_new
 
 
 def _route(levels, face, u, v):
-    """Level, face, parameters (2, k) and d(s, t)/d(u, v) (k, 2, 2) where each point evaluates."""
-    k = face.size
-    depth = np.zeros(k, dtype=np.int64)
-    f = face.copy()
-    st = np.stack([u, v])
-    J = np.zeros((k, 2, 2))
-    J[:, 0, 0] = J[:, 1, 1] = 1.0
-    kind = levels.kinds(0)[0][f]
+    """Level, face and parameters (s, t) where each point evaluates (all (k,)).
+
+    The Jacobian d(s, t)/d(u, v) is a function of the face reached (:func:`_jacobians`)."""
+    depth = np.zeros(face.size, dtype=np.int64)
+    kind = levels.kinds(0)[0][face]
     todo = np.flatnonzero(kind == REFINE)
     if todo.size == 0:
-        return depth, f, st, J
-    # the points still to refine, compacted: face, s, t, J entries
-    tf, s, t = f[todo], st[0, todo], st[1, todo]
-    j00, j01, j10, j11 = np.ones(todo.size), np.zeros(todo.size), np.zeros(todo.size), np.ones(todo.size)
+        return depth, face, u, v
+    f, s, t = face.copy(), u.copy(), v.copy()
+    # the points still to refine, compacted
+    tf, ts, tt = face[todo], u[todo], v[todo]
     for dep in range(1, MAX_LEVELS + 1):
-        w0 = 1.0 - s - t
-        c = np.where(w0 >= 0.5, 0, np.where(s >= 0.5, 1, np.where(t >= 0.5, 2, 3)))
-        a00, a01, a10, a11 = (_CHILD_J[c, r, q] for r, q in ((0, 0), (0, 1), (1, 0), (1, 1)))
-        s, t = (np.clip(a00 * s + a01 * t + _CHILD_SHIFT[c, 0], 0.0, 1.0),
-                np.clip(a10 * s + a11 * t + _CHILD_SHIFT[c, 1], 0.0, 1.0))
-        j00, j01, j10, j11 = a00 * j00 + a01 * j10, a00 * j01 + a01 * j11, a10 * j00 + a11 * j10, a10 * j01 + a11 * j11
+        c, ts, tt = _child(ts, tt)
         tf = 4 * tf + c
         kind = levels.kinds(dep)[0][tf]
         if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
@@ -284,122 +294,112 @@ def _route(levels, face, u, v):
         done = kind != REFINE
         if dep == MAX_LEVELS and not done.all():  # internal: three steps always isolate a face
             raise RuntimeError(f"exact evaluation: a point of face {int(face[todo[~done][0]])} not isolated")
-        rows = todo[done]
-        depth[rows], f[rows], st[0, rows], st[1, rows] = dep, tf[done], s[done], t[done]
-        J[rows, 0, 0], J[rows, 0, 1], J[rows, 1, 0], J[rows, 1, 1] = j00[done], j01[done], j10[done], j11[done]
-        keep = ~done
-        if not keep.any():
+        if done.all():
+            depth[todo], f[todo], s[todo], t[todo] = dep, tf, ts, tt
             break
-        todo, tf, s, t = todo[keep], tf[keep], s[keep], t[keep]
-        j00, j01, j10, j11 = j00[keep], j01[keep], j10[keep], j11[keep]
-    return depth, f, st, J
+        rows = todo[done]
+        depth[rows], f[rows], s[rows], t[rows] = dep, tf[done], ts[done], tt[done]
+        keep = ~done
+        todo, tf, ts, tt = todo[keep], tf[keep], ts[keep], tt[keep]
+    return depth, f, s, t
 
 
-def _evaluate_level(levels, tables, scheme, order, dep, rows, f, st, J, d, normal):
-    lev = levels.get(dep)
-    kind_all, corner_all = levels.kinds(dep)
-    kind, corner = kind_all[f], corner_all[f]
-    reg = np.flatnonzero(kind == REGULAR)
-    if reg.size:
-        uf, inv = np.unique(f[reg], return_inverse=True)
-        net = regular_nets(lev, lev.faces[uf])  # (q, 12)
-        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
-        mono_f = np.einsum("km,qkc->qmc", C, lev.V[net]).reshape(-1, 45)  # (q, 15 * 3)
-        for a, b in _chunks(reg.size):
-            sel = slice(a, b)
-            mono = np.ascontiguousarray(mono_f[inv[sel]].T).reshape(15, 3, -1)
-            _store(d, normal, rows[reg[sel]], mono, st[:, reg[sel]],
-                   None if dep == 0 else J[reg[sel]], None, order)
-    ev = np.flatnonzero(kind == EIGEN)
-    if ev.size:
-        valence = lev.valence[lev.faces[f[ev], corner[ev]]]
-        for n in np.unique(valence).tolist():
-            _eigen(lev, tables, scheme, order, rows, f, st, J, corner, ev[valence == n], n, d, normal)
+_JACOBIANS = [np.eye(2)[None]]
+
+
+def _jacobians(dep, f):
+    """(4, P) d(s, t)/d(u, v) entries J00, J01, J10, J11 of level-``dep`` faces f.
+
+    The face ``4^dep f0 + path`` was reached through the children named by the base-4 digits of
+    ``path``, so the Jacobian, a product of ``_CHILD_J`` (exact: small integers), is tabulated."""
+    while len(_JACOBIANS) <= dep:
+        prev = _JACOBIANS[-1]  # child c of path p is path 4 p + c: J = _CHILD_J[c] @ J_p
+        _JACOBIANS.append(np.einsum("crq,pqs->pcrs", _CHILD_J, prev).reshape(-1, 2, 2))
+    tab = _JACOBIANS[dep].reshape(-1, 4).T
+    return tab[:, f % (4 ** dep)]
+
+
+def _workspace(workspaces, P, order):
+    ws = workspaces.get(P)
+    if ws is None:
+        ws = workspaces[P] = Workspace(P, order)
+    return ws
 
 
 def _chunks(size):
     return ((a, min(a + CHUNK_POINTS, size)) for a in range(0, size, CHUNK_POINTS))
 
 
-def _eigen(lev, tables, scheme, order, rows, f, st, J, corner, sel, n, d, normal):
+def _evaluate_level(levels, tables, order, dep, rows, f, s, t, out, workspaces):
+    lev = levels.get(dep)
+    kind_all, corner_all = levels.kinds(dep)
+    kind = kind_all[f]
+    J = _jacobians(dep, f) if dep else None
+    reg = np.flatnonzero(kind == REGULAR)
+    if reg.size:
+        uf, inv = np.unique(f[reg], return_inverse=True)
+        net = regular_nets(lev, lev.faces[uf])  # (q, 12)
+        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))[:, PERM]
+        mono_f = np.einsum("km,qkc->qmc", C, lev.V[net]).reshape(-1, 45)  # (q, 15 * 3), slot order
+        all_reg = reg.size == f.size
+        for a, b in _chunks(reg.size):
+            sel = slice(a, b) if all_reg else reg[a:b]
+            ws = _workspace(workspaces, b - a, order)
+            block = evaluate_pieces(ws, mono_f, inv[a:b], s[sel], t[sel], None if J is None else J[:, sel], None)
+            out[:, rows[sel]] = block
+    ev = np.flatnonzero(kind == EIGEN)
+    if ev.size:
+        corner = corner_all[f[ev]]
+        valence = lev.valence[lev.faces[f[ev], corner]]
+        for n in np.unique(valence).tolist():
+            w = valence == n
+            sel = ev[w]
+            _eigen(lev, tables, levels.scheme, order, rows[sel], f[sel], s[sel], t[sel],
+                   None if J is None else J[:, sel], corner[w], n, out, workspaces)
+
+
+def _eigen(lev, tables, scheme, order, rows, f, s, t, J, corner, n, out, workspaces):
     patch = eigen_patch(tables, n, scheme)
-    uf, first, inv = np.unique(f[sel], return_index=True, return_inverse=True)
-    coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner[sel][first], n))
-    Js, shift = ev_frame(corner[sel])
-    a = np.clip(Js[:, 0, 0] * st[0, sel] + Js[:, 0, 1] * st[1, sel] + shift[:, 0], 0.0, 1.0)
-    b = np.clip(Js[:, 1, 0] * st[0, sel] + Js[:, 1, 1] * st[1, sel] + shift[:, 1], 0.0, 1.0)
+    uf, first, inv = np.unique(f, return_index=True, return_inverse=True)
+    coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner[first], n))
+    Js, shift = ev_frame(corner)
+    a = np.clip(Js[:, 0, 0] * s + Js[:, 0, 1] * t + shift[:, 0], 0.0, 1.0)
+    b = np.clip(Js[:, 1, 0] * s + Js[:, 1, 1] * t + shift[:, 1], 0.0, 1.0)
     at_vertex = a + b < 2.0 ** -MAX_DEPTH
     if at_vertex.any():
         w = np.flatnonzero(at_vertex)
         c = coef_f[:, :, inv[w]]  # (K, 3, p)
-        d[0][:, rows[sel[w]]] = p0_f[inv[w]].T + c[0]
-        d[1:, :, rows[sel[w]]] = np.nan
-        if normal is not None:
+        out[:, rows[w]] = np.nan
+        out[0:3, rows[w]] = p0_f[inv[w]].T + c[0]
+        if order >= 1:
             nv = np.cross(c[4].T, c[5].T)
-            normal[:, rows[sel[w]]] = (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T
+            nrm = 3 * (1, 3, 6)[order]
+            out[nrm:nrm + 3, rows[w]] = (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T
     w = np.flatnonzero(~at_vertex)
     if w.size == 0:
         return
     m, up, i, j, stb, scale = spline_ring_pieces(a[w], b[w])
     pieces, piece = eigen_mono(patch, coef_f, inv[w], m, up, i, j)
-    Jt = scale[:, None, None] * np.matmul(Js[w], J[sel[w]])
+    Jw = None
+    if order:  # d(s', t')/d(u, v) = scale Js J (exact: small integers times a power of 2)
+        Jw = Js[w].reshape(-1, 4).T * scale
+        if J is not None:
+            J00, J01, J10, J11 = J[:, w]
+            Jw = np.stack([Jw[0] * J00 + Jw[1] * J10, Jw[0] * J01 + Jw[1] * J11,
+                           Jw[2] * J00 + Jw[3] * J10, Jw[2] * J01 + Jw[3] * J11])
+    p0T = np.ascontiguousarray(p0_f.T)
     for lo, hi in _chunks(w.size):
-        c = slice(lo, hi)
-        mono = np.ascontiguousarray(pieces[piece[c]].T).reshape(15, 3, -1)
-        _store(d, normal, rows[sel[w[c]]], mono, stb[:, c], Jt[c], p0_f[inv[w[c]]], order)
+        ws = _workspace(workspaces, hi - lo, order)
+        block = evaluate_pieces(ws, pieces, piece[lo:hi], stb[0, lo:hi], stb[1, lo:hi],
+                                None if Jw is None else Jw[:, lo:hi], p0T[:, inv[w[lo:hi]]])
+        out[:, rows[w[lo:hi]]] = block
 
 
-def _store(d, normal, rows, mono, st, J, offset, order):
-    """Evaluate pieces (15, 3, P) at st (2, P); store derivatives with respect to the level-0
-    (u, v) (``J`` = d(s, t)/d(u, v), None for the identity)."""
-    out = evaluate_monomials(mono, st, order)
-    d[0][:, rows] = out[0] if offset is None else out[0] + offset.T
+def _result(out, level, order):
+    """The LimitEvaluation of the component-major block (rows, k): (k, 3) views, no copies."""
+    r = [out[3 * i:3 * i + 3].T for i in range((1, 3, 6)[order])]
     if order == 0:
-        return
-    xs, xt = out[1], out[2]
-    if J is None:
-        xu, xv = xs, xt
-    else:
-        # (s, t) = J (u, v) + const: x_u = x_s J00 + x_t J10, x_v = x_s J01 + x_t J11
-        J00, J01, J10, J11 = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
-        xu = xs * J00 + xt * J10
-        xv = xs * J01 + xt * J11
-    d[1][:, rows], d[2][:, rows] = xu, xv
-    if order == 2:
-        xss, xst, xtt = out[3], out[4], out[5]
-        if J is None:
-            d[3][:, rows], d[4][:, rows], d[5][:, rows] = xss, xst, xtt
-        else:  # J^T H J, each product formed as J (J H) so that large J with tiny H cannot overflow
-            a0 = xss * J00 + xst * J10  # (H J)[0, 0]
-            a1 = xss * J01 + xst * J11  # (H J)[0, 1]
-            b0 = xst * J00 + xtt * J10  # (H J)[1, 0]
-            b1 = xst * J01 + xtt * J11  # (H J)[1, 1]
-            d[3][:, rows] = J00 * a0 + J10 * b0
-            d[4][:, rows] = J00 * a1 + J10 * b1
-            d[5][:, rows] = J01 * a1 + J11 * b1
-    nv = np.stack([xu[1] * xv[2] - xu[2] * xv[1], xu[2] * xv[0] - xu[0] * xv[2], xu[0] * xv[1] - xu[1] * xv[0]])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        normal[:, rows] = nv / np.sqrt(np.einsum("cp,cp->p", nv, nv))
-
-
-def _result(d, normal, level, order):
-    """The LimitEvaluation of component-major d (rows, 3, k): (k, 3) views, no copies."""
-    rows = [d[r].T for r in range(d.shape[0])]
-    position = rows[0]
-    if order == 0:
-        return LimitEvaluation(position, None, None, None, None, None, None, None, None, level)
-    nrm = normal.T
+        return LimitEvaluation(r[0], None, None, None, None, None, None, None, None, level)
     if order == 1:
-        return LimitEvaluation(position, rows[1], rows[2], None, None, None, nrm, None, None, level)
-    du, dv, duu, duv, dvv = d[1], d[2], d[3], d[4], d[5]
-    E = np.einsum("cp,cp->p", du, du)
-    Fm = np.einsum("cp,cp->p", du, dv)
-    G = np.einsum("cp,cp->p", dv, dv)
-    L = np.einsum("cp,cp->p", duu, normal)
-    M = np.einsum("cp,cp->p", duv, normal)
-    N = np.einsum("cp,cp->p", dvv, normal)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        det = E * G - Fm * Fm
-        K = (L * N - M * M) / det
-        H = -(E * N - 2 * Fm * M + G * L) / (2 * det)
-    return LimitEvaluation(position, rows[1], rows[2], rows[3], rows[4], rows[5], nrm, K, H, level)
+        return LimitEvaluation(r[0], r[1], r[2], None, None, None, out[9:12].T, None, None, level)
+    return LimitEvaluation(r[0], r[1], r[2], r[3], r[4], r[5], out[18:21].T, out[21], out[22], level)

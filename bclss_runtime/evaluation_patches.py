@@ -14,18 +14,16 @@ decides per face whether it evaluates directly at this level:
   modified vertex whose spoke rule reaches the face): its children at the next level;
 * ``BOUNDARY``: a corner on the boundary (refused).
 
-Every kernel returns, per point, the monomial coefficients of the polynomial piece containing
-it, ``coef (P, 3, 15)`` in ``MONOMIALS`` order, the point's parameters (s, t) on that piece, and
-the Jacobian of (s, t) with respect to the parameters of the *level-0* face: the caller
-evaluates all pieces in one pass.
+The patches give the monomial coefficients of the polynomial pieces (per face, or per distinct
+eigen piece); :mod:`bclss_runtime.evaluation_kernels` evaluates them at the points.
 """
 
 from functools import lru_cache
 
 import numpy as np
 
-from .box_spline import MONOMIALS
 from .errors import TableError
+from .evaluation_kernels import PERM
 
 __all__ = ["REGULAR", "EIGEN", "REFINE", "BOUNDARY", "LevelData", "classify_faces", "eigen_patch",
            "MAX_DEPTH"]
@@ -283,7 +281,8 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
     Returns
     -------
     pieces : (U, 45) float64
-        Monomial coefficients (15 x 3, translated by -p0) of the U distinct pieces.
+        Monomial coefficients (15 x 3, translated by -p0) of the U distinct pieces, in the
+        evaluation order :data:`~bclss_runtime.evaluation_kernels.SLOTS`.
     inv : (P,) int64
         Piece of each point.
     """
@@ -308,55 +307,10 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
         E = coef[:, :, uf[sel]] * lp[sel].T[:, None, :]  # (K, 3, p)
         for c, (src, dst) in enumerate(patch.chains):
             E[dst] += coef[src][:, uf[sel]] * jp[sel, c]
-        pieces[sel] = (patch.T[tri] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
+        pieces[sel] = (patch.T[tri][PERM] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
     return pieces.reshape(uk.size, 45), inv
 
 
 def ev_frame(corner):
     """(P, 2, 2) d(a, b)/d(s, t) and (P, 2) shift for faces whose p0 is at ``corner``."""
     return _EV_JACOBIAN[corner], _EV_SHIFT[corner]
-
-
-_ROWS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
-_TERMS = []  # (row, monomial, factor, power of s, power of t) of every nonzero derivative term
-for _r, (_da, _db) in enumerate(_ROWS):
-    for _mi, (_i, _j) in enumerate(MONOMIALS.tolist()):
-        if _i >= _da and _j >= _db:
-            _fa = 1 if _da == 0 else (_i if _da == 1 else _i * (_i - 1))
-            _fb = 1 if _db == 0 else (_j if _db == 1 else _j * (_j - 1))
-            _TERMS.append((_r, _mi, float(_fa * _fb), _i - _da, _j - _db))
-
-
-def evaluate_monomials(mono, st, order):
-    """Values and derivatives with respect to (s, t) of polynomial pieces.
-
-    Parameters
-    ----------
-    mono : (15, 3, P) float64
-        Coefficients of the pieces in ``MONOMIALS`` order.
-    st : (2, P) float64
-    order : int
-        0, 1 or 2.
-
-    Returns
-    -------
-    d : (1, 3 or 6, 3, P) float64
-        Rows [value, d/ds, d/dt, d2/ds2, d2/dsdt, d2/dt2].
-    """
-    s, t = st
-    P = s.shape[0]
-    ps = [np.ones(P), s, s * s]
-    ps += [ps[2] * s, ps[2] * ps[2]]
-    pt = [np.ones(P), t, t * t]
-    pt += [pt[2] * t, pt[2] * pt[2]]
-    rows = (1, 3, 6)[order]
-    out = np.zeros((rows, 3, P))
-    prod = {}
-    for r, mi, c, a, b in _TERMS:
-        if r >= rows:
-            continue
-        w = prod.get((a, b))
-        if w is None:
-            w = prod[(a, b)] = ps[a] * pt[b] if a and b else (ps[a] if b == 0 else pt[b])
-        out[r] += (w if c == 1.0 else c * w) * mono[mi]
-    return out
