@@ -29,7 +29,7 @@ from typing import Optional
 import numpy as np
 
 from .errors import ParameterError
-from .evaluation_kernels import CHUNK_POINTS, PERM, Workspace, evaluate_pieces, n_outputs
+from .evaluation_kernels import CHUNK_POINTS, PERM, PIECE_COLUMNS, Workspace, evaluate_pieces, n_outputs
 from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, LevelData, classify_faces,
                                  eigen_mono, eigen_patch, ev_frame, face_coefficients, face_nets, regular_nets,
                                  spline_ring_pieces)
@@ -244,20 +244,33 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     tables = resolve_tables(tables)
     levels = _Levels(mesh, scheme, max_faces)
     depth, f, s, t = _route(levels, face, u, v)
-    out = np.empty((n_outputs(derivatives), face.size))  # component-major rows (see evaluate_pieces)
-    workspaces = {}
+    # every point's piece, parameters (s, t) on it and d(s, t)/d(u, v), in the caller's order
+    J = _jacobians(depth, f)
+    piece = np.empty(face.size, dtype=np.int64)
+    tab, vertex = [], []
     for dep in np.unique(depth).tolist():
         at = np.flatnonzero(depth == dep) if dep or depth.any() else np.arange(face.size)
-        _evaluate_level(levels, tables, derivatives, dep, at, f[at], s[at], t[at], out, workspaces)
+        _level_pieces(levels, tables, derivatives, dep, at, f[at], s, t, J, piece, tab, vertex)
+    pieces = np.concatenate(tab) if len(tab) > 1 else tab[0]
+    out = np.empty((n_outputs(derivatives), face.size))  # component-major rows (see evaluate_pieces)
+    ws = None
+    for a, b in _chunks(face.size):
+        if ws is None or ws.P != b - a:
+            ws = Workspace(b - a, derivatives)
+        evaluate_pieces(ws, pieces, piece[a:b], s[a:b], t[a:b], J[:, a:b] if derivatives else None, out[:, a:b])
+    for rows, position, normal in vertex:
+        out[:, rows] = np.nan
+        out[0:3, rows] = position
+        if derivatives:
+            r = 3 * (1, 3, 6)[derivatives]
+            out[r:r + 3, rows] = normal
     return _result(out, depth, derivatives)
 
 
 def _child(s, t):
     """Child (0..3) of the points (s, t) and their parameters on it (children ``4f + c``)."""
-    c = np.full(s.shape, 3, dtype=np.int64)
-    c[t >= 0.5] = 2
-    c[s >= 0.5] = 1
-    c[(1.0 - s - t) >= 0.5] = 0
+    g0, g1, g2 = (1.0 - s - t) >= 0.5, s >= 0.5, t >= 0.5
+    c = np.where(g0, 0, np.where(g1, 1, np.where(g2, 2, 3)))
     # _CHILD_J[c] (s, t) + _CHILD_SHIFT[c], with the same roundings: 2 s, 2 t, 2 - 2 (s + t),
     # 2 (s + t) - 1 and 1 - 2 s are all its rows give (scaling by 2 is exact)
     s2, t2 = s * 2.0, t * 2.0
@@ -266,8 +279,8 @@ def _child(s, t):
     two = 2.0 - sig
     sig -= 1.0
     one = 1.0 - s2
-    s_new = np.choose(c, (s2, t2, two, sig))
-    t_new = np.choose(c, (t2, two, s2, one))
+    s_new = np.where(g0, s2, np.where(g1, t2, np.where(g2, two, sig)))
+    t_new = np.where(g0, t2, np.where(g1, two, np.where(g2, s2, one)))
     np.clip(s_new, 0.0, 1.0, out=s_new)
     np.clip(t_new, 0.0, 1.0, out=t_new)
     return c, s_new, t_new
@@ -304,95 +317,96 @@ def _route(levels, face, u, v):
     return depth, f, s, t
 
 
-_JACOBIANS = [np.eye(2)[None]]
+_JACOBIANS = [np.eye(2).reshape(4, 1)]
 
 
-def _jacobians(dep, f):
-    """(4, P) d(s, t)/d(u, v) entries J00, J01, J10, J11 of level-``dep`` faces f.
+def _jacobians(depth, f):
+    """(4, k) d(s, t)/d(u, v) entries J00, J01, J10, J11 of the points on level-``depth`` faces f.
 
-    The face ``4^dep f0 + path`` was reached through the children named by the base-4 digits of
-    ``path``, so the Jacobian, a product of ``_CHILD_J`` (exact: small integers), is tabulated."""
-    while len(_JACOBIANS) <= dep:
-        prev = _JACOBIANS[-1]  # child c of path p is path 4 p + c: J = _CHILD_J[c] @ J_p
-        _JACOBIANS.append(np.einsum("crq,pqs->pcrs", _CHILD_J, prev).reshape(-1, 2, 2))
-    tab = _JACOBIANS[dep].reshape(-1, 4).T
-    return tab[:, f % (4 ** dep)]
-
-
-def _workspace(workspaces, P, order):
-    ws = workspaces.get(P)
-    if ws is None:
-        ws = workspaces[P] = Workspace(P, order)
-    return ws
+    The face ``4^d f0 + path`` was reached through the children named by the base-4 digits of
+    ``path``; the Jacobian, a product of ``_CHILD_J`` (exact: small integers), is tabulated for
+    every (d, path), ``4^0 + .. + 4^MAX_LEVELS`` entries."""
+    while len(_JACOBIANS) <= MAX_LEVELS:
+        prev = _JACOBIANS[-1].T.reshape(-1, 2, 2)  # child c of path p is path 4 p + c: J = _CHILD_J[c] @ J_p
+        _JACOBIANS.append(np.einsum("crq,pqs->pcrs", _CHILD_J, prev).reshape(-1, 4).T.copy())
+    tab = np.concatenate(_JACOBIANS, axis=1)
+    first = np.cumsum([0] + [4 ** d for d in range(MAX_LEVELS)])
+    return tab[:, first[depth] + (f & ((1 << (2 * depth)) - 1))]
 
 
 def _chunks(size):
     return ((a, min(a + CHUNK_POINTS, size)) for a in range(0, size, CHUNK_POINTS))
 
 
-def _evaluate_level(levels, tables, order, dep, rows, f, s, t, out, workspaces):
+def _level_pieces(levels, tables, order, dep, rows, f, s, t, J, piece, tab, vertex):
+    """Pieces of the points ``rows`` (on level-``dep`` faces f): appended to ``tab``; the points'
+    ``piece``, and for eigen pieces their ``s``, ``t``, ``J``, set in place; points at an
+    extraordinary vertex appended to ``vertex`` as (rows, position (3, p), normal (3, p))."""
     lev = levels.get(dep)
     kind_all, corner_all = levels.kinds(dep)
     kind = kind_all[f]
-    J = _jacobians(dep, f) if dep else None
     reg = np.flatnonzero(kind == REGULAR)
     if reg.size:
-        uf, inv = np.unique(f[reg], return_inverse=True)
+        uf, inv = _compact(f[reg], lev.faces.shape[0])
         net = regular_nets(lev, lev.faces[uf])  # (q, 12)
         C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))[:, PERM]
-        mono_f = np.einsum("km,qkc->qmc", C, lev.V[net]).reshape(-1, 45)  # (q, 15 * 3), slot order
-        all_reg = reg.size == f.size
-        for a, b in _chunks(reg.size):
-            sel = slice(a, b) if all_reg else reg[a:b]
-            ws = _workspace(workspaces, b - a, order)
-            block = evaluate_pieces(ws, mono_f, inv[a:b], s[sel], t[sel], None if J is None else J[:, sel], None)
-            out[:, rows[sel]] = block
+        mono = np.zeros((uf.size, PIECE_COLUMNS // 3, 3))  # slot order; offset (slot 15) 0
+        np.einsum("km,qkc->qmc", C, lev.V[net], out=mono[:, :15])
+        piece[rows if reg.size == f.size else rows[reg]] = inv + _base(tab)
+        tab.append(mono.reshape(uf.size, PIECE_COLUMNS))
     ev = np.flatnonzero(kind == EIGEN)
     if ev.size:
         corner = corner_all[f[ev]]
         valence = lev.valence[lev.faces[f[ev], corner]]
         for n in np.unique(valence).tolist():
             w = valence == n
-            sel = ev[w]
-            _eigen(lev, tables, levels.scheme, order, rows[sel], f[sel], s[sel], t[sel],
-                   None if J is None else J[:, sel], corner[w], n, out, workspaces)
+            _eigen(lev, tables, levels.scheme, order, rows[ev[w]], f[ev[w]], s, t, J, corner_all, n, piece, tab,
+                   vertex)
 
 
-def _eigen(lev, tables, scheme, order, rows, f, s, t, J, corner, n, out, workspaces):
+def _compact(f, size):
+    """Distinct values of f (in 0..size-1), sorted, and the position of each f among them
+    (``np.unique(f, return_inverse=True)`` without sorting the points)."""
+    seen = np.zeros(size, dtype=bool)
+    seen[f] = True
+    uf = np.flatnonzero(seen)
+    rank = np.empty(size, dtype=np.int64)
+    rank[uf] = np.arange(uf.size)
+    return uf, rank[f]
+
+
+def _base(tab):
+    return sum(x.shape[0] for x in tab)
+
+
+def _eigen(lev, tables, scheme, order, rows, f, s, t, J, corner_of, n, piece, tab, vertex):
     patch = eigen_patch(tables, n, scheme)
-    uf, first, inv = np.unique(f, return_index=True, return_inverse=True)
-    coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner[first], n))
-    Js, shift = ev_frame(corner)
-    a = np.clip(Js[:, 0, 0] * s + Js[:, 0, 1] * t + shift[:, 0], 0.0, 1.0)
-    b = np.clip(Js[:, 1, 0] * s + Js[:, 1, 1] * t + shift[:, 1], 0.0, 1.0)
+    uf, inv = _compact(f, lev.faces.shape[0])
+    coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner_of[uf], n))
+    a, b, Js = ev_frame(corner_of[f], s[rows], t[rows])
     at_vertex = a + b < 2.0 ** -MAX_DEPTH
     if at_vertex.any():
         w = np.flatnonzero(at_vertex)
         c = coef_f[:, :, inv[w]]  # (K, 3, p)
-        out[:, rows[w]] = np.nan
-        out[0:3, rows[w]] = p0_f[inv[w]].T + c[0]
-        if order >= 1:
-            nv = np.cross(c[4].T, c[5].T)
-            nrm = 3 * (1, 3, 6)[order]
-            out[nrm:nrm + 3, rows[w]] = (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T
+        nv = np.cross(c[4].T, c[5].T)
+        vertex.append((rows[w], p0_f[inv[w]].T + c[0], (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T))
+        piece[rows[w]] = 0
+        s[rows[w]] = t[rows[w]] = 0.0
+        J[:, rows[w]] = 0.0
     w = np.flatnonzero(~at_vertex)
     if w.size == 0:
         return
     m, up, i, j, stb, scale = spline_ring_pieces(a[w], b[w])
-    pieces, piece = eigen_mono(patch, coef_f, inv[w], m, up, i, j)
-    Jw = None
+    pieces, pidx = eigen_mono(patch, coef_f, p0_f, inv[w], m, up, i, j)
+    rw = rows[w]
+    piece[rw] = pidx + _base(tab)
+    tab.append(pieces)
+    s[rw], t[rw] = stb
     if order:  # d(s', t')/d(u, v) = scale Js J (exact: small integers times a power of 2)
-        Jw = Js[w].reshape(-1, 4).T * scale
-        if J is not None:
-            J00, J01, J10, J11 = J[:, w]
-            Jw = np.stack([Jw[0] * J00 + Jw[1] * J10, Jw[0] * J01 + Jw[1] * J11,
-                           Jw[2] * J00 + Jw[3] * J10, Jw[2] * J01 + Jw[3] * J11])
-    p0T = np.ascontiguousarray(p0_f.T)
-    for lo, hi in _chunks(w.size):
-        ws = _workspace(workspaces, hi - lo, order)
-        block = evaluate_pieces(ws, pieces, piece[lo:hi], stb[0, lo:hi], stb[1, lo:hi],
-                                None if Jw is None else Jw[:, lo:hi], p0T[:, inv[w[lo:hi]]])
-        out[:, rows[w[lo:hi]]] = block
+        K = Js[:, w] * scale
+        J00, J01, J10, J11 = J[:, rw]
+        J[:, rw] = np.stack([K[0] * J00 + K[1] * J10, K[0] * J01 + K[1] * J11,
+                             K[2] * J00 + K[3] * J10, K[2] * J01 + K[3] * J11])
 
 
 def _result(out, level, order):

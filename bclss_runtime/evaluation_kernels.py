@@ -7,25 +7,29 @@ is dominated by passes over per-point arrays, so a chunk of :data:`CHUNK_POINTS`
 through a fixed sequence of in-place ufuncs and ``einsum`` contractions on preallocated,
 component-major (``(.., 3, P)``) buffers that stay in cache:
 
-1. gather the pieces' 45 coefficients row by row (contiguous 360-byte rows: cheap) and
-   transpose them in cache-sized blocks;
+1. gather the pieces' 48 numbers row by row (contiguous 384-byte rows: cheap; a random
+   gather of the transposed table would cost several times more) and transpose them in
+   cache-sized blocks;
 2. form the 15 products ``s^i t^j`` once, and the derivative bases (``i s^(i-1) t^j`` ...) by
    one gather and one scaling of those products;
 3. one contraction per output row (value, d/ds, d/dt, d2/ds2, d2/dsdt, d2/dt2): the monomials
    are held in the evaluation order :data:`SLOTS`, in which each row reads a contiguous slice;
-4. the chain rule to the level-0 (u, v), the normal and the fundamental forms, written into
-   one block per chunk, scattered into the outputs in one call.
+4. the chain rule to the level-0 (u, v), the normal and the fundamental forms, written
+   straight into the chunk's columns of the outputs (the points are evaluated in the
+   caller's order: scattering 23 output rows would cost more than all of the above).
 """
 
 import numpy as np
 
 from .box_spline import MONOMIALS
 
-__all__ = ["CHUNK_POINTS", "SLOTS", "PERM", "Workspace", "evaluate_pieces", "n_outputs"]
+__all__ = ["CHUNK_POINTS", "SLOTS", "PERM", "PIECE_COLUMNS", "Workspace", "evaluate_pieces", "n_outputs"]
 
 CHUNK_POINTS = 2048
 """Points evaluated at once: the chunk's buffers (about 1 MB) stay in the L2 cache."""
 _TRANSPOSE_BLOCK = 512
+PIECE_COLUMNS = 48
+"""Columns of a piece: 15 monomials x 3 coordinates (slot-major), then the position offset (3)."""
 
 SLOTS = ((0, 0), (0, 1), (0, 2), (0, 3), (0, 4), (1, 3), (1, 2), (2, 2), (1, 1), (2, 1), (3, 1),
          (1, 0), (2, 0), (3, 0), (4, 0))
@@ -68,13 +72,12 @@ class Workspace:
     def __init__(self, P, order):
         rows = (1, 3, 6)[order]
         self.P, self.order, self.rows = P, order, rows
-        self.gathered = np.empty((P, 45))
-        self.mono = np.empty((15, 3, P))
+        self.gathered = np.empty((P, PIECE_COLUMNS))
+        self.mono = np.empty((16, 3, P))
         self.W = np.empty((15, P))
         self.D = np.empty((_SRC.size, P))
         self.res = np.empty((rows, 3, P))
         self.tmp = np.empty((5, 3, P))
-        self.block = np.empty((n_outputs(order), P))
 
 
 def _powers(W, s, t):
@@ -96,45 +99,39 @@ def _powers(W, s, t):
     np.multiply(W[13], t, out=W[10])
 
 
-def evaluate_pieces(ws, pieces, idx, s, t, J, offset):
-    """Evaluate the pieces ``pieces[idx]`` at (s, t) into ``ws.block``.
+def evaluate_pieces(ws, pieces, idx, s, t, J, out):
+    """Evaluate the pieces ``pieces[idx]`` at (s, t) into ``out``.
 
     Parameters
     ----------
     ws : Workspace
         Of size P = ``idx.size``.
-    pieces : (U, 45) float64
+    pieces : (U, 48) float64
         Monomial coefficients of the pieces, slot-major (``[slot * 3 + coordinate]``, slots in
-        :data:`SLOTS` order).
+        :data:`SLOTS` order), then an offset (3) added to the positions.
     idx : (P,) int64
         Piece of each point.
     s, t : (P,) float64
     J : tuple of four (P,) float64, or None
         d(s, t)/d(u, v) entries (J00, J01, J10, J11); None for the identity.
-    offset : (3, P) float64 or None
-        Added to the positions.
-
-    Returns
-    -------
-    block : (n_outputs(order), P) float64
-        Rows: position (3), then for order >= 1 du, dv (3 each), for order 2 duu, duv, dvv
-        (3 each), then the unit normal (3), and for order 2 K and H.
+    out : (n_outputs(order), P) float64
+        Written: position (3), then for order >= 1 du, dv (3 each), for order 2 duu, duv, dvv
+        (3 each), then the unit normal (3), and for order 2 K and H. Each row contiguous.
     """
-    P, order, B = ws.P, ws.order, ws.block
+    P, order, B = ws.P, ws.order, out
     g = ws.gathered
     np.take(pieces, idx, axis=0, out=g, mode="clip")
     mono = ws.mono
     for a in range(0, P, _TRANSPOSE_BLOCK):
         b = min(a + _TRANSPOSE_BLOCK, P)
-        np.copyto(mono[:, :, a:b], g[a:b].reshape(b - a, 15, 3).transpose(1, 2, 0))
+        np.copyto(mono[:, :, a:b], g[a:b].reshape(b - a, 16, 3).transpose(1, 2, 0))
     W = ws.W
     _powers(W, s, t)
     pos = B[0:3]
-    np.einsum("mp,mcp->cp", W, mono, out=pos)
-    if offset is not None:
-        pos += offset
+    np.einsum("mp,mcp->cp", W, mono[:15], out=pos)
+    pos += mono[15]
     if order == 0:
-        return B
+        return
     D, res = ws.D, ws.res
     np.take(W, _SRC, axis=0, out=D, mode="clip")
     D *= _FACT
@@ -200,7 +197,6 @@ def evaluate_pieces(ws, pieces, idx, s, t, J, offset):
         nrm /= n2
         if order == 2:
             _curvatures(B, xu, xv, nrm, tmp)
-    return B
 
 
 def _curvatures(B, xu, xv, nrm, tmp):

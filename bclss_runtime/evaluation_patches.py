@@ -263,7 +263,7 @@ def spline_ring_pieces(a, b):
     return m, up, i.astype(np.int64), j.astype(np.int64), st, scale
 
 
-def eigen_mono(patch, coef, fidx, m, up, i, j):
+def eigen_mono(patch, coef, offset, fidx, m, up, i, j):
     """Monomial coefficients of eigen pieces: one matrix product per triangle.
 
     Points of one face on the same triangle and ring level share their piece, so the pieces
@@ -274,15 +274,17 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
     patch : EigenPatch
     coef : (K, 3, q) float64
         Eigen-coefficients of the faces.
+    offset : (q, 3) float64
+        p0 of the faces (stored with their pieces).
     fidx : (P,) int64
         Face (column of ``coef``) of each point.
     m, up, i, j : from :func:`spline_ring_pieces`
 
     Returns
     -------
-    pieces : (U, 45) float64
+    pieces : (U, 48) float64
         Monomial coefficients (15 x 3, translated by -p0) of the U distinct pieces, in the
-        evaluation order :data:`~bclss_runtime.evaluation_kernels.SLOTS`.
+        evaluation order :data:`~bclss_runtime.evaluation_kernels.SLOTS`, then p0 (3).
     inv : (P,) int64
         Piece of each point.
     """
@@ -297,7 +299,8 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
     uf = uk // (12 * span)
     lp, jp = patch.powers(um)
     K = patch.lam.size
-    pieces = np.empty((uk.size, 15, 3))
+    pieces = np.empty((uk.size, 16, 3))
+    pieces[:, 15] = offset[uf]
     order = np.argsort(ut, kind="stable")
     bounds = np.searchsorted(ut[order], np.arange(13))
     for tri in range(12):
@@ -307,10 +310,20 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
         E = coef[:, :, uf[sel]] * lp[sel].T[:, None, :]  # (K, 3, p)
         for c, (src, dst) in enumerate(patch.chains):
             E[dst] += coef[src][:, uf[sel]] * jp[sel, c]
-        pieces[sel] = (patch.T[tri][PERM] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
-    return pieces.reshape(uk.size, 45), inv
+        pieces[sel, :15] = (patch.T[tri][PERM] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
+    return pieces.reshape(uk.size, 48), inv
 
 
-def ev_frame(corner):
-    """(P, 2, 2) d(a, b)/d(s, t) and (P, 2) shift for faces whose p0 is at ``corner``."""
-    return _EV_JACOBIAN[corner], _EV_SHIFT[corner]
+def ev_frame(corner, s, t):
+    """Sector parameters (a, b) of the points (s, t) of faces whose p0 is at ``corner`` (all (P,)),
+    and d(a, b)/d(s, t) as (4, P) entries (J00, J01, J10, J11).
+
+    ``(a, b) = _EV_JACOBIAN[corner] (s, t) + _EV_SHIFT[corner]``, clipped to [0, 1], with the
+    same roundings: the rows give s, t or 1 - (s + t)."""
+    c1, c2 = corner == 1, corner == 2
+    rest = 1.0 - (s + t)
+    a = np.where(c2, rest, np.where(c1, t, s))
+    b = np.where(c2, s, np.where(c1, rest, t))
+    np.clip(a, 0.0, 1.0, out=a)
+    np.clip(b, 0.0, 1.0, out=b)
+    return a, b, _EV_JACOBIAN.reshape(3, 4).T[:, corner]
