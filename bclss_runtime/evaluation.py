@@ -251,7 +251,7 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     for dep in np.unique(depth).tolist():
         at = np.flatnonzero(depth == dep) if dep or depth.any() else np.arange(face.size)
         _level_pieces(levels, tables, derivatives, dep, at, f[at], s, t, J, piece, tab, vertex)
-    pieces = np.concatenate(tab) if len(tab) > 1 else tab[0]
+    pieces = np.concatenate(tab) if tab else np.zeros((1, PIECE_COLUMNS))  # (all at vertices)
     out = np.empty((n_outputs(derivatives), face.size))  # component-major rows (see evaluate_pieces)
     ws = None
     for a, b in _chunks(face.size):
