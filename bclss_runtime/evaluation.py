@@ -243,9 +243,8 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
                              "supports interior faces only (all three corners interior)")
     tables = resolve_tables(tables)
     levels = _Levels(mesh, scheme, max_faces)
-    depth, f, s, t = _route(levels, face, u, v)
     # every point's piece, parameters (s, t) on it and d(s, t)/d(u, v), in the caller's order
-    J = _jacobians(depth, f)
+    depth, f, s, t, J = _route(levels, face, u, v)
     piece = np.empty(face.size, dtype=np.int64)
     tab, vertex = [], []
     for dep in np.unique(depth).tolist():
@@ -267,71 +266,92 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     return _result(out, depth, derivatives)
 
 
-def _child(s, t):
-    """Child (0..3) of the points (s, t) and their parameters on it (children ``4f + c``)."""
-    g0, g1, g2 = (1.0 - s - t) >= 0.5, s >= 0.5, t >= 0.5
-    c = np.where(g0, 0, np.where(g1, 1, np.where(g2, 2, 3)))
-    # _CHILD_J[c] (s, t) + _CHILD_SHIFT[c], with the same roundings: 2 s, 2 t, 2 - 2 (s + t),
-    # 2 (s + t) - 1 and 1 - 2 s are all its rows give (scaling by 2 is exact)
-    s2, t2 = s * 2.0, t * 2.0
-    sig = s + t
-    sig *= 2.0
-    two = 2.0 - sig
-    sig -= 1.0
-    one = 1.0 - s2
-    s_new = np.where(g0, s2, np.where(g1, t2, np.where(g2, two, sig)))
-    t_new = np.where(g0, t2, np.where(g1, two, np.where(g2, s2, one)))
-    np.clip(s_new, 0.0, 1.0, out=s_new)
-    np.clip(t_new, 0.0, 1.0, out=t_new)
-    return c, s_new, t_new
+def _lattice(D):
+    """Tables of the level-D lattice triangles of a face (``4^D``, up and down), by index.
+
+    ``lut[i, j, up]`` is the index of the triangle with corner (i, j); for every depth d <= D
+    and triangle (flattened as ``d * 4^D + index``) the triangle's ancestor at level d has
+    ``path`` (the child digits, base 4: it is face ``4^d f + path`` of level d), ``corner``
+    (2, .) its level-d lattice corner, ``R`` (4, .) and ``c`` (2, .) the map (s, t) = R (x, y) + c
+    from the local lattice coordinates ``(x, y) = 2^d (u, v) - corner`` to the parameters of
+    that face, and ``J`` (4, .) = 2^d R, d(s, t)/d(u, v). Built by following each triangle's
+    centroid through ``_CHILD_J``, ``_CHILD_SHIFT``: R has entries 0, +-1 and c is integer,
+    so the map rounds once in each of its two sums."""
+    n = 1 << D
+    lut = np.full((n, n, 2), -1, dtype=np.int64)
+    tris = [(i, j, up) for i in range(n) for j in range(n - i) for up in (1, 0) if up or i + j <= n - 2]
+    T = len(tris)
+    path, corner = np.zeros((D + 1, T), dtype=np.int64), np.zeros((2, D + 1, T))
+    R, c, J = np.zeros((4, D + 1, T)), np.zeros((2, D + 1, T)), np.zeros((4, D + 1, T))
+    for k, (i, j, up) in enumerate(tris):
+        lut[i, j, up] = k
+        off = 1.0 / 3.0 if up else 2.0 / 3.0
+        u, v = (i + off) / n, (j + off) / n
+        s, t, A, b, p = u, v, np.eye(2), np.zeros(2), 0
+        for d in range(D + 1):
+            if d:
+                ch = 0 if 1.0 - s - t >= 0.5 else 1 if s >= 0.5 else 2 if t >= 0.5 else 3
+                s, t = _CHILD_J[ch] @ np.array([s, t]) + _CHILD_SHIFT[ch]
+                A, b, p = _CHILD_J[ch] @ A, _CHILD_J[ch] @ b + _CHILD_SHIFT[ch], 4 * p + ch
+            m = 1 << d
+            ij = np.floor(np.array([u, v]) * m)
+            path[d, k], corner[:, d, k] = p, ij
+            R[:, d, k], c[:, d, k], J[:, d, k] = (A / m).ravel(), A @ ij / m + b, A.ravel()
+    return lut, T, path.ravel(), corner.reshape(2, -1), R.reshape(4, -1), c.reshape(2, -1), J.reshape(4, -1)
+
+
+_LATTICE = []
 
 
 def _route(levels, face, u, v):
-    """Level, face and parameters (s, t) where each point evaluates (all (k,)).
+    """Level, face, parameters (s, t) where each point evaluates (all (k,)) and d(s, t)/d(u, v)
+    as (4, k) entries J00, J01, J10, J11.
 
-    The Jacobian d(s, t)/d(u, v) is a function of the face reached (:func:`_jacobians`)."""
-    depth = np.zeros(face.size, dtype=np.int64)
-    kind = levels.kinds(0)[0][face]
-    todo = np.flatnonzero(kind == REFINE)
+    The point's level-MAX_LEVELS lattice triangle names its child face at every depth
+    (:func:`_lattice`); the depth is the first at which that face evaluates directly."""
+    k = face.size
+    depth = np.zeros(k, dtype=np.int64)
+    todo = np.flatnonzero(levels.kinds(0)[0][face] == REFINE)
     if todo.size == 0:
-        return depth, face, u, v
-    f, s, t = face.copy(), u.copy(), v.copy()
-    # the points still to refine, compacted
-    tf, ts, tt = face[todo], u[todo], v[todo]
-    for dep in range(1, MAX_LEVELS + 1):
-        c, ts, tt = _child(ts, tt)
-        tf = 4 * tf + c
-        kind = levels.kinds(dep)[0][tf]
+        J = np.zeros((4, k))
+        J[0] = J[3] = 1.0
+        return depth, face, u, v, J
+    D = MAX_LEVELS
+    if not _LATTICE:
+        _LATTICE.append(_lattice(D))
+    lut, T, path, corner, R, c, Jt = _LATTICE[0]
+    n = 1 << D
+    X, Y = np.ldexp(u, D), np.ldexp(v, D)
+    i, j = np.floor(X), np.floor(Y)
+    over = i + j >= n  # on the edge u + v = 1: the up triangle below
+    i = np.where(over & (i > 0), i - 1, i)
+    j = np.where(over & (i + j >= n), j - 1, j)
+    up = ((X - i) + (Y - j) <= 1.0) | (i + j >= n - 1)
+    tau = lut[i.astype(np.int64), j.astype(np.int64), up.view(np.int8)]
+    tt, f0 = tau[todo], face[todo]
+    for dep in range(1, D + 1):
+        kind = levels.kinds(dep)[0][(f0 << (2 * dep)) + path[dep * T + tt]]
         if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
             raise RuntimeError("exact evaluation reached a boundary face")
         done = kind != REFINE
-        if dep == MAX_LEVELS and not done.all():  # internal: three steps always isolate a face
+        if dep == D and not done.all():  # internal: three steps always isolate a face
             raise RuntimeError(f"exact evaluation: a point of face {int(face[todo[~done][0]])} not isolated")
-        if done.all():
-            depth[todo], f[todo], s[todo], t[todo] = dep, tf, ts, tt
-            break
-        rows = todo[done]
-        depth[rows], f[rows], s[rows], t[rows] = dep, tf[done], ts[done], tt[done]
+        depth[todo[done]] = dep
         keep = ~done
-        todo, tf, ts, tt = todo[keep], tf[keep], ts[keep], tt[keep]
-    return depth, f, s, t
-
-
-_JACOBIANS = [np.eye(2).reshape(4, 1)]
-
-
-def _jacobians(depth, f):
-    """(4, k) d(s, t)/d(u, v) entries J00, J01, J10, J11 of the points on level-``depth`` faces f.
-
-    The face ``4^d f0 + path`` was reached through the children named by the base-4 digits of
-    ``path``; the Jacobian, a product of ``_CHILD_J`` (exact: small integers), is tabulated for
-    every (d, path), ``4^0 + .. + 4^MAX_LEVELS`` entries."""
-    while len(_JACOBIANS) <= MAX_LEVELS:
-        prev = _JACOBIANS[-1].T.reshape(-1, 2, 2)  # child c of path p is path 4 p + c: J = _CHILD_J[c] @ J_p
-        _JACOBIANS.append(np.einsum("crq,pqs->pcrs", _CHILD_J, prev).reshape(-1, 4).T.copy())
-    tab = np.concatenate(_JACOBIANS, axis=1)
-    first = np.cumsum([0] + [4 ** d for d in range(MAX_LEVELS)])
-    return tab[:, first[depth] + (f & ((1 << (2 * depth)) - 1))]
+        if not keep.any():
+            break
+        todo, tt, f0 = todo[keep], tt[keep], f0[keep]
+    key = depth * T + tau
+    f = (face << (2 * depth)) + path[key]
+    x = np.ldexp(u, depth)
+    x -= corner[0][key]
+    y = np.ldexp(v, depth)
+    y -= corner[1][key]
+    s = R[0][key] * x + R[1][key] * y + c[0][key]
+    t = R[2][key] * x + R[3][key] * y + c[1][key]
+    np.clip(s, 0.0, 1.0, out=s)
+    np.clip(t, 0.0, 1.0, out=t)
+    return depth, f, s, t, Jt[:, key]
 
 
 def _chunks(size):
