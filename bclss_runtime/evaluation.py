@@ -380,8 +380,8 @@ def _level_pieces(levels, tables, order, dep, rows, f, s, t, J, piece, tab, vert
         valence = lev.valence[lev.faces[f[ev], corner]]
         for n in np.unique(valence).tolist():
             w = valence == n
-            _eigen(lev, tables, levels.scheme, order, rows[ev[w]], f[ev[w]], s, t, J, corner_all, n, piece, tab,
-                   vertex)
+            _eigen(lev, tables, levels.scheme, order, rows[ev[w]], f[ev[w]], s, t, J, dep == 0, corner_all, n, piece,
+                   tab, vertex)
 
 
 def _compact(f, size):
@@ -399,7 +399,7 @@ def _base(tab):
     return sum(x.shape[0] for x in tab)
 
 
-def _eigen(lev, tables, scheme, order, rows, f, s, t, J, corner_of, n, piece, tab, vertex):
+def _eigen(lev, tables, scheme, order, rows, f, s, t, J, identity, corner_of, n, piece, tab, vertex):
     patch = eigen_patch(tables, n, scheme)
     uf, inv = _compact(f, lev.faces.shape[0])
     coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner_of[uf], n))
@@ -424,9 +424,12 @@ def _eigen(lev, tables, scheme, order, rows, f, s, t, J, corner_of, n, piece, ta
     s[rw], t[rw] = stb
     if order:  # d(s', t')/d(u, v) = scale Js J (exact: small integers times a power of 2)
         K = Js[:, w] * scale
-        J00, J01, J10, J11 = J[:, rw]
-        J[:, rw] = np.stack([K[0] * J00 + K[1] * J10, K[0] * J01 + K[1] * J11,
-                             K[2] * J00 + K[3] * J10, K[2] * J01 + K[3] * J11])
+        if identity:
+            J[:, rw] = K
+        else:
+            J00, J01, J10, J11 = J[:, rw]
+            J[:, rw] = np.stack([K[0] * J00 + K[1] * J10, K[0] * J01 + K[1] * J11,
+                                 K[2] * J00 + K[3] * J10, K[2] * J01 + K[3] * J11])
 
 
 def _result(out, level, order):

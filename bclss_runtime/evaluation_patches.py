@@ -169,6 +169,8 @@ class EigenPatch:
     coefficients : (K, n+6) float64
     T : (12, 15, K) float64
         Monomial coefficients of each mode on each of sector 0's 12 level-2 triangles.
+    T_slots : (12, K, 15) float64
+        ``T`` transposed, monomials in the evaluation order (``evaluation_kernels.SLOTS``).
     down : (12,) bool
     lut : (2, 5, 5) int64
         Triangle index of (kind, X, Y), -1 where none.
@@ -195,6 +197,7 @@ class EigenPatch:
         # would amplify next to the vertex (the true derivatives there shrink like (2 lambda)^m)
         self.T[:, :, 0] = 0.0
         self.T[:, 0, 0] = 1.0
+        self.T_slots = np.ascontiguousarray(self.T[:, PERM, :].transpose(0, 2, 1))  # (12, K, 15), slot order
         self.down = tris[:, 0] == 1
         self.lut = np.full((2, 5, 5), -1, dtype=np.int64)
         self.lut[tris[:, 0], tris[:, 1], tris[:, 2]] = np.arange(12)
@@ -292,25 +295,32 @@ def eigen_mono(patch, coef, offset, fidx, m, up, i, j):
     if (t < 0).any():  # internal: the lookup covers 2 <= X + Y <= 4
         raise RuntimeError("exact evaluation: a point fell outside the spline ring")
     span = int(m.max()) + 1
-    key = (fidx * 12 + t) * span + m
+    q = coef.shape[2]
+    key = (t * q + fidx) * span + m  # pieces sorted by triangle: one contiguous block each
     uk, inv = np.unique(key, return_inverse=True)
     um = uk % span
-    ut = (uk // span) % 12
-    uf = uk // (12 * span)
+    uf = (uk // span) % q
+    bounds = np.searchsorted(uk // (span * q), np.arange(13))
     lp, jp = patch.powers(um)
     K = patch.lam.size
+    coefT = np.ascontiguousarray(coef.transpose(2, 1, 0))  # (q, 3, K)
+    # OpenBLAS threads a product above about 2^18 multiply-adds: on a shared machine its
+    # threads spin and cost more CPU time than they save
+    step = max(1, (1 << 18) // (15 * K))
     pieces = np.empty((uk.size, 16, 3))
     pieces[:, 15] = offset[uf]
-    order = np.argsort(ut, kind="stable")
-    bounds = np.searchsorted(ut[order], np.arange(13))
     for tri in range(12):
-        sel = order[bounds[tri]:bounds[tri + 1]]
-        if not sel.size:
+        a, b = int(bounds[tri]), int(bounds[tri + 1])
+        if a == b:
             continue
-        E = coef[:, :, uf[sel]] * lp[sel].T[:, None, :]  # (K, 3, p)
+        E = coefT[uf[a:b]] * lp[a:b, None, :]  # (p, 3, K)
         for c, (src, dst) in enumerate(patch.chains):
-            E[dst] += coef[src][:, uf[sel]] * jp[sel, c]
-        pieces[sel, :15] = (patch.T[tri][PERM] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
+            E[:, :, dst] += coefT[uf[a:b], :, src] * jp[a:b, c, None]
+        E = E.reshape(-1, K)
+        R = np.empty((E.shape[0], 15))  # (3 p, 15)
+        for lo in range(0, E.shape[0], step):  # products small enough for one BLAS thread
+            np.matmul(E[lo:lo + step], patch.T_slots[tri], out=R[lo:lo + step])
+        pieces[a:b, :15] = R.reshape(b - a, 3, 15).transpose(0, 2, 1)
     return pieces.reshape(uk.size, 48), inv
 
 
