@@ -351,7 +351,7 @@ def _route(levels, face, u, v):
     t = R[2][key] * x + R[3][key] * y + c[1][key]
     np.clip(s, 0.0, 1.0, out=s)
     np.clip(t, 0.0, 1.0, out=t)
-    return depth, f, s, t, Jt[:, key]
+    return depth, f, s, t, np.take(Jt, key, axis=1)
 
 
 def _chunks(size):
@@ -423,11 +423,11 @@ def _eigen(lev, tables, scheme, order, rows, f, s, t, J, identity, corner_of, n,
     tab.append(pieces)
     s[rw], t[rw] = stb
     if order:  # d(s', t')/d(u, v) = scale Js J (exact: small integers times a power of 2)
-        K = Js[:, w] * scale
+        K = np.take(Js, w, axis=1) * scale
         if identity:
             J[:, rw] = K
         else:
-            J00, J01, J10, J11 = J[:, rw]
+            J00, J01, J10, J11 = np.take(J, rw, axis=1)
             J[:, rw] = np.stack([K[0] * J00 + K[1] * J10, K[0] * J01 + K[1] * J11,
                                  K[2] * J00 + K[3] * J10, K[2] * J01 + K[3] * J11])
 

@@ -336,4 +336,4 @@ def ev_frame(corner, s, t):
     b = np.where(c2, s, np.where(c1, rest, t))
     np.clip(a, 0.0, 1.0, out=a)
     np.clip(b, 0.0, 1.0, out=b)
-    return a, b, _EV_JACOBIAN.reshape(3, 4).T[:, corner]
+    return a, b, np.take(_EV_JACOBIAN.reshape(3, 4).T, corner, axis=1)
