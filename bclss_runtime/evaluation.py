@@ -29,17 +29,16 @@ from typing import Optional
 import numpy as np
 
 from .errors import ParameterError
+from .evaluation_kernels import CHUNK_POINTS, PERM, PIECE_COLUMNS, Workspace, evaluate_pieces, n_outputs
 from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, LevelData, classify_faces,
-                                 eigen_mono, eigen_patch, ev_frame, evaluate_monomials, face_coefficients,
-                                 face_nets, regular_nets, spline_ring_pieces)
+                                 eigen_mono, eigen_patch, ev_frame, face_coefficients, face_nets, regular_nets,
+                                 spline_ring_pieces)
 from .mesh import as_mesh
 from .parameters import check_int, check_output_size, check_scheme, resolve_tables
 from .rings import modified_vertices
 
 __all__ = ["evaluate", "LimitEvaluation", "CHUNK_POINTS", "MAX_LEVELS"]
 
-CHUNK_POINTS = 1 << 13
-"""Points evaluated at once (keeps the per-point temporaries in cache)."""
 MAX_LEVELS = 4
 """Subdivision steps allowed for isolation (three are always enough)."""
 PARAMETER_TOLERANCE = 1e-12
@@ -237,169 +236,207 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     mesh = as_mesh(V, F)
     face, u, v = _points(mesh, face, u, v)
     conn = mesh.connectivity
-    bnd = np.asarray(conn.is_boundary_vertex)[mesh.F[face]].any(axis=1)
+    bnd = np.asarray(conn.is_boundary_vertex)[mesh.F].any(axis=1)[face]
     if bnd.any():
         i = int(np.flatnonzero(bnd)[0])
         raise ParameterError(f"face[{i}] = {int(face[i])} has a corner on the boundary; exact evaluation "
                              "supports interior faces only (all three corners interior)")
     tables = resolve_tables(tables)
     levels = _Levels(mesh, scheme, max_faces)
-    depth, f, st, J = _route(levels, face, u, v)
-    k = face.size
-    rows = (1, 3, 6)[derivatives]
-    d = np.empty((rows, 3, k))  # component-major while filling: contiguous scatters
-    normal = np.empty((3, k)) if derivatives >= 1 else None
+    # every point's piece, parameters (s, t) on it and d(s, t)/d(u, v), in the caller's order
+    depth, f, s, t, J = _route(levels, face, u, v)
+    piece = np.empty(face.size, dtype=np.int64)
+    tab, vertex = [], []
     for dep in np.unique(depth).tolist():
-        at = np.flatnonzero(depth == dep)
-        _evaluate_level(levels, tables, scheme, derivatives, dep, at, f[at], st[:, at], J[at], d, normal)
-    return _result(d, normal, depth, derivatives)
+        at = np.flatnonzero(depth == dep) if dep or depth.any() else np.arange(face.size)
+        _level_pieces(levels, tables, derivatives, dep, at, f[at], s, t, J, piece, tab, vertex)
+    pieces = np.concatenate(tab) if tab else np.zeros((1, PIECE_COLUMNS))  # (all at vertices)
+    out = np.empty((n_outputs(derivatives), face.size))  # component-major rows (see evaluate_pieces)
+    ws = None
+    for a, b in _chunks(face.size):
+        if ws is None or ws.P != b - a:
+            ws = Workspace(b - a, derivatives)
+        evaluate_pieces(ws, pieces, piece[a:b], s[a:b], t[a:b], J[:, a:b] if derivatives else None, out[:, a:b])
+    for rows, position, normal in vertex:
+        out[:, rows] = np.nan
+        out[0:3, rows] = position
+        if derivatives:
+            r = 3 * (1, 3, 6)[derivatives]
+            out[r:r + 3, rows] = normal
+    return _result(out, depth, derivatives)
+
+
+def _lattice(D):
+    """Tables of the level-D lattice triangles of a face (``4^D``, up and down), by index.
+
+    ``lut[i, j, up]`` is the index of the triangle with corner (i, j); for every depth d <= D
+    and triangle (flattened as ``d * 4^D + index``) the triangle's ancestor at level d has
+    ``path`` (the child digits, base 4: it is face ``4^d f + path`` of level d), ``corner``
+    (2, .) its level-d lattice corner, ``R`` (4, .) and ``c`` (2, .) the map (s, t) = R (x, y) + c
+    from the local lattice coordinates ``(x, y) = 2^d (u, v) - corner`` to the parameters of
+    that face, and ``J`` (4, .) = 2^d R, d(s, t)/d(u, v). Built by following each triangle's
+    centroid through ``_CHILD_J``, ``_CHILD_SHIFT``: R has entries 0, +-1 and c is integer,
+    so the map rounds once in each of its two sums."""
+    n = 1 << D
+    lut = np.full((n, n, 2), -1, dtype=np.int64)
+    tris = [(i, j, up) for i in range(n) for j in range(n - i) for up in (1, 0) if up or i + j <= n - 2]
+    T = len(tris)
+    path, corner = np.zeros((D + 1, T), dtype=np.int64), np.zeros((2, D + 1, T))
+    R, c, J = np.zeros((4, D + 1, T)), np.zeros((2, D + 1, T)), np.zeros((4, D + 1, T))
+    for k, (i, j, up) in enumerate(tris):
+        lut[i, j, up] = k
+        off = 1.0 / 3.0 if up else 2.0 / 3.0
+        u, v = (i + off) / n, (j + off) / n
+        s, t, A, b, p = u, v, np.eye(2), np.zeros(2), 0
+        for d in range(D + 1):
+            if d:
+                ch = 0 if 1.0 - s - t >= 0.5 else 1 if s >= 0.5 else 2 if t >= 0.5 else 3
+                s, t = _CHILD_J[ch] @ np.array([s, t]) + _CHILD_SHIFT[ch]
+                A, b, p = _CHILD_J[ch] @ A, _CHILD_J[ch] @ b + _CHILD_SHIFT[ch], 4 * p + ch
+            m = 1 << d
+            ij = np.floor(np.array([u, v]) * m)
+            path[d, k], corner[:, d, k] = p, ij
+            R[:, d, k], c[:, d, k], J[:, d, k] = (A / m).ravel(), A @ ij / m + b, A.ravel()
+    return lut, T, path.ravel(), corner.reshape(2, -1), R.reshape(4, -1), c.reshape(2, -1), J.reshape(4, -1)
+
+
+_LATTICE = []
 
 
 def _route(levels, face, u, v):
-    """Level, face, parameters (2, k) and d(s, t)/d(u, v) (k, 2, 2) where each point evaluates."""
+    """Level, face, parameters (s, t) where each point evaluates (all (k,)) and d(s, t)/d(u, v)
+    as (4, k) entries J00, J01, J10, J11.
+
+    The point's level-MAX_LEVELS lattice triangle names its child face at every depth
+    (:func:`_lattice`); the depth is the first at which that face evaluates directly."""
     k = face.size
     depth = np.zeros(k, dtype=np.int64)
-    f = face.copy()
-    st = np.stack([u, v])
-    J = np.zeros((k, 2, 2))
-    J[:, 0, 0] = J[:, 1, 1] = 1.0
-    kind = levels.kinds(0)[0][f]
-    todo = np.flatnonzero(kind == REFINE)
+    todo = np.flatnonzero(levels.kinds(0)[0][face] == REFINE)
     if todo.size == 0:
-        return depth, f, st, J
-    # the points still to refine, compacted: face, s, t, J entries
-    tf, s, t = f[todo], st[0, todo], st[1, todo]
-    j00, j01, j10, j11 = np.ones(todo.size), np.zeros(todo.size), np.zeros(todo.size), np.ones(todo.size)
-    for dep in range(1, MAX_LEVELS + 1):
-        w0 = 1.0 - s - t
-        c = np.where(w0 >= 0.5, 0, np.where(s >= 0.5, 1, np.where(t >= 0.5, 2, 3)))
-        a00, a01, a10, a11 = (_CHILD_J[c, r, q] for r, q in ((0, 0), (0, 1), (1, 0), (1, 1)))
-        s, t = (np.clip(a00 * s + a01 * t + _CHILD_SHIFT[c, 0], 0.0, 1.0),
-                np.clip(a10 * s + a11 * t + _CHILD_SHIFT[c, 1], 0.0, 1.0))
-        j00, j01, j10, j11 = a00 * j00 + a01 * j10, a00 * j01 + a01 * j11, a10 * j00 + a11 * j10, a10 * j01 + a11 * j11
-        tf = 4 * tf + c
-        kind = levels.kinds(dep)[0][tf]
+        J = np.zeros((4, k))
+        J[0] = J[3] = 1.0
+        return depth, face, u, v, J
+    D = MAX_LEVELS
+    if not _LATTICE:
+        _LATTICE.append(_lattice(D))
+    lut, T, path, corner, R, c, Jt = _LATTICE[0]
+    n = 1 << D
+    X, Y = np.ldexp(u, D), np.ldexp(v, D)
+    i, j = np.floor(X), np.floor(Y)
+    over = i + j >= n  # on the edge u + v = 1: the up triangle below
+    i = np.where(over & (i > 0), i - 1, i)
+    j = np.where(over & (i + j >= n), j - 1, j)
+    up = ((X - i) + (Y - j) <= 1.0) | (i + j >= n - 1)
+    tau = lut[i.astype(np.int64), j.astype(np.int64), up.view(np.int8)]
+    tt, f0 = tau[todo], face[todo]
+    for dep in range(1, D + 1):
+        kind = levels.kinds(dep)[0][(f0 << (2 * dep)) + path[dep * T + tt]]
         if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
             raise RuntimeError("exact evaluation reached a boundary face")
         done = kind != REFINE
-        if dep == MAX_LEVELS and not done.all():  # internal: three steps always isolate a face
+        if dep == D and not done.all():  # internal: three steps always isolate a face
             raise RuntimeError(f"exact evaluation: a point of face {int(face[todo[~done][0]])} not isolated")
-        rows = todo[done]
-        depth[rows], f[rows], st[0, rows], st[1, rows] = dep, tf[done], s[done], t[done]
-        J[rows, 0, 0], J[rows, 0, 1], J[rows, 1, 0], J[rows, 1, 1] = j00[done], j01[done], j10[done], j11[done]
+        depth[todo[done]] = dep
         keep = ~done
         if not keep.any():
             break
-        todo, tf, s, t = todo[keep], tf[keep], s[keep], t[keep]
-        j00, j01, j10, j11 = j00[keep], j01[keep], j10[keep], j11[keep]
-    return depth, f, st, J
-
-
-def _evaluate_level(levels, tables, scheme, order, dep, rows, f, st, J, d, normal):
-    lev = levels.get(dep)
-    kind_all, corner_all = levels.kinds(dep)
-    kind, corner = kind_all[f], corner_all[f]
-    reg = np.flatnonzero(kind == REGULAR)
-    if reg.size:
-        uf, inv = np.unique(f[reg], return_inverse=True)
-        net = regular_nets(lev, lev.faces[uf])  # (q, 12)
-        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
-        mono_f = np.einsum("km,qkc->qmc", C, lev.V[net]).reshape(-1, 45)  # (q, 15 * 3)
-        for a, b in _chunks(reg.size):
-            sel = slice(a, b)
-            mono = np.ascontiguousarray(mono_f[inv[sel]].T).reshape(15, 3, -1)
-            _store(d, normal, rows[reg[sel]], mono, st[:, reg[sel]],
-                   None if dep == 0 else J[reg[sel]], None, order)
-    ev = np.flatnonzero(kind == EIGEN)
-    if ev.size:
-        valence = lev.valence[lev.faces[f[ev], corner[ev]]]
-        for n in np.unique(valence).tolist():
-            _eigen(lev, tables, scheme, order, rows, f, st, J, corner, ev[valence == n], n, d, normal)
+        todo, tt, f0 = todo[keep], tt[keep], f0[keep]
+    key = depth * T + tau
+    f = (face << (2 * depth)) + path[key]
+    x = np.ldexp(u, depth)
+    x -= corner[0][key]
+    y = np.ldexp(v, depth)
+    y -= corner[1][key]
+    s = R[0][key] * x + R[1][key] * y + c[0][key]
+    t = R[2][key] * x + R[3][key] * y + c[1][key]
+    np.clip(s, 0.0, 1.0, out=s)
+    np.clip(t, 0.0, 1.0, out=t)
+    return depth, f, s, t, np.take(Jt, key, axis=1)
 
 
 def _chunks(size):
     return ((a, min(a + CHUNK_POINTS, size)) for a in range(0, size, CHUNK_POINTS))
 
 
-def _eigen(lev, tables, scheme, order, rows, f, st, J, corner, sel, n, d, normal):
+def _level_pieces(levels, tables, order, dep, rows, f, s, t, J, piece, tab, vertex):
+    """Pieces of the points ``rows`` (on level-``dep`` faces f): appended to ``tab``; the points'
+    ``piece``, and for eigen pieces their ``s``, ``t``, ``J``, set in place; points at an
+    extraordinary vertex appended to ``vertex`` as (rows, position (3, p), normal (3, p))."""
+    lev = levels.get(dep)
+    kind_all, corner_all = levels.kinds(dep)
+    kind = kind_all[f]
+    reg = np.flatnonzero(kind == REGULAR)
+    if reg.size:
+        uf, inv = _compact(f[reg], lev.faces.shape[0])
+        net = regular_nets(lev, lev.faces[uf])  # (q, 12)
+        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))[:, PERM]
+        mono = np.zeros((uf.size, PIECE_COLUMNS // 3, 3))  # slot order; offset (slot 15) 0
+        np.einsum("km,qkc->qmc", C, lev.V[net], out=mono[:, :15])
+        piece[rows if reg.size == f.size else rows[reg]] = inv + _base(tab)
+        tab.append(mono.reshape(uf.size, PIECE_COLUMNS))
+    ev = np.flatnonzero(kind == EIGEN)
+    if ev.size:
+        corner = corner_all[f[ev]]
+        valence = lev.valence[lev.faces[f[ev], corner]]
+        for n in np.unique(valence).tolist():
+            w = valence == n
+            _eigen(lev, tables, levels.scheme, order, rows[ev[w]], f[ev[w]], s, t, J, dep == 0, corner_all, n, piece,
+                   tab, vertex)
+
+
+def _compact(f, size):
+    """Distinct values of f (in 0..size-1), sorted, and the position of each f among them
+    (``np.unique(f, return_inverse=True)`` without sorting the points)."""
+    seen = np.zeros(size, dtype=bool)
+    seen[f] = True
+    uf = np.flatnonzero(seen)
+    rank = np.empty(size, dtype=np.int64)
+    rank[uf] = np.arange(uf.size)
+    return uf, rank[f]
+
+
+def _base(tab):
+    return sum(x.shape[0] for x in tab)
+
+
+def _eigen(lev, tables, scheme, order, rows, f, s, t, J, identity, corner_of, n, piece, tab, vertex):
     patch = eigen_patch(tables, n, scheme)
-    uf, first, inv = np.unique(f[sel], return_index=True, return_inverse=True)
-    coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner[sel][first], n))
-    Js, shift = ev_frame(corner[sel])
-    a = np.clip(Js[:, 0, 0] * st[0, sel] + Js[:, 0, 1] * st[1, sel] + shift[:, 0], 0.0, 1.0)
-    b = np.clip(Js[:, 1, 0] * st[0, sel] + Js[:, 1, 1] * st[1, sel] + shift[:, 1], 0.0, 1.0)
+    uf, inv = _compact(f, lev.faces.shape[0])
+    coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner_of[uf], n))
+    a, b, Js = ev_frame(corner_of[f], s[rows], t[rows])
     at_vertex = a + b < 2.0 ** -MAX_DEPTH
     if at_vertex.any():
         w = np.flatnonzero(at_vertex)
         c = coef_f[:, :, inv[w]]  # (K, 3, p)
-        d[0][:, rows[sel[w]]] = p0_f[inv[w]].T + c[0]
-        d[1:, :, rows[sel[w]]] = np.nan
-        if normal is not None:
-            nv = np.cross(c[4].T, c[5].T)
-            normal[:, rows[sel[w]]] = (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T
+        nv = np.cross(c[4].T, c[5].T)
+        vertex.append((rows[w], p0_f[inv[w]].T + c[0], (nv / np.linalg.norm(nv, axis=1, keepdims=True)).T))
+        piece[rows[w]] = 0
+        s[rows[w]] = t[rows[w]] = 0.0
+        J[:, rows[w]] = 0.0
     w = np.flatnonzero(~at_vertex)
     if w.size == 0:
         return
     m, up, i, j, stb, scale = spline_ring_pieces(a[w], b[w])
-    pieces, piece = eigen_mono(patch, coef_f, inv[w], m, up, i, j)
-    Jt = scale[:, None, None] * np.matmul(Js[w], J[sel[w]])
-    for lo, hi in _chunks(w.size):
-        c = slice(lo, hi)
-        mono = np.ascontiguousarray(pieces[piece[c]].T).reshape(15, 3, -1)
-        _store(d, normal, rows[sel[w[c]]], mono, stb[:, c], Jt[c], p0_f[inv[w[c]]], order)
+    pieces, pidx = eigen_mono(patch, coef_f, p0_f, inv[w], m, up, i, j)
+    rw = rows[w]
+    piece[rw] = pidx + _base(tab)
+    tab.append(pieces)
+    s[rw], t[rw] = stb
+    if order:  # d(s', t')/d(u, v) = scale Js J (exact: small integers times a power of 2)
+        K = np.take(Js, w, axis=1) * scale
+        if identity:
+            J[:, rw] = K
+        else:
+            J00, J01, J10, J11 = np.take(J, rw, axis=1)
+            J[:, rw] = np.stack([K[0] * J00 + K[1] * J10, K[0] * J01 + K[1] * J11,
+                                 K[2] * J00 + K[3] * J10, K[2] * J01 + K[3] * J11])
 
 
-def _store(d, normal, rows, mono, st, J, offset, order):
-    """Evaluate pieces (15, 3, P) at st (2, P); store derivatives with respect to the level-0
-    (u, v) (``J`` = d(s, t)/d(u, v), None for the identity)."""
-    out = evaluate_monomials(mono, st, order)
-    d[0][:, rows] = out[0] if offset is None else out[0] + offset.T
+def _result(out, level, order):
+    """The LimitEvaluation of the component-major block (rows, k): (k, 3) views, no copies."""
+    r = [out[3 * i:3 * i + 3].T for i in range((1, 3, 6)[order])]
     if order == 0:
-        return
-    xs, xt = out[1], out[2]
-    if J is None:
-        xu, xv = xs, xt
-    else:
-        # (s, t) = J (u, v) + const: x_u = x_s J00 + x_t J10, x_v = x_s J01 + x_t J11
-        J00, J01, J10, J11 = J[:, 0, 0], J[:, 0, 1], J[:, 1, 0], J[:, 1, 1]
-        xu = xs * J00 + xt * J10
-        xv = xs * J01 + xt * J11
-    d[1][:, rows], d[2][:, rows] = xu, xv
-    if order == 2:
-        xss, xst, xtt = out[3], out[4], out[5]
-        if J is None:
-            d[3][:, rows], d[4][:, rows], d[5][:, rows] = xss, xst, xtt
-        else:  # J^T H J, each product formed as J (J H) so that large J with tiny H cannot overflow
-            a0 = xss * J00 + xst * J10  # (H J)[0, 0]
-            a1 = xss * J01 + xst * J11  # (H J)[0, 1]
-            b0 = xst * J00 + xtt * J10  # (H J)[1, 0]
-            b1 = xst * J01 + xtt * J11  # (H J)[1, 1]
-            d[3][:, rows] = J00 * a0 + J10 * b0
-            d[4][:, rows] = J00 * a1 + J10 * b1
-            d[5][:, rows] = J01 * a1 + J11 * b1
-    nv = np.stack([xu[1] * xv[2] - xu[2] * xv[1], xu[2] * xv[0] - xu[0] * xv[2], xu[0] * xv[1] - xu[1] * xv[0]])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        normal[:, rows] = nv / np.sqrt(np.einsum("cp,cp->p", nv, nv))
-
-
-def _result(d, normal, level, order):
-    """The LimitEvaluation of component-major d (rows, 3, k): (k, 3) views, no copies."""
-    rows = [d[r].T for r in range(d.shape[0])]
-    position = rows[0]
-    if order == 0:
-        return LimitEvaluation(position, None, None, None, None, None, None, None, None, level)
-    nrm = normal.T
+        return LimitEvaluation(r[0], None, None, None, None, None, None, None, None, level)
     if order == 1:
-        return LimitEvaluation(position, rows[1], rows[2], None, None, None, nrm, None, None, level)
-    du, dv, duu, duv, dvv = d[1], d[2], d[3], d[4], d[5]
-    E = np.einsum("cp,cp->p", du, du)
-    Fm = np.einsum("cp,cp->p", du, dv)
-    G = np.einsum("cp,cp->p", dv, dv)
-    L = np.einsum("cp,cp->p", duu, normal)
-    M = np.einsum("cp,cp->p", duv, normal)
-    N = np.einsum("cp,cp->p", dvv, normal)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        det = E * G - Fm * Fm
-        K = (L * N - M * M) / det
-        H = -(E * N - 2 * Fm * M + G * L) / (2 * det)
-    return LimitEvaluation(position, rows[1], rows[2], rows[3], rows[4], rows[5], nrm, K, H, level)
+        return LimitEvaluation(r[0], r[1], r[2], None, None, None, out[9:12].T, None, None, level)
+    return LimitEvaluation(r[0], r[1], r[2], r[3], r[4], r[5], out[18:21].T, out[21], out[22], level)

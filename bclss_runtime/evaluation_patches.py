@@ -14,18 +14,16 @@ decides per face whether it evaluates directly at this level:
   modified vertex whose spoke rule reaches the face): its children at the next level;
 * ``BOUNDARY``: a corner on the boundary (refused).
 
-Every kernel returns, per point, the monomial coefficients of the polynomial piece containing
-it, ``coef (P, 3, 15)`` in ``MONOMIALS`` order, the point's parameters (s, t) on that piece, and
-the Jacobian of (s, t) with respect to the parameters of the *level-0* face: the caller
-evaluates all pieces in one pass.
+The patches give the monomial coefficients of the polynomial pieces (per face, or per distinct
+eigen piece); :mod:`bclss_runtime.evaluation_kernels` evaluates them at the points.
 """
 
 from functools import lru_cache
 
 import numpy as np
 
-from .box_spline import MONOMIALS
 from .errors import TableError
+from .evaluation_kernels import PERM
 
 __all__ = ["REGULAR", "EIGEN", "REFINE", "BOUNDARY", "LevelData", "classify_faces", "eigen_patch",
            "MAX_DEPTH"]
@@ -171,6 +169,8 @@ class EigenPatch:
     coefficients : (K, n+6) float64
     T : (12, 15, K) float64
         Monomial coefficients of each mode on each of sector 0's 12 level-2 triangles.
+    T_slots : (12, K, 15) float64
+        ``T`` transposed, monomials in the evaluation order (``evaluation_kernels.SLOTS``).
     down : (12,) bool
     lut : (2, 5, 5) int64
         Triangle index of (kind, X, Y), -1 where none.
@@ -197,6 +197,7 @@ class EigenPatch:
         # would amplify next to the vertex (the true derivatives there shrink like (2 lambda)^m)
         self.T[:, :, 0] = 0.0
         self.T[:, 0, 0] = 1.0
+        self.T_slots = np.ascontiguousarray(self.T[:, PERM, :].transpose(0, 2, 1))  # (12, K, 15), slot order
         self.down = tris[:, 0] == 1
         self.lut = np.full((2, 5, 5), -1, dtype=np.int64)
         self.lut[tris[:, 0], tris[:, 1], tris[:, 2]] = np.arange(12)
@@ -265,7 +266,7 @@ def spline_ring_pieces(a, b):
     return m, up, i.astype(np.int64), j.astype(np.int64), st, scale
 
 
-def eigen_mono(patch, coef, fidx, m, up, i, j):
+def eigen_mono(patch, coef, offset, fidx, m, up, i, j):
     """Monomial coefficients of eigen pieces: one matrix product per triangle.
 
     Points of one face on the same triangle and ring level share their piece, so the pieces
@@ -276,14 +277,17 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
     patch : EigenPatch
     coef : (K, 3, q) float64
         Eigen-coefficients of the faces.
+    offset : (q, 3) float64
+        p0 of the faces (stored with their pieces).
     fidx : (P,) int64
         Face (column of ``coef``) of each point.
     m, up, i, j : from :func:`spline_ring_pieces`
 
     Returns
     -------
-    pieces : (U, 45) float64
-        Monomial coefficients (15 x 3, translated by -p0) of the U distinct pieces.
+    pieces : (U, 48) float64
+        Monomial coefficients (15 x 3, translated by -p0) of the U distinct pieces, in the
+        evaluation order :data:`~bclss_runtime.evaluation_kernels.SLOTS`, then p0 (3).
     inv : (P,) int64
         Piece of each point.
     """
@@ -291,72 +295,45 @@ def eigen_mono(patch, coef, fidx, m, up, i, j):
     if (t < 0).any():  # internal: the lookup covers 2 <= X + Y <= 4
         raise RuntimeError("exact evaluation: a point fell outside the spline ring")
     span = int(m.max()) + 1
-    key = (fidx * 12 + t) * span + m
+    q = coef.shape[2]
+    key = (t * q + fidx) * span + m  # pieces sorted by triangle: one contiguous block each
     uk, inv = np.unique(key, return_inverse=True)
     um = uk % span
-    ut = (uk // span) % 12
-    uf = uk // (12 * span)
+    uf = (uk // span) % q
+    bounds = np.searchsorted(uk // (span * q), np.arange(13))
     lp, jp = patch.powers(um)
     K = patch.lam.size
-    pieces = np.empty((uk.size, 15, 3))
-    order = np.argsort(ut, kind="stable")
-    bounds = np.searchsorted(ut[order], np.arange(13))
+    coefT = np.ascontiguousarray(coef.transpose(2, 1, 0))  # (q, 3, K)
+    # OpenBLAS threads a product above about 2^18 multiply-adds: on a shared machine its
+    # threads spin and cost more CPU time than they save
+    step = max(1, (1 << 18) // (15 * K))
+    pieces = np.empty((uk.size, 16, 3))
+    pieces[:, 15] = offset[uf]
     for tri in range(12):
-        sel = order[bounds[tri]:bounds[tri + 1]]
-        if not sel.size:
+        a, b = int(bounds[tri]), int(bounds[tri + 1])
+        if a == b:
             continue
-        E = coef[:, :, uf[sel]] * lp[sel].T[:, None, :]  # (K, 3, p)
+        E = coefT[uf[a:b]] * lp[a:b, None, :]  # (p, 3, K)
         for c, (src, dst) in enumerate(patch.chains):
-            E[dst] += coef[src][:, uf[sel]] * jp[sel, c]
-        pieces[sel] = (patch.T[tri] @ E.reshape(K, -1)).reshape(15, 3, sel.size).transpose(2, 0, 1)
-    return pieces.reshape(uk.size, 45), inv
+            E[:, :, dst] += coefT[uf[a:b], :, src] * jp[a:b, c, None]
+        E = E.reshape(-1, K)
+        R = np.empty((E.shape[0], 15))  # (3 p, 15)
+        for lo in range(0, E.shape[0], step):  # products small enough for one BLAS thread
+            np.matmul(E[lo:lo + step], patch.T_slots[tri], out=R[lo:lo + step])
+        pieces[a:b, :15] = R.reshape(b - a, 3, 15).transpose(0, 2, 1)
+    return pieces.reshape(uk.size, 48), inv
 
 
-def ev_frame(corner):
-    """(P, 2, 2) d(a, b)/d(s, t) and (P, 2) shift for faces whose p0 is at ``corner``."""
-    return _EV_JACOBIAN[corner], _EV_SHIFT[corner]
+def ev_frame(corner, s, t):
+    """Sector parameters (a, b) of the points (s, t) of faces whose p0 is at ``corner`` (all (P,)),
+    and d(a, b)/d(s, t) as (4, P) entries (J00, J01, J10, J11).
 
-
-_ROWS = ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2))
-_TERMS = []  # (row, monomial, factor, power of s, power of t) of every nonzero derivative term
-for _r, (_da, _db) in enumerate(_ROWS):
-    for _mi, (_i, _j) in enumerate(MONOMIALS.tolist()):
-        if _i >= _da and _j >= _db:
-            _fa = 1 if _da == 0 else (_i if _da == 1 else _i * (_i - 1))
-            _fb = 1 if _db == 0 else (_j if _db == 1 else _j * (_j - 1))
-            _TERMS.append((_r, _mi, float(_fa * _fb), _i - _da, _j - _db))
-
-
-def evaluate_monomials(mono, st, order):
-    """Values and derivatives with respect to (s, t) of polynomial pieces.
-
-    Parameters
-    ----------
-    mono : (15, 3, P) float64
-        Coefficients of the pieces in ``MONOMIALS`` order.
-    st : (2, P) float64
-    order : int
-        0, 1 or 2.
-
-    Returns
-    -------
-    d : (1, 3 or 6, 3, P) float64
-        Rows [value, d/ds, d/dt, d2/ds2, d2/dsdt, d2/dt2].
-    """
-    s, t = st
-    P = s.shape[0]
-    ps = [np.ones(P), s, s * s]
-    ps += [ps[2] * s, ps[2] * ps[2]]
-    pt = [np.ones(P), t, t * t]
-    pt += [pt[2] * t, pt[2] * pt[2]]
-    rows = (1, 3, 6)[order]
-    out = np.zeros((rows, 3, P))
-    prod = {}
-    for r, mi, c, a, b in _TERMS:
-        if r >= rows:
-            continue
-        w = prod.get((a, b))
-        if w is None:
-            w = prod[(a, b)] = ps[a] * pt[b] if a and b else (ps[a] if b == 0 else pt[b])
-        out[r] += (w if c == 1.0 else c * w) * mono[mi]
-    return out
+    ``(a, b) = _EV_JACOBIAN[corner] (s, t) + _EV_SHIFT[corner]``, clipped to [0, 1], with the
+    same roundings: the rows give s, t or 1 - (s + t)."""
+    c1, c2 = corner == 1, corner == 2
+    rest = 1.0 - (s + t)
+    a = np.where(c2, rest, np.where(c1, t, s))
+    b = np.where(c2, s, np.where(c1, rest, t))
+    np.clip(a, 0.0, 1.0, out=a)
+    np.clip(b, 0.0, 1.0, out=b)
+    return a, b, np.take(_EV_JACOBIAN.reshape(3, 4).T, corner, axis=1)
