@@ -119,7 +119,8 @@ def test_shipped_digests_follow_the_schema(shipped_tables):
         assert index[g]["digest"] == _group_digest(mine), g
         assert index[g]["datasets"] == sorted(k[len(g) + 1:] for k in mine)
     assert shipped_tables.dataset_names() == sorted(stored)
-    assert len(index) == 2 * 62 + 1  # valences 3..64, two schemes, and the box-spline basis
+    # valences 3..64, two schemes, the box-spline basis, and the certificates when certified
+    assert len(index) == 2 * 62 + 1 + ("bclss/certificates" in index)
 
 
 def test_shipped_valences_and_charts(shipped_tables):
@@ -164,7 +165,8 @@ def test_open_reads_no_group_and_a_group_once(shipped_copy, reads):
 def test_read_all_reads_every_group(shipped_copy, reads):
     t = load_tables(shipped_copy)
     data = t.read_all()
-    assert sorted(data) == t.dataset_names() and len(reads) == len(t.groups()) == 125
+    certified = "bclss/certificates" in t.groups()  # bclss-tables certify adds one group
+    assert sorted(data) == t.dataset_names() and len(reads) == len(t.groups()) == 125 + certified
     with h5py.File(shipped_copy, "r") as f:
         assert np.array_equal(data["bclss/valence_40/loop/A/indices"], f["bclss/valence_40/loop/A/indices"][()])
         assert dict(f[G7 + "/W"].attrs)["rows"] == t.attributes(G7 + "/W")["rows"]
