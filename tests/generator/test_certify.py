@@ -16,7 +16,8 @@ from generator.certificate_tables import structure_witness
 from generator.certify import _uv, certify_bound, d_at_arb, prove
 from generator.enclosures import patch_polynomials
 
-CERTIFIED = [5] + list(range(7, 19))
+# the valences whose enclosures close (n = 9..18 stop undecided at 300k boxes: docs/certified_bounds.md)
+CERTIFIED = [5, 7, 8]
 
 
 def _float_D(n, scheme, tri, u, v, theta, r):
