@@ -1,0 +1,61 @@
+"""The options of ``bclss-tables certify`` and ``verify-certificates`` on copies of the shipped
+table file. Independent truth: the shipped r_min / r_max were computed by sampling and
+polishing (generator.shape_chart), not by the interval search, and must lie in the proven
+enclosures the commands write."""
+
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from generator.cli import main
+
+pytest.importorskip("flint")
+
+
+def _copy(shipped_tables, tmp_path, name):
+    path = tmp_path / name
+    shutil.copy(shipped_tables.path, path)
+    return path
+
+
+def _enclosure(path, n, scheme, bound):
+    with h5py.File(path, "r") as f:
+        return (np.asarray(f[f"bclss/certificates/valence_{n:02d}/{scheme}/{bound}"]),
+                float(f[f"bclss/valence_{n:02d}/{scheme}/{bound}"][()]))
+
+
+@pytest.mark.slow
+def test_certify_loop_bounds_with_workers(shipped_tables, tmp_path, capsys):
+    path = _copy(shipped_tables, tmp_path, "loop.h5")
+    assert main(["certify", "--valence", "5", "--scheme", "loop", "--loop-bounds", "--workers", "2",
+                 "--tables", str(path)]) == 0
+    assert "n =  5 loop: Jacobian sign +1" in capsys.readouterr().out
+    for bound in ("r_min", "r_max"):
+        (lo, hi), shipped = _enclosure(path, 5, "loop", bound)
+        assert lo <= shipped <= hi and hi - lo <= 1e-8, (bound, lo, shipped, hi)
+    with h5py.File(path, "r") as f:
+        assert list(f["bclss/certificates"]) == ["valence_05"]  # the group is replaced, not merged
+        assert list(f["bclss/certificates/valence_05"]) == ["loop"]
+    assert main(["verify-certificates", "--quiet", "--tables", str(path)]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1 and out[0].startswith(f"5 certified claims verified in {path} (")  # --quiet: the total only
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scheme", ["bclss", "both"])
+def test_certify_schemes(shipped_tables, tmp_path, capsys, scheme):
+    """--scheme bclss encloses the BCLSS bounds; both adds Loop's regularity (no Loop bounds
+    without --loop-bounds)."""
+    path = _copy(shipped_tables, tmp_path, f"{scheme}.h5")
+    assert main(["certify", "--valence", "7", "--scheme", scheme, "--tables", str(path)]) == 0
+    capsys.readouterr()
+    (lo, hi), shipped = _enclosure(path, 7, "bclss", "r_min")
+    assert lo <= shipped <= hi and hi - lo <= 1e-8
+    with h5py.File(path, "r") as f:
+        schemes = sorted(f["bclss/certificates/valence_07"])
+        assert schemes == (["bclss", "loop"] if scheme == "both" else ["bclss"])
+        if scheme == "both":
+            assert "r_min" not in f["bclss/certificates/valence_07/loop"]
+            assert int(f["bclss/certificates/valence_07/loop/jacobian_sign"][()]) == 1
