@@ -1,0 +1,89 @@
+"""The chunk kernel of exact evaluation against the polynomial calculus written out here.
+
+A piece is 15 monomial coefficients s^i t^j per coordinate (in the kernel's SLOTS order) plus
+an offset; the reference below evaluates it, differentiates it term by term, applies the chain
+rule through (s, t) = J (u, v) + c, and forms the normal and K, H from the fundamental forms
+by their textbook definitions, point by point.
+"""
+
+import numpy as np
+import pytest
+
+from bclss_runtime.evaluation_kernels import SLOTS, Workspace, evaluate_pieces, n_outputs
+
+
+def _reference(piece, s, t, J):
+    coef = piece[:45].reshape(15, 3)
+    off = piece[45:]
+
+    def d(a, b):  # d^(a+b) / ds^a dt^b of the polynomial at (s, t)
+        total = np.zeros(3)
+        for k, (i, j) in enumerate(SLOTS):
+            if i >= a and j >= b:
+                f = np.prod(range(i - a + 1, i + 1)) * np.prod(range(j - b + 1, j + 1))
+                total += f * coef[k] * s ** (i - a) * t ** (j - b)
+        return total
+
+    x = d(0, 0) + off
+    xs, xt = d(1, 0), d(0, 1)
+    H2 = np.array([[d(2, 0), d(1, 1)], [d(1, 1), d(0, 2)]])  # (2, 2, 3)
+    Jm = np.array([[J[0], J[1]], [J[2], J[3]]])
+    xu = xs * Jm[0, 0] + xt * Jm[1, 0]
+    xv = xs * Jm[0, 1] + xt * Jm[1, 1]
+    second = np.einsum("ai,abc,bj->ijc", Jm, H2, Jm)  # J^T H J
+    n = np.cross(xu, xv)
+    n /= np.linalg.norm(n)
+    E, F, G = xu @ xu, xu @ xv, xv @ xv
+    L, M, N = second[0, 0] @ n, second[0, 1] @ n, second[1, 1] @ n
+    K = (L * N - M * M) / (E * G - F * F)
+    Hm = -(E * N - 2 * F * M + G * L) / (2 * (E * G - F * F))
+    return np.concatenate([x, xu, xv, second[0, 0], second[0, 1], second[1, 1], n, [K, Hm]])
+
+
+def _graph_pieces(rng, U):
+    """Pieces of graph surfaces (s, t, z(s, t)) plus noise: well-conditioned fundamental forms."""
+    pieces = 0.1 * rng.normal(size=(U, 48))
+    col = {e: k for k, e in enumerate(SLOTS)}
+    pieces[:, 3 * col[(1, 0)] + 0] += 1.0  # x = s + ...
+    pieces[:, 3 * col[(0, 1)] + 1] += 1.0  # y = t + ...
+    return pieces
+
+
+@pytest.mark.parametrize("with_J", [False, True])
+def test_kernel_is_the_polynomial_calculus(with_J):
+    rng = np.random.default_rng(11 + with_J)
+    U, P = 7, 300
+    pieces = _graph_pieces(rng, U)
+    idx = rng.integers(0, U, P)
+    s, t = rng.random(P), rng.random(P)
+    s, t = np.minimum(s, 1 - t), t
+    if with_J:  # a dyadic map with rotation entries 0, +-1 and scale 2^d, as the router uses
+        J = tuple(np.full(P, v) for v in (0.0, -4.0, 4.0, 4.0))
+    else:
+        J = None
+    ws = Workspace(P, 2)
+    out = np.empty((n_outputs(2), P))
+    evaluate_pieces(ws, pieces, idx, s, t, J, out)
+    Jr = (1.0, 0.0, 0.0, 1.0) if J is None else tuple(float(j[0]) for j in J)
+    ref = np.stack([_reference(pieces[idx[p]], s[p], t[p], Jr) for p in range(P)], axis=1)
+    scale = np.abs(ref).max(axis=1, keepdims=True)
+    err = np.abs(out - ref) / scale
+    # measured: 3.3e-16 (positions, derivatives, normals), 8.6e-16 (K, H) of each row's largest value
+    assert err[:21].max() <= 1e-15, err[:21].max()
+    assert err[21:].max() <= 3e-15, err[21:].max()
+
+
+def test_lower_orders_write_their_rows_only():
+    rng = np.random.default_rng(3)
+    pieces = _graph_pieces(rng, 4)
+    idx = rng.integers(0, 4, 50)
+    s, t = rng.random(50) / 2, rng.random(50) / 2
+    full = np.empty((n_outputs(2), 50))
+    evaluate_pieces(Workspace(50, 2), pieces, idx, s, t, None, full)
+    for order in (0, 1):
+        out = np.full((n_outputs(order), 50), np.nan)
+        evaluate_pieces(Workspace(50, order), pieces, idx, s, t, None, out)
+        rows = 3 if order == 0 else 9
+        np.testing.assert_array_equal(out[:rows], full[:rows])
+        if order == 1:  # the normal follows the first derivatives
+            np.testing.assert_array_equal(out[9:12], full[18:21])
