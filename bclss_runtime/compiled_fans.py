@@ -30,8 +30,13 @@ from .corner_fans import MAX_CORNERS
 
 __all__ = ["MIN_CORNERS", "NOT_USED", "enabled", "loaded", "ring_fans"]
 
-MIN_CORNERS = 1 << 16
-"""Meshes with fewer corners (3 m) take the numpy path."""
+MIN_CORNERS = 1 << 24
+"""Meshes with fewer corners (3 m) take the numpy path unless the kernel is already loaded.
+
+In a fresh process the first use costs about 0.46 s (importing numba and loading the cached
+kernel) and saves about 0.25 s per million vertices on the rings (measured: a 100 k-vertex hull
+0.48 s against the numpy path's 0.05 s, a 1 M-vertex hull 0.52 s against 0.45 s), so a single
+call gains only from about 2.8 M vertices (16.8 M corners) on."""
 
 NOT_USED = "not used"
 """What :func:`ring_fans` returns when the kernel does not apply (no numba, small mesh)."""

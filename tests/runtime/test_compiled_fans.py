@@ -18,6 +18,13 @@ from .test_corner_fans import FIELDS, _invalid, _open, _shuffled, _valid_meshes,
 from .synthetic_meshes import icosphere
 
 
+@pytest.fixture(autouse=True)
+def _threshold_the_meshes_here_cross(monkeypatch):
+    """The shipped threshold (2^24 corners) needs meshes of millions of faces; the kernel's
+    own tests use 2^16, which the meshes below are built to cross (or not)."""
+    monkeypatch.setattr(compiled_fans, "MIN_CORNERS", 1 << 16)
+
+
 def _needs_kernel():
     """Skip unless numba is installed and the kernel is not switched off (``BCLSS_COMPILED=0``)."""
     pytest.importorskip("numba")
