@@ -24,6 +24,7 @@ import argparse
 import multiprocessing
 import os
 import shutil
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -36,32 +37,16 @@ from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.mesh_io import write_mesh
 from bclss_runtime.subdivision import subdivide
 
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from tests.fuzz import meshes  # noqa: E402  (the mesh builders the tests use)
+
 _SINGLE_THREAD = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def _icosahedron():
-    g = (1 + 5**0.5) / 2
-    V = np.array([[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g], [0, -1, -g], [0, 1, -g],
-                  [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]], dtype=float)
-    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-                  [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
-                  [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], dtype=np.int64)
-    return V, F
-
-
-def _torus(nu, nv, R=1.0, r=0.35):
-    u, v = np.meshgrid(2 * np.pi * np.arange(nu) / nu, 2 * np.pi * np.arange(nv) / nv, indexing="ij")
-    V = np.stack([(R + r * np.cos(v)) * np.cos(u), (R + r * np.cos(v)) * np.sin(u), r * np.sin(v)], -1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
-    a, b = i * nv + j, ((i + 1) % nu) * nv + j
-    c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv
-    return V, np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
 
 
 def make_library(folder, n, min_faces, max_faces, seed=0):
     """n mesh files cycling icosphere / torus / bunny, face counts in [min_faces, max_faces]."""
     rng = np.random.default_rng(seed)
-    ico = {k: subdivide(*_icosahedron(), levels=k, scheme="loop") for k in (4, 5, 6)}  # 5120, 20480, 81920
+    ico = {k: subdivide(*meshes.icosphere(0), levels=k, scheme="loop") for k in (4, 5, 6)}  # 5120, 20480, 81920
     bunny = {k: subdivide(*bundled_mesh("bunny"), levels=k, scheme="loop") for k in (2, 3)}  # 14432, 57728
     ico = {k: m for k, m in ico.items() if min_faces <= m[1].shape[0] <= max_faces}
     bunny = {k: m for k, m in bunny.items() if min_faces <= m[1].shape[0] <= max_faces}
@@ -77,7 +62,7 @@ def make_library(folder, n, min_faces, max_faces, seed=0):
         else:
             m = int(rng.uniform(min_faces, max_faces))
             nv = max(3, int(np.sqrt(m / 4)))
-            V, F = _torus(max(3, m // (2 * nv)), nv)
+            V, F = meshes.torus(max(3, m // (2 * nv)), nv, R=1.0, r=0.35)
             V = V + 0.002 * rng.standard_normal(V.shape)
         write_mesh(os.path.join(folder, f"{kind}{i:03d}{'.obj' if i % 2 else '.ply'}"), V, F)
         faces.append(F.shape[0])

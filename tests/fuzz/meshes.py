@@ -122,33 +122,10 @@ def bipyramid(n=7, height=1.0):
 
 def fan_disc(n=7, rings=2, bump=0.3):
     """Open disc: a valence-n centre and ``rings`` rings of a regular lattice around it."""
-    index, pts = {(0, 0, 0): 0}, [(0.0, 0.0, 0.0)]
-    for k in range(1, rings + 1):
-        for b in range(k):
-            for j in range(n):
-                a = k - b
-                p0, p1 = 2 * np.pi * j / n, 2 * np.pi * (j + 1) / n
-                x, y = a * np.cos(p0) + b * np.cos(p1), a * np.sin(p0) + b * np.sin(p1)
-                index[(a, b, j)] = len(pts)
-                pts.append((x, y, bump * np.cos(0.7 * x + 0.3) * np.sin(0.5 * y + 0.2)))
+    from tests.runtime.synthetic_meshes import sector_net
 
-    def idx(a, b, j):
-        j %= n
-        if a == 0 and b == 0:
-            return 0
-        return index[(b, 0, (j + 1) % n)] if a == 0 else index[(a, b, j)]
+    return sector_net(n, rings, bump)[:2]
 
-    faces = []
-    for j in range(n):
-        for a in range(rings):
-            for b in range(rings - a):
-                faces.append((idx(a, b, j), idx(a + 1, b, j), idx(a, b + 1, j)))
-                if a + b + 2 <= rings:
-                    faces.append((idx(a + 1, b, j), idx(a + 1, b + 1, j), idx(a, b + 1, j)))
-    return np.array(pts), np.array(faces, dtype=np.int64)
-
-
-# ---------------------------------------------------------------- modifiers
 
 def union(*meshes, spacing=10.0):
     """Disjoint union, each part shifted along x by ``spacing``."""

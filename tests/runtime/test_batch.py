@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from bclss_runtime.batch import collect_inputs, run_batch
+from tests.fuzz import meshes
 from bclss_runtime.batch_records import FIELDS, JOURNAL, RECORDS_CSV, RECORDS_JSONL, stable, summarize
 from bclss_runtime.batch_task import file_sha256
 from bclss_runtime.errors import MeshError, ParameterError, UsageError
@@ -29,31 +30,16 @@ N_GOOD, N_BAD = 37, 5
 
 # ---- meshes (built here: icospheres by Loop subdivision of the icosahedron, tori, the bunny) ----
 
-def _icosahedron():
-    g = (1 + 5**0.5) / 2
-    V = np.array([[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g], [0, -1, -g], [0, 1, -g],
-                  [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]], dtype=float)
-    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-                  [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5],
-                  [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]], dtype=np.int64)
-    return V, F
-
-
 def icosphere(levels, rng, noise):
     from bclss_runtime.subdivision import subdivide
 
-    V, F = subdivide(*_icosahedron(), levels=levels, scheme="loop")
+    V, F = subdivide(*meshes.icosphere(0), levels=levels, scheme="loop")
     V = V / np.linalg.norm(V, axis=1, keepdims=True)
     return V * (1 + noise * rng.standard_normal((V.shape[0], 1))), F
 
 
-def torus(nu, nv, rng, noise, R=1.0, r=0.35):
-    u, v = np.meshgrid(2 * np.pi * np.arange(nu) / nu, 2 * np.pi * np.arange(nv) / nv, indexing="ij")
-    V = np.stack([(R + r * np.cos(v)) * np.cos(u), (R + r * np.cos(v)) * np.sin(u), r * np.sin(v)], -1).reshape(-1, 3)
-    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
-    a, b = i * nv + j, ((i + 1) % nu) * nv + j
-    c, d = ((i + 1) % nu) * nv + (j + 1) % nv, i * nv + (j + 1) % nv
-    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+def torus(nu, nv, rng, noise):
+    V, F = meshes.torus(nu, nv, R=1.0, r=0.35)
     return V + noise * rng.standard_normal(V.shape), F
 
 
@@ -94,7 +80,7 @@ def library(tmp_path_factory):
 
 def _writer_stamps_time(tmp):
     """True if the mesh writer puts the time into the file (meshio's writers do; bclss's own do not)."""
-    V, F = _icosahedron()
+    V, F = meshes.icosphere(0)
     d = tmp / "writer-check"
     d.mkdir(exist_ok=True)
     write_mesh(d / "w1.obj", V, F)
