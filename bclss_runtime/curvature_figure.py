@@ -97,13 +97,29 @@ def _inset(mesh, face, u, v):
     return u, v
 
 
-def _sampled(mesh, faces, u, v, per_face, tri, tables):
-    """Evaluate ``per_face`` points (u, v) on each of ``faces``: positions, triangles, K."""
-    face = np.repeat(faces, per_face)
-    u, v = _inset(mesh, face, u, v)
+def _grid_parameters(mesh, levels):
+    """(faces, u, v, points per face, grid triangles) of :func:`limit_curvature`."""
+    faces = np.flatnonzero(~mesh.connectivity.is_boundary_vertex[mesh.F].any(axis=1))
+    s, t, tri = _grid(2 ** int(levels))
+    return faces, np.tile(s, faces.size), np.tile(t, faces.size), s.size, tri
+
+
+def _surfaces(mesh, parts, tables):
+    """Evaluate sampled parts of one mesh in one call (one isolation of its faces).
+
+    ``parts``: (faces, u, v, points per face, grid triangles) tuples. Returns one (P, T, K)
+    per part: its limit points, its triangles (indices into its P) and the Gauss curvature.
+    """
+    face = np.concatenate([np.repeat(p[0], p[3]) for p in parts])
+    u, v = _inset(mesh, face, np.concatenate([p[1] for p in parts]), np.concatenate([p[2] for p in parts]))
     e = evaluate(mesh, None, face, u, v, derivatives=2, scheme="bclss", tables=tables)
-    T = (tri[None, :, :] + per_face * np.arange(faces.size)[:, None, None]).reshape(-1, 3)
-    return e.position, T, e.gauss_curvature
+    out, lo = [], 0
+    for faces, _, _, per, tri in parts:
+        hi = lo + faces.size * per
+        T = (tri[None, :, :] + per * np.arange(faces.size)[:, None, None]).reshape(-1, 3)
+        out.append((e.position[lo:hi], T, e.gauss_curvature[lo:hi]))
+        lo = hi
+    return out
 
 
 def limit_curvature(V, F=None, levels=3, tables=None):
@@ -131,9 +147,8 @@ def limit_curvature(V, F=None, levels=3, tables=None):
         The drawn faces: those without a boundary corner.
     """
     mesh = as_mesh(V, F)
-    faces = np.flatnonzero(~mesh.connectivity.is_boundary_vertex[mesh.F].any(axis=1))
-    s, t, tri = _grid(2 ** int(levels))
-    return (*_sampled(mesh, faces, np.tile(s, faces.size), np.tile(t, faces.size), s.size, tri, tables), faces)
+    grid = _grid_parameters(mesh, levels)
+    return (*_surfaces(mesh, [grid], tables)[0], grid[0])
 
 
 def corner_surface(V, F=None, vertex=0, size=2.0**-ZOOM_LEVEL, samples=24, tables=None):
@@ -159,8 +174,7 @@ def corner_surface(V, F=None, vertex=0, size=2.0**-ZOOM_LEVEL, samples=24, table
         without a boundary corner, in face order; an extraordinary ``vertex`` itself is taken 2^-20 inside each face.
     """
     mesh = as_mesh(V, F)
-    faces, u, v, per, tri = _corner_parameters(mesh, vertex, size, samples)
-    return _sampled(mesh, faces, u, v, per, tri, tables)
+    return _surfaces(mesh, [_corner_parameters(mesh, vertex, size, samples)], tables)[0]
 
 
 def _corner_parameters(mesh, vertex, size, samples):
@@ -177,23 +191,6 @@ def _corner_parameters(mesh, vertex, size, samples):
     u = np.select([c == 0, c == 1], [a, 1.0 - a - b], default=b)
     v = np.select([c == 0, c == 1], [b, a], default=1.0 - a - b)
     return faces, u, v, s.size, tri
-
-
-def _zooms(mesh, vertices, size, tables, samples=24):
-    """:func:`corner_surface` of several vertices of one mesh from one evaluation."""
-    parts = [_corner_parameters(mesh, int(v), size, samples) for v in vertices]
-    faces = np.concatenate([p[0] for p in parts])
-    u = np.concatenate([p[1] for p in parts])
-    v = np.concatenate([p[2] for p in parts])
-    per, tri = parts[0][3], parts[0][4]
-    P, T, K = _sampled(mesh, faces, u, v, per, tri, tables)
-    out, f0 = [], 0
-    for p in parts:
-        nf = p[0].size
-        lo, hi = f0 * per, (f0 + nf) * per
-        out.append((P[lo:hi], T[f0 * tri.shape[0]:(f0 + nf) * tri.shape[0]] - lo, K[lo:hi]))
-        f0 += nf
-    return out
 
 
 def _basis(view):
@@ -330,14 +327,22 @@ def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, z
     fig = plt.figure(figsize=(3.3 * ncols + 0.9, 3.2 * nrows), dpi=dpi)
     gs = fig.add_gridspec(nrows, ncols + 1, width_ratios=[1] * ncols + [0.06], left=0.01, right=0.93,
                           bottom=0.02, top=1 - 0.3 / nrows, wspace=0.05, hspace=0.18)
+    # one evaluation per surface: the input's whole-model grid together with its zooms
+    grid = _grid_parameters(mesh, levels)
+    corners = {name: [_corner_parameters(m, int(v), min(1.0, 2.0 ** (level - ZOOM_LEVEL)), 24) for v in show]
+               for name, (m, level, _) in meshes.items()}
+    zoomed = {name: _surfaces(meshes[name][0], ([grid] if name == "before" else []) + parts, tables)
+              for name, parts in corners.items()}
+    (P, T, K), zoomed["before"] = zoomed["before"][0], zoomed["before"][1:]
+    drawn = grid[0]
+    limits = {name: limit_positions(m, scheme="bclss") for name, (m, _, _) in meshes.items()}
     # row 0: the whole model with its hybrid vertices
-    P, T, K, drawn = limit_curvature(mesh, levels=levels, tables=tables)
     ax = fig.add_subplot(gs[0, ncols // 2])
     finite = np.abs(K[np.isfinite(K)])
     scale0 = float(np.percentile(finite, CLIP_PERCENTILE)) if finite.size else 1.0
     norm0 = Normalize(-scale0, scale0)
     azim, elev = (0.0, 0.0) if view is None else view
-    marks = limit_positions(mesh, scheme="bclss")[hybrid]  # the input's limit points
+    marks = limits["before"][hybrid]  # the input's limit points
     _draw(ax, P, T, K, _basis(_view_direction(azim, elev)), scale0, cmap, norm0, marks)
     skipped = mesh.F.shape[0] - drawn.size
     ax.set_title(f"BCLSS limit surface: {hybrid.size} hybrid vertices (visible ones circled)"
@@ -348,13 +353,10 @@ def correction_figure(mesh, corrected, path, levels=3, view=None, vertex=None, z
     cb.ax.tick_params(labelsize=7)
     # rows 1..: the limit surface within 2^-ZOOM_LEVEL of each shown vertex, centred on its
     # limit point in each surface (S_{a,b} moves it), seen along the input's limit normal
-    limits = {name: limit_positions(m, scheme="bclss") for name, (m, _, _) in meshes.items()}
-    zooms = {name: _zooms(m, show, min(1.0, 2.0 ** (level - ZOOM_LEVEL)), tables)
-             for name, (m, level, _) in meshes.items()}
     normals = limit_normals(mesh, scheme="bclss")
     for row, v in enumerate(show, start=1):
         v = int(v)
-        zoom = {name: z[row - 1] for name, z in zooms.items()}
+        zoom = {name: z[row - 1] for name, z in zoomed.items()}
         basis = _basis(normals[v])
         ks = np.concatenate([np.abs(Kz) for _, _, Kz in zoom.values()])
         ks = ks[np.isfinite(ks)]

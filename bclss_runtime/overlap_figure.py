@@ -23,9 +23,10 @@ from .curvature_figure import (
     _basis,
     _draw,
     _patch,
+    _corner_parameters,
+    _grid_parameters,
     _pyplot,
-    corner_surface,
-    limit_curvature,
+    _surfaces,
     save_png,
 )
 from .limit import limit_positions
@@ -115,12 +116,18 @@ def overlap_figure(path, levels=4, tables=None, dpi=110, max_faces=None):
     ax.set_axis_off()
     ax.legend(loc="lower left", fontsize=7, frameon=False)
     ax.set_title("control net: overlapping 1-rings", fontsize=9)
-    before = limit_curvature(mesh, levels=levels, tables=tables)[:3]
-    after = limit_curvature(res.V, res.F, levels=max(levels - res.level, 1), tables=tables)[:3]
+    # one evaluation per surface: its grid and the corner triangles of both vertices
+    after_mesh = Mesh(res.V, res.F)
+    surfaces = []
+    for m, grid_levels, level in ((mesh, levels, 0), (after_mesh, max(levels - res.level, 1), res.level)):
+        parts = [_grid_parameters(m, grid_levels)]
+        parts += [_corner_parameters(m, v, 2.0 ** (level - ZOOM_LEVEL), 24) for v in PAIR]
+        surfaces.append(_surfaces(m, parts, tables))
+    before, after = surfaces[0][0], surfaces[1][0]
     basis = _basis([0.0, 0.0, 1.0])
     patches = [_patch(L, F, centre, 2.0) for L, F, _ in (before, after)]
     marks = limit_positions(mesh, scheme="bclss")[list(PAIR)]
-    after_marks = limit_positions(res.V, res.F, scheme="bclss")[list(PAIR)]
+    after_marks = limit_positions(after_mesh, scheme="bclss")[list(PAIR)]
     ks = np.concatenate([np.abs(s[2][np.unique(p)]) for s, p in zip((before, after), patches)])
     ks = ks[np.isfinite(ks)]
     scale = float(np.percentile(ks, CLIP_PERCENTILE)) if ks.size else 1.0
@@ -140,8 +147,7 @@ def overlap_figure(path, levels=4, tables=None, dpi=110, max_faces=None):
     zooms = bottom.subplots(1, 4)
     bottom.suptitle(f"the limit surface within 2^-{ZOOM_LEVEL} of each vertex (K = 0 in black)", fontsize=9)
     for k, v in enumerate(PAIR):
-        surf = [corner_surface(mesh, vertex=v, tables=tables),
-                corner_surface(res.V, res.F, vertex=v, size=2.0 ** (res.level - ZOOM_LEVEL), tables=tables)]
+        surf = [surfaces[0][1 + k], surfaces[1][1 + k]]
         ks = np.abs(np.concatenate([K for _, _, K in surf]))
         ks = ks[np.isfinite(ks)]
         sc = float(np.percentile(ks, CLIP_PERCENTILE)) if ks.size else 1.0

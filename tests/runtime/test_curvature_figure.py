@@ -89,13 +89,19 @@ def test_faces_at_a_boundary_are_left_out(mesh):
     assert faces.tolist() == np.flatnonzero(~cut).tolist()
 
 
-def test_zooms_of_several_vertices_are_each_vertex_zoom(mesh, shipped_tables):
-    """The figure evaluates the zooms of all its vertices at once; each equals its own
-    corner_surface, bit for bit (each point's arithmetic does not depend on the batch)."""
-    from bclss_runtime.curvature_figure import _zooms
+def test_one_evaluation_of_grid_and_zooms_equals_each_alone(mesh, shipped_tables):
+    """The figure evaluates a surface's grid and the zooms of all its vertices at once; each
+    part equals its own limit_curvature / corner_surface, bit for bit (each point's arithmetic
+    does not depend on the batch)."""
+    from bclss_runtime.curvature_figure import _corner_parameters, _grid_parameters, _surfaces
 
     size = 2.0**-ZOOM_LEVEL
-    together = _zooms(mesh, [8, 15, 16], size, shipped_tables)
+    parts = [_grid_parameters(mesh, 1)] + [_corner_parameters(mesh, v, size, 24) for v in [8, 15, 16]]
+    grid, *together = _surfaces(mesh, parts, shipped_tables)
+    P1, T1, K1, _ = limit_curvature(mesh, levels=1, tables=shipped_tables)
+    np.testing.assert_array_equal(grid[0], P1)
+    np.testing.assert_array_equal(grid[1], T1)
+    np.testing.assert_array_equal(grid[2], K1)
     for v, (P, T, K) in zip([8, 15, 16], together):
         P1, T1, K1 = corner_surface(mesh, vertex=v, size=size, tables=shipped_tables)
         np.testing.assert_array_equal(T, T1)
