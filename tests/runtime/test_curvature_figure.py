@@ -107,3 +107,22 @@ def test_one_evaluation_of_grid_and_zooms_equals_each_alone(mesh, shipped_tables
         np.testing.assert_array_equal(T, T1)
         np.testing.assert_array_equal(P, P1)
         np.testing.assert_array_equal(K, K1)
+
+
+def test_the_drawn_surface_is_bounded_by_max_faces(mesh, shipped_tables, tmp_path, capsys):
+    """902 faces x 4^3 = 57,728 drawn triangles: refused one below, by the library and by the
+    command (before its corrections, which would need only 14,432), and no file is written."""
+    pytest.importorskip("matplotlib")
+    from bclss_runtime.cli import main
+    from bclss_runtime.curvature_figure import correction_figure
+    from bclss_runtime.errors import ParameterError
+
+    corrected = {"optimize": correct_mesh(mesh, method="optimize", tables=shipped_tables)}
+    out = tmp_path / "f.png"
+    with pytest.raises(ParameterError, match=r"the drawn limit surface.*57,728 faces.*limit of 57,727"):
+        correction_figure(mesh, corrected, out, levels=3, tables=shipped_tables, max_faces=57727)
+    assert not out.exists()
+    from bclss_runtime.bundled import data_path
+
+    assert main(["figure", str(data_path("bunny.obj")), "-o", str(out), "--levels", "3", "--max-faces", "20000"]) == 2
+    assert "the drawn limit surface" in capsys.readouterr().err and not out.exists()
