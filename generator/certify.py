@@ -128,15 +128,38 @@ def test_boxes(poly, boxes, kind, T):
     free = _quadratic_positive(fa, fb, fc, p1, p2)
     m1, terms1 = taylor_lower(f, t1, sign, swap)
     m2, terms2 = taylor_lower(f, t2, sign, swap)
-    proven = free | natural | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0))
+    # any box: h(t) = h(t_k) + 2 (t - t_k) h'(t_k)/2 + C (t - t_k)^2 from either t-end
+    wt = _t_width(t1, t2)
+    e1 = _t_remainder(wt, -d1.lo, C.lo)
+    e2 = _t_remainder(wt, d2.hi, C.lo)
+    tend = (np.nextafter(m1 - e1, -np.inf) > 0) | (np.nextafter(m2 - e2, -np.inf) > 0)
+    proven = free | natural | tend | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0))
     refuted = _centre_negative(f, t2, sign, swap)
-    split = split_dimension(f, np.where(inc[:, None], terms1, terms2))
+    # split in space by the error terms of the end that fails (of t2 unless increasing)
+    split = split_dimension(f, np.where((inc | ((m1 <= 0) & ~dec))[:, None], terms1, terms2))
     lx = boxes.L[:, :3].sum(axis=1) / 3.0
     nonmono = ~(dec | inc | cav)
     if T > 0:  # a t-range of one point is never split
-        split = np.where(nonmono & (boxes.L[:, 3] < lx), 3, split)
+        # split t where h is not monotone and the ends hold (only the t-remainder fails)
+        split = np.where(nonmono & (((m1 > 0) & (m2 > 0)) | (boxes.L[:, 3] < lx)), 3, split)
     split = np.where(boxes.L[:, 2] < 2, 2, split)  # theta into quarters first
     return proven, refuted, split
+
+
+def _t_width(t1, t2):
+    """An upper bound of t2 - t1 (floats)."""
+    return np.nextafter(t2 - t1, np.inf)
+
+
+def _t_remainder(w, slope_down, curv_lo):
+    """Upper bound of 2 w max(slope_down, 0) + w^2 max(-curv_lo, 0): how far h can fall over a t-step w.
+
+    From h(t) = h(t_k) + 2 (t - t_k) (B + C t_k) + C (t - t_k)^2 with |t - t_k| <= w.
+    """
+    up = lambda x: np.nextafter(x, np.inf)  # noqa: E731
+    lin = up(up(2.0 * w) * np.maximum(slope_down, 0.0))
+    quad = up(up(w * w) * np.maximum(-curv_lo, 0.0))
+    return up(lin + quad)
 
 
 def _quadratic_positive(qa, qb, qc, p1, p2):
