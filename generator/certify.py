@@ -36,7 +36,7 @@ import numpy as np
 from flint import arb, ctx
 
 from .curvature_enclosure import (box_forms, e_forms, jacobian_lower, quadratic_parts, split_dimension,
-                                  taylor_lower, theta_free_parts)
+                                  taylor_lower, taylor_lower_t, theta_free_parts)
 from .enclosures import ARB_PREC, evaluate_point_arb, patch_polynomials
 from .interval_arrays import point
 
@@ -133,15 +133,19 @@ def test_boxes(poly, boxes, kind, T):
     e1 = _t_remainder(wt, -d1.lo, C.lo)
     e2 = _t_remainder(wt, d2.hi, C.lo)
     tend = (np.nextafter(m1 - e1, -np.inf) > 0) | (np.nextafter(m2 - e2, -np.inf) > 0)
-    proven = free | natural | tend | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0))
+    # second-order Taylor form in (u, v, theta, t) about the box centre
+    tc = 0.5 * t1 + 0.5 * t2
+    ht = np.nextafter(np.maximum(tc - t1, t2 - tc), np.inf)
+    mc, termsc = taylor_lower_t(f, tc, ht, sign, swap)
+    mono = (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0))
+    proven = free | natural | tend | mono | (mc > 0)
     refuted = _centre_negative(f, t2, sign, swap)
-    # split in space by the error terms of the end that fails (of t2 unless increasing)
-    split = split_dimension(f, np.where((inc | ((m1 <= 0) & ~dec))[:, None], terms1, terms2))
-    lx = boxes.L[:, :3].sum(axis=1) / 3.0
-    nonmono = ~(dec | inc | cav)
+    # split by the largest error term: of the deciding end where h is monotone, else of the centre form
+    end_terms = np.where(inc[:, None], terms1, terms2)
+    monotone = dec | inc
+    split = split_dimension(f, np.where(monotone[:, None], end_terms, termsc[:, :3]))
     if T > 0:  # a t-range of one point is never split
-        # split t where h is not monotone and the ends hold (only the t-remainder fails)
-        split = np.where(nonmono & (((m1 > 0) & (m2 > 0)) | (boxes.L[:, 3] < lx)), 3, split)
+        split = np.where(~monotone & (np.argmax(termsc, axis=1) == 3), 3, split)
     split = np.where(boxes.L[:, 2] < 2, 2, split)  # theta into quarters first
     return proven, refuted, split
 

@@ -42,6 +42,7 @@ __all__ = [
     "BoxForms",
     "box_forms",
     "taylor_lower",
+    "taylor_lower_t",
     "split_dimension",
     "Dual2",
     "jacobian_lower",
@@ -431,6 +432,52 @@ def taylor_lower(f, t, sign=1.0, swap=False):
             terms[:, k] = _up(terms[:, k] + e)
     err = _up(_up(terms[:, 0] + terms[:, 1]) + terms[:, 2])
     return np.nextafter(hc.v.lo - err, -np.inf), terms
+
+
+def taylor_lower_t(f, tc, ht, sign=1.0, swap=False):
+    """Lower bound of sign * D(alpha + t beta) over each box and t in [tc - ht, tc + ht].
+
+    The second-order Taylor form in (u, v, theta, t) about (centre, tc): h is exactly
+    quadratic in t, h(x, t) = h(x, tc) + 2 d g(x) + C(x) d^2 with d = t - tc, g = h_t / 2.
+    So h >= [Taylor lower bound of h(., tc) over the box] - 2 ht G - ht^2 max(-C, 0),
+    G >= |g| over the box: the smaller of g's natural enclosure and its mean value form
+    |g(centre)| + sum_k |grad_k g(box)| w_k.
+
+    Parameters
+    ----------
+    f : BoxForms
+    tc, ht : (N,) float64
+        Centre of each box's t-range (exact floats) and an upper bound of its half-width.
+    sign, swap : as :func:`taylor_lower`
+
+    Returns
+    -------
+    lower : (N,) float64
+    terms : (N, 4) float64
+        Each dimension's share of the error (u, v, theta, t), to choose the split.
+    """
+    lower, terms3 = taylor_lower(f, tc, sign, swap)
+    a, b = (f.beta, f.alpha) if swap else (f.alpha, f.beta)
+    ac, bc = (f.beta_c, f.alpha_c) if swap else (f.alpha_c, f.beta_c)
+    tp = point(tc)
+    z = [Dual(x.v, x.g) + Dual(y.v, y.g) * tp for x, y in zip(a, b)]
+    bd = [Dual(y.v, y.g) for y in b]
+    g = ((bd[0] * z[2] + z[0] * bd[2]) * 0.5 - bd[1] * z[1]) * sign
+    zc = [x.v + y.v * tp for x, y in zip(ac, bc)]
+    gc = ((bc[0].v * zc[2] + zc[0] * bc[2].v) * 0.5 - bc[1].v * zc[1]) * sign
+    cb = (b[0].v * b[2].v - b[1].v.square()) * sign  # C over the box
+    n = len(tc)
+    w = (f.hu, f.hv, f.hth)
+    gterms = np.stack([_up(_mag(g.d[k], n) * w[k]) for k in range(3)], axis=1)
+    G = np.minimum(g.v.magnitude(), _up(gc.magnitude() + _up(_up(gterms[:, 0] + gterms[:, 1]) + gterms[:, 2])))
+    tterm = _up(_up(2.0 * ht) * gc.magnitude())
+    tterm = _up(tterm + _up(_up(ht * ht) * np.maximum(-cb.lo, 0.0)))
+    extra = _up(_up(2.0 * ht) * np.maximum(G - gc.magnitude(), 0.0))  # the spatial variation of g
+    terms = np.concatenate([terms3, tterm[:, None]], axis=1)
+    err = _up(tterm + extra)
+    share = _up(_up(2.0 * ht)[:, None] * gterms)
+    terms[:, :3] = _up(terms[:, :3] + share)
+    return np.nextafter(lower - err, -np.inf), terms
 
 
 def split_dimension(f, terms):
