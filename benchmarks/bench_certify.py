@@ -5,12 +5,15 @@ Prints, from one run:
 1. one box evaluation (D at the centre and its gradient over the box, the mean-value test)
    in arb balls (python-flint), in mpmath's ``iv`` intervals, and per box in the float64
    interval arrays over a batch of 4096 boxes: the figures behind the choice of library;
-2. per valence (BCLSS, default n = 5, 7..18): the certified r_min / r_max, boxes, depth and
-   CPU seconds, beside the sampled computation of the same bounds
-   (generator.shape_chart.valence_chart without the chart, the peer);
+2. per valence (BCLSS, default n = 5, 7..18): the certified r_min / r_max (the widths and box
+   budget of ``bclss-tables certify``) and the monotone-row flags psi3_elliptic /
+   psi45_hyperbolic, with boxes, depth and CPU seconds, beside the sampled computation of the
+   same bounds (generator.shape_chart.valence_chart without the chart, the peer);
 3. the checker (decode + re-prove every box, no search) over the same certificates.
 
-Goals: certify under 10 minutes for n = 5, 7..18 on 2 cores, the checker under 1 minute.
+Goals: certify under 10 minutes for n = 5, 7..18 on 2 cores, the checker under 1 minute. The
+run is serial, so its CPU total bounds the time on 2 cores from above (the CLI's ``--workers 2``
+splits the valences between two processes).
 
     python benchmarks/bench_certify.py [--valence 5,7-18] [--scheme bclss]
 """
@@ -93,7 +96,8 @@ def bench_one_box(poly):
 def main():
     from bclss_runtime.table_file import load_tables
     from generator.certificates import check_leaves, decode, roots_for
-    from generator.certify import certify_bound
+    from generator.certificate_tables import FLAG_BOXES, MAX_BOXES, WIDTHS
+    from generator.certify import certify_bound, prove
     from generator.cli import parse_valences
     from generator.enclosures import patch_polynomials
     from generator.shape_chart import valence_chart
@@ -110,33 +114,49 @@ def main():
         print(f"   {name:58s} {sec * 1e3:9.3f} ms")
 
     print(f"\n2. certify ({args.scheme}) beside the sampled computation (valence_chart, chart=False)")
-    print("    n  bound  enclosure                          width     boxes  depth  cert s  sampled s")
-    certs, total, total_s = [], 0.0, 0.0
+    print("    n  claim             enclosure                          width     boxes  depth  cert s  sampled s")
+    proofs, total, total_s, w0 = [], 0.0, 0.0, time.perf_counter()
     for n in valences:
         t0 = time.process_time()
         valence_chart(n, args.scheme, chart=False)
         sampled = time.process_time() - t0
         total_s += sampled
-        for kind in ("min", "max"):
-            val = float(tables.get(n, args.scheme, f"r_{kind}"))
-            at = np.asarray(tables.get(n, args.scheme, f"r_{kind}_at"), dtype=float)
+        poly = patch_polynomials(n, args.scheme)
+        for flag, kind in (("psi3_elliptic", "min"), ("psi45_hyperbolic", "max")):
+            if not int(tables.get(n, args.scheme, flag)):
+                continue
             t0 = time.process_time()
-            c = certify_bound(n, args.scheme, kind, val, at)
+            res = prove(poly, kind, 0.0, max_boxes=FLAG_BOXES)
             sec = time.process_time() - t0
             total += sec
-            certs.append(c)
-            print(f"   {n:2d}  r_{kind}  [{c.lower:.12f}, {c.upper:.12f}]  {c.upper - c.lower:.1e}  {c.proof.leaves:7d}"
-                  f"  {c.proof.depth:5d}  {sec:6.1f}  {sampled if kind == 'min' else 0:9.1f}")
-    print(f"   total certify {total:.1f} s CPU (goal: under 600 s on 2 cores), sampled {total_s:.1f} s CPU")
+            if res.ok:
+                proofs.append((n, kind, 0.0, res.tree))
+            print(f"   {n:2d}  {flag:16s}  {'proven' if res.ok else 'NOT PROVEN':34s}  {'':7s}  {res.leaves:7d}"
+                  f"  {res.depth:5d}  {sec:6.1f}")
+        for kind in ("min", "max"):
+            val = float(tables.get(n, args.scheme, f"r_{kind}"))
+            if val in (0.0, 1.0):
+                continue
+            at = np.asarray(tables.get(n, args.scheme, f"r_{kind}_at"), dtype=float)
+            t0 = time.process_time()
+            c = certify_bound(n, args.scheme, kind, val, at, widths=WIDTHS, max_boxes=MAX_BOXES)
+            sec = time.process_time() - t0
+            total += sec
+            proofs.append((n, kind, c.T, c.proof.tree))
+            print(f"   {n:2d}  r_{kind:14s}  [{c.lower:.12f}, {c.upper:.12f}]  {c.upper - c.lower:.1e}"
+                  f"  {c.proof.leaves:7d}  {c.proof.depth:5d}  {sec:6.1f}  {sampled if kind == 'min' else 0:9.1f}")
+    print(f"   total certify {total:.1f} s CPU, {time.perf_counter() - w0:.1f} s wall with the sampled peer "
+          f"(goal: under 600 s on 2 cores); sampled {total_s:.1f} s CPU")
 
     print("\n3. checker (decode + re-prove every box, no search)")
-    t0 = time.process_time()
+    t0, w0 = time.process_time(), time.perf_counter()
     boxes = 0
-    for c in certs:
-        leaves = decode(c.proof.tree, roots_for(c.kind))
-        check_leaves(patch_polynomials(c.n, c.scheme), leaves, c.kind, c.T)
+    for n, kind, T, tree in proofs:
+        leaves = decode(tree, roots_for(kind))
+        check_leaves(patch_polynomials(n, args.scheme), leaves, kind, T)
         boxes += len(leaves)
-    print(f"   {boxes} boxes re-proven in {time.process_time() - t0:.1f} s CPU (goal: under 60 s)")
+    print(f"   {boxes} boxes re-proven in {time.process_time() - t0:.1f} s CPU, {time.perf_counter() - w0:.1f} s wall "
+          f"(goal: under 60 s)")
 
 
 if __name__ == "__main__":

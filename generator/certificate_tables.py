@@ -33,9 +33,10 @@ from .enclosures import ARB_PREC, patch_polynomials
 __all__ = ["GROUP", "certify_valence", "certify_datasets", "verify_certificates", "structure_witness"]
 
 GROUP = "bclss/certificates"
-CERTIFIED_RANGE = (5, 18)  # enclosures of r_min / r_max; regularity and structure for all
-WIDTHS = (4e-9, 1e-7, 4e-6)  # enclosure widths tried in turn
-MAX_BOXES = 300_000  # per attempt
+CERTIFIED_RANGE = (5, 24)  # enclosures of r_min / r_max where they are not 0 or 1; the rest for all
+WIDTHS = (4e-9, 1e-7)  # enclosure widths tried in turn (4e-9 closes for every BCLSS n = 5, 7..24)
+MAX_BOXES = 1_500_000  # boxes tested per attempt (the largest proof, n = 18's r_min, tests about 230k)
+FLAG_BOXES = 1_000_000  # per monotone-row flag (the largest, Loop n = 64's psi45_hyperbolic, about 320k)
 
 
 def _prefix(n, scheme):
@@ -80,10 +81,10 @@ def certify_valence(n, scheme, tables, bounds=True):
                                                 "leaves": jac.leaves, "depth": jac.depth})
         out[f"{p}/jacobian_sign"] = (np.int64(sign), {"meaning": "sign of the Jacobian of the characteristic map"})
     for flag, kind in (("psi3_elliptic", "min"), ("psi45_hyperbolic", "max")):
-        # the table claims it (D > 0 at r = 0 / D < 0 at r = 1): tried where bounds are certified,
-        # with a small budget (near the valences where a flag flips the margins are tiny)
-        if bounds and n <= CERTIFIED_RANGE[1] and int(tables.get(n, scheme, flag)):
-            res = prove(poly, kind, 0.0, max_boxes=20_000)
+        # wherever the table claims it (D > 0 at r = 0 / D < 0 at r = 1 for every theta); where it
+        # says 0, the structure witness below (D < 0 at r = 0 / D > 0 at r = 1) proves that
+        if int(tables.get(n, scheme, flag)):
+            res = prove(poly, kind, 0.0, max_boxes=FLAG_BOXES)
             if res.ok:
                 out[f"{p}/{flag}_tree"] = (res.tree, {"meaning": "bisection tree of: D > 0 at r = 0" if kind == "min"
                                                       else "bisection tree of: D < 0 at r = 1, every theta",
@@ -220,6 +221,13 @@ def verify_certificates(tables, log=print):
                 if not int(tables.get(n, scheme, flag)):
                     raise CertificateError(f"{where}: the table's {flag} = 0 contradicts its certificate")
                 checked += 1
+        if {"psi3_elliptic_tree", "psi45_hyperbolic_tree"} <= have and not int(tables.get(n, scheme, "rows_monotone")):
+            raise CertificateError(f"{where}: the table's rows_monotone = 0 contradicts the proven psi3_elliptic "
+                                   "and psi45_hyperbolic")
+        # a structure witness disproves a flag: D < 0 at r = 0 (psi3_elliptic), D > 0 at r = 1 (psi45_hyperbolic)
+        for key, flag in (("r_min_zero_witness", "psi3_elliptic"), ("r_max_one_witness", "psi45_hyperbolic")):
+            if key in have and (int(tables.get(n, scheme, flag)) or int(tables.get(n, scheme, "rows_monotone"))):
+                raise CertificateError(f"{where}: the table sets {flag} or rows_monotone, but {key} disproves it")
         for key, kind in (("r_max_one_witness", "max"), ("r_min_zero_witness", "min")):
             if key in have:
                 w = [float(x) for x in tables.dataset(f"{p}/{key}")]

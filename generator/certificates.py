@@ -128,6 +128,13 @@ def check_leaves(poly, leaves, kind, T=0.0, sign=1, batch=4096):
     CertificateError
         A leaf box is not proven by the box tests (or the claim is refuted at its centre).
     """
+    from .certify import one_blas_thread
+
+    with one_blas_thread():
+        _check_leaves(poly, leaves, kind, T, sign, batch)
+
+
+def _check_leaves(poly, leaves, kind, T, sign, batch):
     from .certify import test_boxes, test_jacobian
 
     for a in range(0, len(leaves), batch):

@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from flint import arb, ctx
 
-from .curvature_enclosure import (box_forms, e_forms, jacobian_lower, quadratic_parts, split_dimension,
-                                  taylor_lower, taylor_lower_t, theta_free_parts)
+from .curvature_enclosure import (box_forms, definite_lower, e_forms, flag_forms, jacobian_lower, quadratic_parts,
+                                  split_dimension, taylor2_square, taylor_lower, taylor_lower_t, theta_free_parts)
 from .enclosures import ARB_PREC, evaluate_point_arb, patch_polynomials
 from .interval_arrays import point
 
@@ -103,6 +103,8 @@ def test_boxes(poly, boxes, kind, T):
     split : (N,) int64
         Suggested bisection dimension for unproven boxes.
     """
+    if T == 0:
+        return _test_flag_boxes(poly, boxes, kind)
     f = box_forms(poly, boxes.tri, boxes.L[:, 0], boxes.i[:, 0], boxes.L[:, 1], boxes.i[:, 1],
                   boxes.L[:, 2], boxes.i[:, 2])
     f.alpha_v = [x.v for x in f.alpha]
@@ -143,10 +145,33 @@ def test_boxes(poly, boxes, kind, T):
     # split by the largest error term: of the deciding end where h is monotone, else of the centre form
     end_terms = np.where(inc[:, None], terms1, terms2)
     monotone = dec | inc
-    split = split_dimension(f, np.where(monotone[:, None], end_terms, termsc[:, :3]))
-    if T > 0:  # a t-range of one point is never split
-        split = np.where(~monotone & (np.argmax(termsc, axis=1) == 3), 3, split)
+    split = np.argmax(np.where(monotone[:, None], end_terms, termsc[:, :3]), axis=1)
+    split = np.where(~monotone & (np.argmax(termsc, axis=1) == 3), 3, split)
     split = np.where(boxes.L[:, 2] < 2, 2, split)  # theta into quarters first
+    return proven, refuted, split
+
+
+def _test_flag_boxes(poly, boxes, kind):
+    """:func:`test_boxes` at t = 0: D(psi3) > 0 ("min") or D(beta) < 0 for every theta ("max").
+
+    Neither depends on the box's theta: "min" has no theta, and "max" holds for every theta
+    iff -M is positive definite (:func:`generator.curvature_enclosure.definite_lower`), so
+    boxes are split in (s, tau) only.
+    """
+    modes = (2,) if kind == "min" else (3, 4)
+    f = flag_forms(poly, boxes.tri, boxes.L[:, 0], boxes.i[:, 0], boxes.L[:, 1], boxes.i[:, 1], modes)
+    if kind == "min":
+        a, ac = f.alpha, f.alpha_c
+        lower, terms = taylor2_square(a[0] * a[2] - a[1] * a[1], ac[0] * ac[2] - ac[1] * ac[1], f)
+        natural = quadratic_parts([x.v for x in a], [x.v for x in a])[0].lo > 0
+        proven = natural | (lower > 0)
+        refuted = (ac[0].v * ac[2].v - ac[1].v.square()).hi < 0
+    else:
+        m11, mdet, t11, terms, c11, cdet = definite_lower(f)
+        proven = (m11 > 0) & (mdet > 0)
+        refuted = (c11 < 0) | (cdet < 0)
+        terms = np.where((m11 > 0)[:, None], terms, t11)
+    split = np.argmax(terms[:, :2], axis=1)
     return proven, refuted, split
 
 
@@ -223,6 +248,18 @@ class ProofResult:
     failed_box: tuple = field(default=None)
 
 
+def one_blas_thread():
+    """Context: BLAS on one thread.
+
+    The box tests multiply matrices of a few hundred rows by 15 columns (one per patch);
+    OpenBLAS's threads cost more than they save there (a box test took 2.5x the CPU time
+    with them on the shared 2-core machine: 246 ms against 100 ms per 4096 boxes).
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(1, user_api="blas")
+
+
 def prove(poly, kind, T=0.0, max_depth=90, batch=4096, max_boxes=2_000_000, sign=1, log=None):
     """Branch and bound for one claim (kind "min", "max" or "jacobian").
 
@@ -230,6 +267,11 @@ def prove(poly, kind, T=0.0, max_depth=90, batch=4096, max_boxes=2_000_000, sign
     -------
     ProofResult
     """
+    with one_blas_thread():
+        return _prove(poly, kind, T, max_depth, batch, max_boxes, sign, log)
+
+
+def _prove(poly, kind, T, max_depth, batch, max_boxes, sign, log):
     t0 = time.process_time()
     if kind == "jacobian":
         roots = Boxes(np.arange(12), np.zeros((12, DIMS), np.int64), np.zeros((12, DIMS), np.int64))

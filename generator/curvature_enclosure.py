@@ -28,6 +28,7 @@ same code on single points, arb balls):
 import numpy as np
 from flint import arb, fmpq
 
+from .duals import _HK, Dual, Dual2, _add, _mul, _sub, _square  # noqa: F401 (Dual, Dual2 re-exported)
 from .enclosures import DERIV_INDEX, MONOMIALS
 from .interval_arrays import Intervals, point
 
@@ -41,108 +42,18 @@ __all__ = [
     "box_geometry",
     "BoxForms",
     "box_forms",
+    "flag_forms",
     "taylor_lower",
     "taylor_lower_t",
+    "taylor2_square",
+    "square_frame",
+    "definite_lower",
     "split_dimension",
     "Dual2",
     "jacobian_lower",
 ]
 
 _MONO = [tuple(int(e) for e in m) for m in MONOMIALS]
-
-
-class Dual:
-    """A value with partial derivatives (forward mode), over Intervals or arb.
-
-    ``d`` is a tuple of partials (None = exactly zero).
-    """
-
-    __slots__ = ("v", "d")
-
-    def __init__(self, v, d):
-        self.v = v
-        self.d = tuple(d)
-
-    def __add__(self, o):
-        if not isinstance(o, Dual):
-            return Dual(self.v + o, self.d)
-        return Dual(self.v + o.v, tuple(_add(a, b) for a, b in zip(self.d, o.d)))
-
-    def __sub__(self, o):
-        if not isinstance(o, Dual):
-            return Dual(self.v - o, self.d)
-        return Dual(self.v - o.v, tuple(_sub(a, b) for a, b in zip(self.d, o.d)))
-
-    def __neg__(self):
-        return Dual(-self.v, tuple(None if a is None else -a for a in self.d))
-
-    def __mul__(self, o):
-        if not isinstance(o, Dual):
-            return Dual(self.v * o, tuple(None if a is None else a * o for a in self.d))
-        return Dual(self.v * o.v, tuple(_add(None if a is None else a * o.v, None if b is None else self.v * b)
-                                        for a, b in zip(self.d, o.d)))
-
-    __rmul__ = __mul__
-
-    def square(self):
-        v2 = self.v * 2
-        return Dual(_square(self.v), tuple(None if a is None else a * v2 for a in self.d))
-
-
-class Dual2:
-    """A value with gradient and Hessian in (u, v, theta), over Intervals.
-
-    ``g``: 3 partials, ``H``: dict (j, k), j <= k, of second partials (None = zero).
-    """
-
-    __slots__ = ("v", "g", "H")
-
-    def __init__(self, v, g, H):
-        self.v, self.g, self.H = v, tuple(g), dict(H)
-
-    def __add__(self, o):
-        return Dual2(self.v + o.v, tuple(_add(a, b) for a, b in zip(self.g, o.g)),
-                     {k: _add(self.H.get(k), o.H.get(k)) for k in _HK})
-
-    def __sub__(self, o):
-        return Dual2(self.v - o.v, tuple(_sub(a, b) for a, b in zip(self.g, o.g)),
-                     {k: _sub(self.H.get(k), o.H.get(k)) for k in _HK})
-
-    def __mul__(self, o):
-        if not isinstance(o, Dual2):  # a constant (float or Intervals)
-            return Dual2(self.v * o, tuple(_mul(a, o) for a in self.g), {k: _mul(h, o) for k, h in self.H.items()})
-        g = tuple(_add(_mul(a, o.v), _mul(b, self.v)) for a, b in zip(self.g, o.g))
-        H = {}
-        for j, k in _HK:
-            h = _add(_mul(self.H.get((j, k)), o.v), _mul(o.H.get((j, k)), self.v))
-            h = _add(h, _mul(self.g[j], o.g[k]))
-            h = _add(h, _mul(self.g[k], o.g[j]))
-            H[(j, k)] = h
-        return Dual2(self.v * o.v, g, H)
-
-    __rmul__ = __mul__
-
-    def square(self):
-        return self * self
-
-
-_HK = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-
-
-def _mul(a, b):
-    return None if a is None or b is None else a * b
-
-
-def _add(a, b):
-    return b if a is None else a if b is None else a + b
-
-
-def _sub(a, b):
-    return (None if b is None else -b) if a is None else a if b is None else a - b
-
-
-def _square(x):
-    return x.square() if isinstance(x, (Intervals, Dual)) else x * x
 
 
 def _split_coeffs(coeffs, nd):
@@ -325,10 +236,22 @@ def box_geometry(Ls, i_s, Lt, i_t):
     return Intervals(s1, s1 + ws), v, point(sc), vc, hs, hv, hs * (t1 + wt) >= (1.0 - sc) * ht
 
 
+def square_frame(Ls, i_s, Lt, i_t):
+    """The boxes in the collapsed square itself: (S, Tau, sc, tc, hs, ht).
+
+    S, Tau : Intervals (N,) the box's s- and tau-ranges; sc, tc : (N,) float64 its centre;
+    hs, ht : (N,) float64 its half-widths (all exact: dyadic).
+    """
+    ws, wt = 2.0 ** -np.asarray(Ls, np.float64), 2.0 ** -np.asarray(Lt, np.float64)
+    s1, t1 = i_s * ws, i_t * wt
+    return Intervals(s1, s1 + ws), Intervals(t1, t1 + wt), s1 + ws / 2, t1 + wt / 2, ws / 2, wt / 2
+
+
 class BoxForms:
     """alpha_a, beta_a over the Taylor boxes (Dual2 in u, v, theta) and at the centres (Dual)."""
 
-    __slots__ = ("alpha", "beta", "alpha_c", "beta_c", "hu", "hv", "hth", "J", "Jc", "E4", "E5", "alpha_v", "v_by_s")
+    __slots__ = ("alpha", "beta", "alpha_c", "beta_c", "hu", "hv", "hth", "J", "Jc", "E4", "E5", "alpha_v", "v_by_s",
+                 "E45", "E45c", "sq")
 
     def __init__(self, **kw):
         for k, v in kw.items():
@@ -377,7 +300,36 @@ def box_forms(poly, tri, Ls, i_s, Lt, i_t, Lth, i_th):
     beta_c = [Cd * a + Sd * b for a, b in zip(E4c, E5c)]
     hth = np.nextafter(np.pi, np.inf) * 2.0 ** -np.asarray(Lth, np.float64)
     return BoxForms(alpha=E3, beta=beta, alpha_c=E3c, beta_c=beta_c, hu=hu, hv=hv, hth=hth, J=J, Jc=Jc,
-                    E4=[x.v for x in E4], E5=[x.v for x in E5], alpha_v=[x.v for x in E3], v_by_s=v_by_s)
+                    E4=[x.v for x in E4], E5=[x.v for x in E5], alpha_v=[x.v for x in E3], v_by_s=v_by_s,
+                    E45=(E4, E5), E45c=(E4c, E5c), sq=square_frame(Ls, i_s, Lt, i_t))
+
+
+def flag_forms(poly, tri, Ls, i_s, Lt, i_t, modes):
+    """The e-forms of some modes only, over boxes in (s, tau) (the claims at r = 0 or r = 1).
+
+    Parameters
+    ----------
+    modes : tuple of int
+        (2,) for psi3 (``alpha``, ``alpha_c``) or (3, 4) for psi4, psi5 (``E45``, ``E45c``).
+
+    Returns
+    -------
+    BoxForms
+        With those fields, the half-widths ``hu``, ``hv`` (``hth`` = 0) and ``v_by_s``.
+    """
+    u, v, uc, vc, hu, hv, v_by_s = box_geometry(Ls, i_s, Lt, i_t)
+    vals = mode_derivatives(poly.coeffs, tri, u, v, 4)
+    valc = mode_derivatives(poly.coeffs, tri, uc, vc, 3)
+    P = {i: _dual2_mode(vals, i) for i in (0, 1) + tuple(modes)}
+    Pc = {i: _dual_mode(valc, i) for i in (0, 1) + tuple(modes)}
+    E = [e_forms(P[0], P[1], P[i])[0] for i in modes]
+    Ec = [e_forms(Pc[0], Pc[1], Pc[i])[0] for i in modes]
+    f = BoxForms(hu=hu, hv=hv, hth=np.zeros(len(hu)), v_by_s=v_by_s, sq=square_frame(Ls, i_s, Lt, i_t))
+    if tuple(modes) == (2,):
+        f.alpha, f.alpha_c = E[0], Ec[0]
+    else:
+        f.E45, f.E45c = tuple(E), tuple(Ec)
+    return f
 
 
 def _up(x):
@@ -418,8 +370,48 @@ def taylor_lower(f, t, sign=1.0, swap=False):
     h = (z[0] * z[2] - z[1] * z[1]) * sign
     zc = [x + y * tp for x, y in zip(ac, bc)]
     hc = (zc[0] * zc[2] - zc[1] * zc[1]) * sign
-    n = len(t)
-    w = (f.hu, f.hv, f.hth)
+    return taylor2_square(h, hc, f)
+
+
+def taylor2_square(h, hc, f):
+    """:func:`_taylor2` in the box's own coordinates (s, tau, theta) of the collapsed square.
+
+    h(s, tau) = h(u = s, v = (1 - s) tau): h_s = h_u - tau h_v, h_tau = (1 - s) h_v,
+    h_ss = h_uu - 2 tau h_uv + tau^2 h_vv, h_stau = (1 - s)(h_uv - tau h_vv) - h_v,
+    h_tautau = (1 - s)^2 h_vv, h_stheta = h_utheta - tau h_vtheta, h_tautheta = (1 - s) h_vtheta.
+    The gradient at the centre (sc, tc), the Hessian over the box (u, v derivatives over the
+    rectangle that holds its image; s, tau over the box). Unlike a Taylor form in (u, v) over
+    that rectangle, it never reaches beyond the patch: a box on the edge u + v = 1 where
+    D is largest (Loop's r_max) sees no continuation of the patch polynomial beyond it.
+
+    Returns
+    -------
+    lower : (N,) float64
+    terms : (N, 3) float64
+        The error shares of s, tau and theta.
+    """
+    S, Tau, sc, tc, hs, ht = f.sq
+    one_s = Intervals(1.0 - S.hi, 1.0 - S.lo)  # exact: dyadic in [0, 1]
+    gu, gv, gth = hc.d
+    tcp, one_sc = point(tc), point(1.0 - sc)
+    gc = (_sub(gu, _mul(gv, tcp)), _mul(gv, one_sc), gth)
+    H = h.H
+    Huu, Huv, Hvv = H.get((0, 0)), H.get((0, 1)), H.get((1, 1))
+    Hut, Hvt = H.get((0, 2)), H.get((1, 2))
+    tau2 = Tau.square()
+    H2 = {(0, 0): _add(_sub(Huu, _mul(_mul(Huv, Tau), 2.0)), _mul(Hvv, tau2)),
+          (0, 1): _sub(_mul(_sub(Huv, _mul(Hvv, Tau)), one_s), h.g[1]),
+          (1, 1): _mul(Hvv, one_s.square()),
+          (0, 2): _sub(Hut, _mul(Hvt, Tau)),
+          (1, 2): _mul(Hvt, one_s),
+          (2, 2): H.get((2, 2))}
+    return _taylor2(Dual2(h.v, (None, None, None), H2), Dual(hc.v, gc), (hs, ht, f.hth))
+
+
+def _taylor2(h, hc, w):
+    """Second-order Taylor lower bound of a Dual2 ``h`` over boxes of half-widths ``w`` about
+    centres where it is the Dual ``hc``; also each dimension's share of the error."""
+    n = len(w[0])
     terms = np.zeros((n, 3))
     for k in range(3):
         terms[:, k] = _up(_mag(hc.d[k], n) * w[k])
@@ -467,8 +459,11 @@ def taylor_lower_t(f, tc, ht, sign=1.0, swap=False):
     gc = ((bc[0].v * zc[2] + zc[0] * bc[2].v) * 0.5 - bc[1].v * zc[1]) * sign
     cb = (b[0].v * b[2].v - b[1].v.square()) * sign  # C over the box
     n = len(tc)
-    w = (f.hu, f.hv, f.hth)
-    gterms = np.stack([_up(_mag(g.d[k], n) * w[k]) for k in range(3)], axis=1)
+    S, Tau, _, _, hs, hts = f.sq
+    gs = _sub(g.d[0], _mul(g.d[1], Tau))  # g_s = g_u - tau g_v, g_tau = (1 - s) g_v over the box
+    gt = _mul(g.d[1], Intervals(1.0 - S.hi, 1.0 - S.lo))
+    w = (hs, hts, f.hth)
+    gterms = np.stack([_up(_mag(x, n) * wk) for x, wk in zip((gs, gt, g.d[2]), w)], axis=1)
     G = np.minimum(g.v.magnitude(), _up(gc.magnitude() + _up(_up(gterms[:, 0] + gterms[:, 1]) + gterms[:, 2])))
     tterm = _up(_up(2.0 * ht) * gc.magnitude())
     tterm = _up(tterm + _up(_up(ht * ht) * np.maximum(-cb.lo, 0.0)))
@@ -480,8 +475,42 @@ def taylor_lower_t(f, tc, ht, sign=1.0, swap=False):
     return np.nextafter(lower - err, -np.inf), terms
 
 
+def definite_lower(f):
+    """Lower bounds of -M11 and det M over each box: -M > 0 means D(beta) < 0 for every theta.
+
+    M is the 2x2 matrix of D's bilinear form on (E4, E5), C(theta) = (cos, sin) M (cos, sin)^T
+    (:func:`theta_free_parts`); -M is positive definite iff -M11 > 0 and det M > 0
+    (Sylvester). Both by the second-order Taylor form in (s, tau) (:func:`taylor2_square`),
+    so no split in theta is needed.
+
+    Returns
+    -------
+    m11, det : (N,) float64
+        Lower bounds of -M11 and of det M.
+    terms11, terms_det : (N, 3) float64
+        Their error shares (u, v, theta; the last is 0).
+    m11_centre, det_centre : (N,) float64
+        Upper bounds of -M11 and det M at the box centres: one below 0 disproves the claim
+        there (some theta has D(beta) > 0).
+    """
+    (E4, E5), (E4c, E5c) = f.E45, f.E45c
+    out = []
+    for P, Q in ((E4, E5), (E4c, E5c)):
+        m11 = P[0] * P[2] - P[1] * P[1]
+        m22 = Q[0] * Q[2] - Q[1] * Q[1]
+        m12 = (P[0] * Q[2] + Q[0] * P[2]) * 0.5 - P[1] * Q[1]
+        out.append((m11 * -1.0, m11 * m22 - m12 * m12))
+    lo11, t11 = taylor2_square(out[0][0], out[1][0], f)
+    lod, td = taylor2_square(out[0][1], out[1][1], f)
+    return lo11, lod, t11, td, out[1][0].v.hi, out[1][1].v.hi
+
+
 def split_dimension(f, terms):
-    """Box dimension (0 s, 1 tau, 2 theta) to bisect, from error terms in (u, v[, theta])."""
+    """Box dimension (0 s, 1 tau, 2 theta) to bisect, from error terms in (u, v[, theta]).
+
+    (The Taylor forms of :func:`taylor_lower` give their terms in (s, tau, theta) already:
+    their largest is the dimension to split.)
+    """
     k = np.argmax(terms, axis=1)
     return np.where((k == 1) & f.v_by_s, 0, k)
 

@@ -16,8 +16,8 @@ from generator.certificate_tables import structure_witness
 from generator.certify import _uv, certify_bound, d_at_arb, prove
 from generator.enclosures import patch_polynomials
 
-# the valences whose enclosures close (n = 9..18 stop undecided at 300k boxes: docs/certified_bounds.md)
-CERTIFIED = [5, 7, 8]
+# every BCLSS valence with a bound strictly inside (0, 1): r_min for n <= 24, r_max for n <= 18
+CERTIFIED = [5] + list(range(7, 25))
 
 
 def _float_D(n, scheme, tri, u, v, theta, r):
@@ -64,9 +64,36 @@ def _check(n, scheme, kind, shipped_tables):
 
 @pytest.mark.exhaustive
 @pytest.mark.parametrize("kind", ["min", "max"])
-@pytest.mark.parametrize("n", CERTIFIED if FULL else [5])
+@pytest.mark.parametrize("n", CERTIFIED if FULL else [5, 13])
 def test_enclosures_contain_the_shipped_bounds(n, kind, shipped_tables):
+    if kind == "max" and n > 18:
+        assert float(shipped_tables.get(n, "bclss", "r_max")) == 1.0  # witnessed, no enclosure
+        return
     _check(n, "bclss", kind, shipped_tables)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n,scheme,kind,expect", [
+    (18, "bclss", "max", True),   # psi45_hyperbolic = 1 in the table
+    (19, "bclss", "max", False),  # 0: the table's r_max = 1 witness has D > 0 at r = 1
+    (24, "bclss", "min", True),   # psi3_elliptic = 1
+    (25, "bclss", "min", False),  # 0: r_min = 0, a point with D < 0 at r = 0
+    (40, "loop", "max", True),    # Loop's psi45_hyperbolic = 1 up to 64
+])
+def test_monotone_row_flags_proven_or_refuted_as_the_table_says(n, scheme, kind, expect, shipped_tables):
+    flag = "psi3_elliptic" if kind == "min" else "psi45_hyperbolic"
+    assert int(shipped_tables.get(n, scheme, flag)) == int(expect)  # the sampled generator's verdict
+    res = prove(patch_polynomials(n, scheme), kind, 0.0, max_boxes=400_000)
+    assert res.ok == expect, res.failure
+    if not expect:
+        assert "refuted" in res.failure  # a centre with the wrong sign, found at once
+    else:
+        leaves = decode(res.tree, roots_for(kind))
+        assert len(leaves) == res.leaves
+        check_leaves(patch_polynomials(n, scheme), leaves, kind, 0.0)
+        if kind == "max":  # the same tree does not prove D < 0 on a range of r below 1
+            with pytest.raises(CertificateError, match="not proven"):
+                check_leaves(patch_polynomials(n, scheme), leaves, kind, 0.5)
 
 
 @pytest.mark.slow
