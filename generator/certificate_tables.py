@@ -15,7 +15,8 @@ One digest group ``bclss/certificates`` (tables/SCHEMA.md), per valence and sche
   one root in (0, 1));
 - where r_max = 1 (or r_min = 0) is the claim: ``r_max_one_witness`` (4,) f8
   (patch, u, v, theta) with D > 0 at r = 1, ``r_min_zero_witness`` (3,) f8 (patch, u, v)
-  with D < 0 at r = 0.
+  with D < 0 at r = 0; they also disprove psi45_hyperbolic (psi3_elliptic), so every flag
+  of the table is proven either way.
 
 :func:`certify_datasets` computes them (deterministic: same inputs, same bytes);
 :func:`verify_certificates` re-proves every stored box without a search, re-evaluates

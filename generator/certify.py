@@ -135,7 +135,7 @@ def test_boxes(poly, boxes, kind, T):
     e1 = _t_remainder(wt, -d1.lo, C.lo)
     e2 = _t_remainder(wt, d2.hi, C.lo)
     tend = (np.nextafter(m1 - e1, -np.inf) > 0) | (np.nextafter(m2 - e2, -np.inf) > 0)
-    # second-order Taylor form in (u, v, theta, t) about the box centre
+    # second-order Taylor form in (s, tau, theta, t) about the box centre
     tc = 0.5 * t1 + 0.5 * t2
     ht = np.nextafter(np.maximum(tc - t1, t2 - tc), np.inf)
     mc, termsc = taylor_lower_t(f, tc, ht, sign, swap)

@@ -306,9 +306,10 @@ def build_parser():
     t.add_argument("--certified", action="store_true",
                    help="print the proven enclosures stored by bclss-tables certify beside the paper")
     t.set_defaults(func=_cmd_table1)
-    k = sub.add_parser("certify", help="prove r_min / r_max (n = 5, 7..18), regularity and structure; "
-                                       "store the certificates in the table file")
-    k.add_argument("--valence", default="5-64", help="valences (default 5-64; enclosures for 5..18 only)")
+    k = sub.add_parser("certify", help="prove r_min / r_max (n = 5, 7..24, where not 0 or 1), regularity, "
+                                       "structure and the monotone-row flags; store the certificates in the table file")
+    k.add_argument("--valence", default="5-64", help="valences (default 5-64; enclosures for 5..24 only; the file's "
+                                                     "certificates are replaced, so give them all)")
     k.add_argument("--scheme", choices=("bclss", "loop", "both"), default="both")
     k.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     k.add_argument("--loop-bounds", action="store_true",

@@ -11,7 +11,8 @@ from generator.certificate_tables import certify_datasets, rewrite_with, verify_
 from generator.certificates import CertificateError
 from generator.cli import main
 
-# the certify fixture: one certify run of n = 5, 22, 30 (about 20 s) shared by the module
+# the certify fixture: one certify run of n = 5, 22, 30 (about 15 s: n = 22's r_min enclosure is the
+# largest part) shared by the module
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +97,7 @@ def test_shipped_enclosures_contain_the_shipped_bounds(shipped_tables):
         lower, upper = (float(x) for x in shipped_tables.dataset(name))
         value = float(shipped_tables.get(n, scheme, item))
         assert lower <= value <= upper, name
-        assert upper - lower <= 4e-6, name
+        assert upper - lower <= 1e-8, name  # the issue's goal; every shipped one is 4e-9 wide
 
 
 @pytest.mark.exhaustive
