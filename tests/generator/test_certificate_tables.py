@@ -109,3 +109,21 @@ def test_shipped_certificates_verify(shipped_tables):
         pytest.skip("full size only (BCLSS_EXHAUSTIVE=full); the default run verifies n = 5, 22, 30")
     _shipped_certificates(shipped_tables)
     assert verify_certificates(shipped_tables, log=lambda s: None) > 0
+
+
+def test_every_flag_of_the_shipped_table_has_its_certificate(shipped_tables):
+    """Each monotone-row flag is 1 with its box proof stored, or 0 with the witness that disproves it.
+
+    (Presence only; test_shipped_certificates_verify re-proves them at full size.)"""
+    names = set(shipped_tables.dataset_names())
+    if not any(k.startswith("bclss/certificates/") for k in names):
+        pytest.skip("the shipped table file holds no certificates")
+    for scheme in ("bclss", "loop"):
+        for n in [5] + list(range(7, 65)):
+            p = f"bclss/certificates/valence_{n:02d}/{scheme}"
+            for flag, witness in (("psi3_elliptic", "r_min_zero_witness"), ("psi45_hyperbolic", "r_max_one_witness")):
+                stored = f"{p}/{flag}_tree" if int(shipped_tables.get(n, scheme, flag)) else f"{p}/{witness}"
+                assert stored in names, (n, scheme, flag)
+            monotone = int(shipped_tables.get(n, scheme, "rows_monotone"))
+            assert monotone == (int(shipped_tables.get(n, scheme, "psi3_elliptic"))
+                                and int(shipped_tables.get(n, scheme, "psi45_hyperbolic"))), (n, scheme)
