@@ -268,36 +268,60 @@ def polar_coordinates(h):
 # above on P = X.transpose(1, 0, 2) (tests/runtime/test_eigencoefficients.py).
 
 _PRODUCT_SIZE = 1 << 19  # multiply-adds per merged product: BLAS stays single-threaded
-_MERGED_AGREES = {}
+_PLANS = {}  # matrix -> (the matrix multiplied, rings per product), or None: ring by ring
 
 
 def block_size(A):
-    """Rings per merged product of ``A`` (:func:`ring_major_matmul`)."""
+    """Rings per merged product of ``A`` (:func:`ring_major_matmul`).
+
+    A matrix of an odd number of rows counts one row more: it may be multiplied with a
+    zero row appended (:func:`_merge_plan`).
+    """
     r, K = A.shape
-    return max(64, min(4096, _PRODUCT_SIZE // (3 * r * K)))
+    return max(64, min(4096, _PRODUCT_SIZE // (3 * (r + r % 2) * K)))
 
 
-def _merged_agrees(A):
-    """Does one product over a block of rings give np.matmul's per-ring bits?
+def _merged_agrees(Am, A, B):
+    """Does one product of ``Am`` over B rings give np.matmul's per-ring bits of ``A``?
 
-    np.matmul(A, P) multiplies ring by ring (one small BLAS call each); ``A @ X`` over a
-    block of :func:`block_size` rings is one larger call, whose kernel may sum in another
-    order. Decided once per matrix by comparing both on random rings of mixed magnitudes,
-    at the block size that will be used (BLAS picks its kernels by size).
+    np.matmul(A, P) multiplies ring by ring (one small BLAS call each); ``Am @ X`` over a
+    block of B rings is one larger call, whose kernel may sum in another order. Compared
+    on random rings of mixed magnitudes, at the size that will be used (BLAS picks its
+    kernels by size). ``Am`` is ``A``, or ``A`` with a zero row appended (its first rows
+    are then compared).
+    """
+    r, K = A.shape
+    rng = np.random.default_rng(1)
+    P = rng.standard_normal((2 * B, K, 3)) * np.exp2(rng.integers(-30, 31, (2 * B, 1, 1)))
+    X = np.ascontiguousarray(P.transpose(1, 0, 2)).reshape(K, -1)
+    Y = np.empty((Am.shape[0], 6 * B))
+    np.matmul(Am, X[:, :3 * B], out=Y[:, :3 * B])  # strided, as ring_major_matmul calls it
+    merged = Y[:r, :3 * B].reshape(r, B, 3).transpose(1, 0, 2)
+    return bool(np.array_equal(np.matmul(A, P[:B]), merged))
+
+
+def _merge_plan(A, probe=True):
+    """How :func:`ring_major_matmul` multiplies blocks of rings by ``A``: ``(Am, B)`` or None.
+
+    ``Am`` is ``A`` itself if a product over B = :func:`block_size` rings gives the per-ring
+    bits (:func:`_merged_agrees`), else, for an odd number of rows, ``A`` with a zero row
+    appended if that one does (on OpenBLAS an odd row count often takes another kernel
+    for its last row, an even one the per-ring order); None: ring by ring. Decided once
+    per matrix; ``probe=False`` only looks the decision up (None if not yet made).
     """
     key = (A.shape, A.tobytes())
-    ok = _MERGED_AGREES.get(key)
-    if ok is None:
-        B = block_size(A)
-        rng = np.random.default_rng(1)
-        P = rng.standard_normal((2 * B, A.shape[1], 3)) * np.exp2(rng.integers(-30, 31, (2 * B, 1, 1)))
-        X = np.ascontiguousarray(P.transpose(1, 0, 2)).reshape(A.shape[1], -1)
-        Y = np.empty((A.shape[0], 6 * B))
-        np.matmul(A, X[:, :3 * B], out=Y[:, :3 * B])  # strided, as ring_major_matmul calls it
-        merged = Y[:, :3 * B].reshape(A.shape[0], B, 3).transpose(1, 0, 2)
-        ok = bool(np.array_equal(np.matmul(A, P[:B]), merged))
-        _MERGED_AGREES[key] = ok
-    return ok
+    if key in _PLANS or not probe:
+        return _PLANS.get(key)
+    B = block_size(A)
+    plan = None
+    if _merged_agrees(A, A, B):
+        plan = (A, B)
+    elif A.shape[0] % 2:
+        Am = np.concatenate([A, np.zeros((1, A.shape[1]))])
+        if _merged_agrees(Am, A, B):
+            plan = (Am, B)
+    _PLANS[key] = plan
+    return plan
 
 
 def ring_major_matmul(A, X):
@@ -312,23 +336,35 @@ def ring_major_matmul(A, X):
     -------
     Y : (r, G, 3) float64 array
         Bit-identical to ``np.matmul(A, X.transpose(1, 0, 2)).transpose(1, 0, 2)``: whole
-        blocks of :func:`block_size` rings in one product where :func:`_merged_agrees`,
-        the rest ring by ring.
+        blocks of :func:`block_size` rings in one product where :func:`_merge_plan` found
+        that this gives the per-ring bits; a rest of at least a sixth of a block also in
+        one product of that size (zero-padded), a smaller rest ring by ring.
     """
     A = np.ascontiguousarray(A, dtype=np.float64)
+    r = A.shape[0]
     K, G, _ = X.shape
-    Y = np.empty((A.shape[0], G, 3))
     B = block_size(A)
-    full = G - G % B if G >= B and _merged_agrees(A) else 0
-    if full:
-        X2 = np.ascontiguousarray(X).reshape(K, 3 * G)
-        Y2 = Y.reshape(A.shape[0], 3 * G)
-        for s in range(0, 3 * full, 3 * B):
-            np.matmul(A, X2[:, s:s + 3 * B], out=Y2[:, s:s + 3 * B])
-    if full < G:
+    rest_min = max(64, B // 6)  # below this a padded product costs more than ring by ring
+    plan = _merge_plan(A, probe=G >= B) if G >= rest_min else None
+    Am = A if plan is None else plan[0]
+    Y = np.empty((Am.shape[0], G, 3))
+    if plan is None:
+        Y[...] = np.matmul(A, np.ascontiguousarray(X.transpose(1, 0, 2))).transpose(1, 0, 2)
+        return Y
+    X2 = np.ascontiguousarray(X).reshape(K, 3 * G)
+    Y2 = Y.reshape(Am.shape[0], 3 * G)
+    full = G - G % B
+    for s in range(0, 3 * full, 3 * B):
+        np.matmul(Am, X2[:, s:s + 3 * B], out=Y2[:, s:s + 3 * B])
+    rest = G - full
+    if rest >= rest_min:
+        pad = np.zeros((K, 3 * B))
+        pad[:, :3 * rest] = X2[:, 3 * full:]
+        Y2[:, 3 * full:] = np.matmul(Am, pad)[:, :3 * rest]
+    elif rest:
         P = np.ascontiguousarray(X[:, full:].transpose(1, 0, 2))
-        Y[:, full:] = np.matmul(A, P).transpose(1, 0, 2)
-    return Y
+        Y[:r, full:] = np.matmul(A, P).transpose(1, 0, 2)
+    return Y[:r]
 
 
 def ring_major_first_step(X, loop_spokes, scheme="bclss"):

@@ -35,7 +35,8 @@ def test_ring_major_pipeline_is_bit_identical(tables, n, scheme):
         pytest.skip("valence not tabled")
     rng = np.random.default_rng(n)
     W = np.asarray(tables.get(n, scheme, "W"), dtype=np.float64)
-    for G in (1, 37, 3 * ec.block_size(W) + 5):  # ring by ring, and merged blocks + rest
+    B = ec.block_size(W)
+    for G in (1, 37, 3 * B + 5, 3 * B + B // 2):  # ring by ring, merged blocks + rest
         P = _rings(rng, G, n)
         loop_spokes = rng.random((G, n)) < 0.4
         X = np.ascontiguousarray(P.transpose(1, 0, 2))
@@ -54,17 +55,29 @@ def test_ring_major_pipeline_is_bit_identical(tables, n, scheme):
 
 
 def test_merged_products_only_where_they_agree():
-    """The probe's decision holds on other data: where it allows merged products they
-    give the per-ring bits (on this machine's BLAS: rings of up to 15 points)."""
+    """The probe's decision holds on other data: where it allows merged products (of the
+    matrix itself or, for an odd number of rows, with a zero row appended) they give the
+    per-ring bits, for whole blocks, a zero-padded rest and a group smaller than a block."""
     rng = np.random.default_rng(11)
+    merged = padded = 0
     for n in range(3, 22):
         for A in (*ec._first_step_matrices(n), ec._first_step_matrices(n)[1][1:]):
             A = np.ascontiguousarray(A)
-            if not ec._merged_agrees(A):
+            plan = ec._merge_plan(A)
+            if plan is None:
                 continue
-            P = _rings(rng, 2 * ec.block_size(A), n)
-            X = np.ascontiguousarray(P.transpose(1, 0, 2))
-            assert np.array_equal(bits(np.matmul(A, P)), bits(ec.ring_major_matmul(A, X).transpose(1, 0, 2)))
+            merged += 1
+            padded += plan[0].shape[0] > A.shape[0]
+            B = ec.block_size(A)
+            for G in (2 * B, 2 * B + B // 2, B // 2):
+                P = _rings(rng, G, n)
+                X = np.ascontiguousarray(P.transpose(1, 0, 2))
+                Y = ec.ring_major_matmul(A, X)
+                assert Y.shape == (A.shape[0], G, 3)
+                assert np.array_equal(bits(np.matmul(A, P)), bits(Y.transpose(1, 0, 2)))
+    if not merged:
+        pytest.skip("this BLAS gives no merged product the per-ring bits")
+    # measured here (OpenBLAS, numpy 2.4): all 57 matrices merged, 22 of them with a zero row
 
 
 def test_chart_boundaries_at_equal_np_interp(tables):
