@@ -201,18 +201,41 @@ def _exponent(big):
     return e
 
 
+def _powers(e):
+    """``(2**-e, 2**e)`` as float64 arrays, or None if one is not a double (``|e| > 1022``).
+
+    ``x * 2.0**k`` is ``np.ldexp(x, k)`` bit for bit whenever ``2.0**k`` is a double (both
+    are one correctly rounded operation), and several times faster.
+    """
+    if e.size and (int(e.min()) < -1022 or int(e.max()) > 1022):
+        return None
+    return np.ldexp(1.0, -e), np.ldexp(1.0, e)
+
+
+def _norm3(x):
+    """``np.linalg.norm(x, axis=1)`` of a (G, 3) array, bit for bit, without its generic reduction."""
+    return np.sqrt((x[:, 0] * x[:, 0] + x[:, 1] * x[:, 1]) + x[:, 2] * x[:, 2])
+
+
+def _max3(x):
+    """``x.max(axis=1)`` of a (G, 3) array without NaN."""
+    return np.maximum(np.maximum(x[:, 0], x[:, 1]), x[:, 2])
+
+
 def _oriented(d, e, s, W, wscale=None, size=None):
     """:func:`oriented_normal_components` given the scale exponents e and scaled radii s.
 
     ``wscale`` is ``|W[3:6]|_2`` (computed if not given); ``size`` (G,) the rings' sizes R
     unscaled (:data:`ROUNDING`).
     """
-    d = np.ldexp(d, -e[:, None, None])
+    pw = _powers(e)
+    d = np.ldexp(d, -e[:, None, None]) if pw is None else d * pw[0][:, None, None]
     c = np.cross(d[:, 1], d[:, 2])
     cn = np.sqrt(np.einsum("gc,gc->g", c, c))
     dn = np.sqrt(np.einsum("gic,gic->gi", d[:, 1:6], d[:, 1:6]))  # |d1| .. |d5|
     Wa = np.asarray(W)
-    nu = (ROUNDING * Wa.shape[1] * np.abs(Wa[1:6]).sum(axis=1)) * np.ldexp(size, -e)[:, None]
+    nu = (ROUNDING * Wa.shape[1] * np.abs(Wa[1:6]).sum(axis=1)) * (
+        np.ldexp(size, -e) if pw is None else size * pw[0])[:, None]
     c_nu = 2.0 * (nu[:, 0] * dn[:, 1] + nu[:, 1] * dn[:, 0] + nu[:, 0] * nu[:, 1])
     scale = np.einsum("gic,gic->g", d[:, 1:3], d[:, 1:3])
     degenerate = ~(cn > DEGENERATE_RTOL * scale + c_nu)
@@ -227,9 +250,12 @@ def _oriented(d, e, s, W, wscale=None, size=None):
     if wscale is None:
         wscale = np.linalg.norm(np.asarray(W)[3:6], 2)
     with np.errstate(invalid="ignore", divide="ignore"):
-        h_nu = 2.0 * (np.linalg.norm(nu[:, 2:], axis=1) + np.linalg.norm(dn[:, 2:], axis=1) * c_nu / cn)
+        h_nu = 2.0 * (_norm3(nu[:, 2:]) + _norm3(dn[:, 2:]) * c_nu / cn)
     flat = ~degenerate & ~(np.sqrt(np.einsum("gi,gi->g", h, h)) > FLAT_RTOL * s * wscale + h_nu)
-    h = np.ldexp(h, e[:, None])
+    if pw is None:
+        h = np.ldexp(h, e[:, None])
+    else:
+        h *= pw[1][:, None]
     return nrm, h, degenerate, flat
 
 
@@ -406,6 +432,10 @@ def ring_major_normal_components(d, X, W, wscale=None):
         m = np.maximum(diff.max(axis=0), -diff.min(axis=0))  # max |diff| over the ring
         big = np.maximum(np.maximum(m[:, 0], m[:, 1]), m[:, 2])
     e = _exponent(big)
-    np.ldexp(diff, -e[None, :, None], out=diff)
+    pw = _powers(e)
+    if pw is None:
+        np.ldexp(diff, -e[None, :, None], out=diff)
+    else:
+        diff *= pw[0][None, :, None]
     s = np.sqrt(np.einsum("igc,igc->ig", diff, diff).max(axis=0))
-    return _oriented(d, e, s, W, wscale, size=np.abs(X[0]).max(axis=1) + big)
+    return _oriented(d, e, s, W, wscale, size=_max3(np.abs(X[0])) + big)
