@@ -319,10 +319,11 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         W = np.asarray(tables.get(n, scheme, "W"), dtype=np.float64)
         bounds = tables.chart_bounds(n, scheme) if has_chart(tables, n, scheme) else None
         wscale = np.linalg.norm(W[3:6], 2)
-        for start in range(0, sel.size, _CHUNK):
-            rows = sel[start:start + _CHUNK]
-            _classify_rows(rows, listed[rows], n, V, topo, modified, W, wscale, bounds, scheme,
-                           out)
+        start = 0
+        for verts, ring in _interior_rings(topo, n, listed[sel], vertices is None):
+            rows = sel[start:start + verts.size]
+            start += verts.size
+            _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, out)
         done[sel] = True
     if not done.all():
         rest = ~done
@@ -349,17 +350,33 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     )
 
 
-def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme, out):
-    """Classify the valence-n vertices ``verts`` (rows ``rows`` of the result) in ``out``.
+def _interior_rings(topo, n, verts, all_listed):
+    """(verts, ring) pieces of at most _CHUNK vertices, ``ring`` (n, G) ring-major.
 
-    The rings are gathered ring-major (:mod:`bclss_runtime.eigencoefficients`); a vertex
-    with a spoke to another BCLSS-modified vertex is classified on its level-1 ring.
-    ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
+    From a :class:`~bclss_runtime.corner_fans.FanRings` (plain arrays on the numpy path) the
+    rings come straight from the walked fans, the same vertices in the same order when all
+    listed vertices are classified; otherwise they are gathered from the CSR rings.
+    """
+    if all_listed and hasattr(topo, "interior_rings"):
+        yield from topo.interior_rings(n, _CHUNK)
+        return
+    for start in range(0, verts.size, _CHUNK):
+        piece = verts[start:start + _CHUNK]
+        yield piece, gather_rings(topo, piece, n, ring_major=True)
+
+
+def _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, out):
+    """Classify the vertices ``verts`` (rows ``rows`` of the result) in ``out``.
+
+    ``ring`` (n, G) holds their rings ring-major (:mod:`bclss_runtime.eigencoefficients`);
+    a vertex with a spoke to another BCLSS-modified vertex is classified on its level-1
+    ring. ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
     (first_step_rings, ring_coefficients, oriented_normal_components) give.
     """
+    n = ring.shape[0]
     closed = np.empty((n + 1, verts.size), dtype=np.int64)  # ring-major [v, p_1..p_n]
     closed[0] = verts
-    closed[1:] = gather_rings(topo, verts, n, ring_major=True)
+    closed[1:] = ring
     loop_spokes = np.take(modified, closed[1:])  # (n, G)
     exact = ~loop_spokes.any(axis=0)
     X = np.take(V, closed, axis=0)  # (n+1, G, 3): X[i, g] = p_i of vertex g

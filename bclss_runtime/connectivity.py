@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import compiled_fans
-from .corner_fans import fan_connectivity
+from .corner_fans import FanRings, fan_connectivity, fan_rings
 from .errors import MeshError
 from .rings import RingTopology
 
@@ -165,7 +165,6 @@ class MeshConnectivity:
         return self.ring[self.ring_offsets[v] : self.ring_offsets[v + 1]]
 
 
-
 def _frozen(F):
     """``F`` itself if it is a read-only array owning its data (a Mesh's), else a copy.
 
@@ -198,6 +197,7 @@ def build(F, n, rings_only=False):
     Returns
     -------
     conn : MeshConnectivity or RingTopology
+        (or, rings only on the numpy path, a :class:`~bclss_runtime.corner_fans.FanRings`)
 
     Raises
     ------
@@ -214,13 +214,15 @@ def build(F, n, rings_only=False):
     otherwise raises the MeshError naming the offending edge or vertex.
     """
     fans = compiled_fans.ring_fans(F, n, full=not rings_only)
-    if fans is compiled_fans.NOT_USED:
-        fans = fan_connectivity(F, n, rings_only)
+    if fans is compiled_fans.NOT_USED:  # the numpy path; rings only: kept as walked fans
+        fans = fan_rings(F, n) if rings_only else fan_connectivity(F, n)
     if fans is None:  # an irregular mesh, or one the fast path leaves to the checks
         from .mesh import check_referenced
 
         check_referenced(F, n)
         return checked_build(F, n, rings_only)
+    if isinstance(fans, FanRings):
+        return fans
     if rings_only:
         return RingTopology(n_vertices=int(n), valence=fans["valence"],
                             is_boundary_vertex=fans["is_boundary_vertex"],

@@ -28,7 +28,7 @@ import sys
 
 import numpy as np
 
-__all__ = ["MAX_CORNERS", "fan_connectivity"]
+__all__ = ["MAX_CORNERS", "FanRings", "fan_connectivity", "fan_rings"]
 
 MAX_CORNERS = 255
 """Vertices with more faces than this are left to the checked path (the matching costs k^2)."""
@@ -66,6 +66,52 @@ def fan_connectivity(F, n, rings_only=False):
         half-edges without twin, ascending). None whenever something is not a regular
         fan (see the module docstring).
     """
+    if rings_only:
+        rings = fan_rings(F, n)
+        return None if rings is None else dict(
+            valence=rings.valence, is_boundary_vertex=rings.is_boundary_vertex,
+            ring_offsets=rings.ring_offsets, ring=rings.ring)
+    walked = _walk_fans(F, n, full=True)
+    if walked is None:
+        return None
+    valence, bnd, fans, n_owned = walked
+    m = F.shape[0]
+    offsets = _offsets(valence)
+    R = int(offsets[-1])
+    out = _Out(R, n, 3 * m, offsets, n_owned)
+    while fans:  # free each chunk once written
+        _write(fans.pop(), out)
+    face_edges = out.face_edges.astype(np.int64)
+    return dict(
+        valence=valence, is_boundary_vertex=bnd, ring_offsets=offsets, ring=out.ring[:R],
+        edges=out.edges.astype(np.int64).T,  # (E, 2) views of (2, E): refinement's layout
+        face_edges=face_edges.reshape(m, 3),
+        edge_halfedges=out.edge_half.astype(np.int64).T,
+        ring_edges=face_edges.take(out.spoke[:R]),
+        start=out.start,
+        boundary_half=np.sort(out.start[bnd]),
+    )
+
+
+def fan_rings(F, n):
+    """Valences, boundary flags and one-rings of faces ``F``, or None if the mesh is irregular.
+
+    The same checks and rings as ``fan_connectivity(F, n, rings_only=True)``, returned as a
+    :class:`FanRings` that keeps the walked fans and writes the CSR ``ring`` only when it is
+    first read.
+    """
+    walked = _walk_fans(F, n, full=False)
+    return None if walked is None else FanRings(n, walked[0], walked[1], walked[2])
+
+
+def _offsets(valence):
+    offsets = np.zeros(valence.size + 1, dtype=np.int64)
+    np.cumsum(valence, out=offsets[1:])
+    return offsets
+
+
+def _walk_fans(F, n, full):
+    """Match and walk every vertex's fan: (valence, boundary, fans, n_owned) or None."""
     m = F.shape[0]
     nh = 3 * m
     if nh >= 2**31 - 2 or n >= 2**31 - 2 or m == 0:
@@ -81,40 +127,74 @@ def fan_connectivity(F, n, rings_only=False):
         return None
     fans = []
     bnd = np.zeros(n, dtype=bool)
-    n_owned = None if rings_only else np.zeros(n, dtype=np.int64)
+    n_owned = np.zeros(n, dtype=np.int64) if full else None
     for K, verts in _blocks(nfa):
         G = max(1, _CHUNK // (K * K))
         for s in range(0, verts.size, G):
-            fan = _walk(verts[s:s + G], K, nfa, indptr, ht, None if rings_only else corner)
+            fan = _walk(verts[s:s + G], K, nfa, indptr, ht, corner if full else None)
             if fan is None:
                 return None
             bnd[fan.verts] = fan.boundary
-            if not rings_only:
+            if full:
                 n_owned[fan.verts] = fan.n_owned
             fans.append(fan)
     del ht, corner
     valence = nfa.astype(np.int64)
     valence += bnd
-    offsets = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(valence, out=offsets[1:])
-    R = int(offsets[-1])
-    out = _Out(R, n, nh, offsets, n_owned)
-    while fans:  # free each chunk once written
-        _write(fans.pop(), out)
-    arrays = dict(valence=valence, is_boundary_vertex=bnd, ring_offsets=offsets,
-                  ring=out.ring[:R])
-    if rings_only:
-        return arrays
-    face_edges = out.face_edges.astype(np.int64)
-    arrays.update(
-        edges=out.edges.astype(np.int64).T,  # (E, 2) views of (2, E): refinement's layout
-        face_edges=face_edges.reshape(m, 3),
-        edge_halfedges=out.edge_half.astype(np.int64).T,
-        ring_edges=face_edges.take(out.spoke[:R]),
-        start=out.start,
-        boundary_half=np.sort(out.start[bnd]),
-    )
-    return arrays
+    return valence, bnd, fans, n_owned
+
+
+class FanRings:
+    """Valences, boundary flags and one-rings of a valid mesh, the rings kept as walked fans.
+
+    The attributes of :class:`~bclss_runtime.rings.RingTopology` (``n_vertices``,
+    ``valence``, ``is_boundary_vertex``, ``ring_offsets``, ``ring``); ``ring`` is written
+    from the fans on first use, as :func:`fan_connectivity` writes it. Classification reads
+    the rings it needs straight from the fans instead (:meth:`interior_rings`), so a mesh
+    that is only validated or classified never has its CSR rings written.
+    """
+
+    def __init__(self, n, valence, bnd, fans):
+        self.n_vertices = int(n)
+        self.valence = valence
+        self.is_boundary_vertex = bnd
+        self.ring_offsets = _offsets(valence)
+        self._fans = fans
+        self._ring = None
+
+    @property
+    def ring(self):
+        """(R,) int64: the CSR rings (written on first use)."""
+        if self._ring is None:
+            R = int(self.ring_offsets[-1])
+            out = _Out(R, self.n_vertices, 0, self.ring_offsets, None)
+            for fan in self._fans:
+                _write(fan, out)
+            self._ring = out.ring[:R]
+        return self._ring
+
+    def interior_rings(self, n, size):
+        """The rings of the interior vertices of valence ``n``, ring-major, from the fans.
+
+        Yields ``(verts, ring)``: ascending vertex ids (all of them over the pieces, in
+        order) and their rings as an (n, G) int32 array, ``ring[j, g]`` = neighbour j of
+        vertex g, as :func:`~bclss_runtime.rings.gather_rings` gives them (``ring_major``),
+        in pieces of at most ``size`` vertices.
+        """
+        for fan in self._fans:
+            if not fan.k_lo <= n <= fan.k_hi:
+                continue
+            take = fan.kv == n
+            take &= ~fan.boundary
+            if take.all():
+                verts, ring = fan.verts, fan.ring[:n]
+            else:
+                cols = np.flatnonzero(take)
+                if cols.size == 0:
+                    continue
+                verts, ring = fan.verts.take(cols), fan.ring[:n].take(cols, axis=1)
+            for s in range(0, verts.size, size):
+                yield verts[s:s + size], ring[:, s:s + size]
 
 
 def _corners_by_vertex(F, payload, n):
@@ -163,7 +243,8 @@ def _blocks(nfa):
 class _Fan:
     """The walked fans of a chunk of G vertices, in walk order, as (K+1, G) arrays."""
 
-    __slots__ = ("verts", "kv", "boundary", "ring", "corner", "rank", "owned", "n_owned")
+    __slots__ = ("verts", "kv", "k_lo", "k_hi", "boundary", "ring", "corner", "rank", "owned",
+                 "n_owned")
 
 
 def _walk(verts, K, nfa, indptr, ht, corner):
@@ -177,7 +258,8 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     kv = nfa.take(verts)
     base = indptr.take(verts)
     idx = base[:, None] + np.arange(K)  # (G, K) positions in vertex order
-    padded = bool(kv.min() < K)
+    k_lo = int(kv.min())
+    padded = k_lo < K
     if padded:
         pad = np.arange(K)[:, None] >= kv  # (K, G)
         np.minimum(idx, ht.size - 1, out=idx)  # stay in bounds; padding is overwritten
@@ -199,7 +281,7 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     ends = n_heads == 0  # the corner's third is no head: the fan ends there (or padding)
     end = ends & ~pad if padded else ends
     boundary = end.any(axis=0)
-    if kv.min() < 3 and (~boundary & (kv < 3)).any():
+    if k_lo < 3 and (~boundary & (kv < 3)).any():
         return None
     col = np.arange(G)
     if boundary.any():
@@ -228,6 +310,7 @@ def _walk(verts, K, nfa, indptr, ht, corner):
         return None  # the fan closes or ends early: more than one fan at the vertex
     fan = _Fan()
     fan.verts, fan.kv, fan.boundary = verts, kv, boundary
+    fan.k_lo, fan.k_hi = k_lo, K
     ring = np.empty((K + 1, G), dtype=np.int32)  # the ring in walk order (padding beyond)
     Hs.take(walk[:K], out=ring[:K])
     ring[K] = _PAD

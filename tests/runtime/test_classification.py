@@ -355,3 +355,38 @@ def test_classification_record_fields(bunny, tables):
     assert sum(c.counts().values()) == 299
     valence = np.bincount(bunny[1].ravel(), minlength=len(bunny[0]))
     np.testing.assert_array_equal(c.valence, valence[c.vertex])  # independent: faces per vertex (closed mesh)
+
+
+@pytest.mark.parametrize("scheme", ["bclss", "loop"])
+def test_rings_from_the_walked_fans_classify_as_the_csr_rings(bunny, tables, scheme):
+    """classify(V, F) on the numpy path reads the rings straight from the walked fans
+    (corner_fans.FanRings); the reference takes them from the checked path's CSR rings.
+    Same result bit for bit, on the bunny, a shuffled bunny and a hull with holes (boundary
+    vertices, rings of every size)."""
+    from scipy.spatial import ConvexHull
+
+    from bclss_runtime import connectivity, corner_fans
+
+    rng = np.random.default_rng(8)
+    P = rng.normal(size=(30000, 3))
+    P /= np.linalg.norm(P, axis=1, keepdims=True)
+    H = ConvexHull(P).simplices.astype(np.int64)
+    flip = np.einsum("ij,ij->i", np.cross(P[H[:, 1]] - P[H[:, 0]], P[H[:, 2]] - P[H[:, 0]]), P[H[:, 0]]) < 0
+    H[flip] = H[flip][:, ::-1]
+    V, F = bunny
+    perm = rng.permutation(V.shape[0])
+    cases = [(V, F), (V[perm], np.argsort(perm)[F]),
+             remove_unreferenced_vertices(P, H[P[H].mean(axis=1)[:, 2] < 0.8])[:2]]
+    for V, F in cases:
+        fans = corner_fans.fan_rings(F, V.shape[0])
+        assert fans is not None
+        got = classify_topology(V, fans, tables, scheme)
+        ref = classify_topology(V, connectivity.checked_build(F, V.shape[0], rings_only=True), tables, scheme)
+        for name in ref.__dataclass_fields__:
+            a, b = getattr(got, name), getattr(ref, name)
+            assert a.dtype == b.dtype and a.shape == b.shape, name
+            if a.dtype == object:
+                assert a.tolist() == b.tolist(), name
+            else:
+                assert a.tobytes() == b.tobytes(), name
+        assert fans._ring is None  # no CSR rings were written

@@ -17,6 +17,7 @@ from bclss_runtime import connectivity, corner_fans
 from bclss_runtime.bundled import bundled_mesh
 from bclss_runtime.errors import MeshError
 from bclss_runtime.mesh import coerce_mesh, remove_unreferenced_vertices
+from bclss_runtime.rings import gather_rings
 
 from .synthetic_meshes import cone, grid, icosphere, sector_net
 
@@ -45,11 +46,28 @@ def assert_same_build(F, n):
         for name in FULL if not rings_only else FIELDS:
             a, b = getattr(fast, name), getattr(ref, name)
             assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b), name
+        if rings_only and isinstance(fast, corner_fans.FanRings):
+            assert_interior_rings(fast, ref)
         if not rings_only:
             assert len(fast.boundary_loops) == len(ref.boundary_loops)
             for a, b in zip(fast.boundary_loops, ref.boundary_loops):
                 assert np.array_equal(a, b)
             assert fast.genus == ref.genus
+
+
+def assert_interior_rings(fans, ref):
+    """FanRings.interior_rings: per valence, the interior vertices ascending and their rings
+    ring-major, as the checked path's CSR rings give them (rings.gather_rings)."""
+    interior = ~ref.is_boundary_vertex
+    for n in np.unique(ref.valence[interior]).tolist():
+        verts = np.flatnonzero(interior & (ref.valence == n))
+        for size in (7, 1 << 20):  # pieces, and whole chunks
+            pieces = list(fans.interior_rings(n, size))
+            assert all(0 < v.size <= size and r.shape == (n, v.size) for v, r in pieces)
+            got_v = np.concatenate([v for v, _ in pieces])
+            assert np.array_equal(got_v, verts)
+            got = np.concatenate([r for _, r in pieces], axis=1)
+            assert np.array_equal(got, gather_rings(ref, verts, n, ring_major=True))
 
 
 def _shuffled(V, F, rng):
@@ -98,6 +116,12 @@ def test_fast_path_equals_checked_path_on_valid_meshes(name):
     fast = corner_fans.fan_connectivity(F, V.shape[0])
     assert (fast is None) == name.endswith("(checked path)")
     assert_same_build(F, V.shape[0])
+    rings = corner_fans.fan_rings(F, V.shape[0])
+    assert (rings is None) == (fast is None)
+    if rings is not None:  # whether or not build took the compiled kernel
+        ref = connectivity.checked_build(F, V.shape[0], rings_only=True)
+        assert_interior_rings(rings, ref)
+        assert np.array_equal(rings.ring, ref.ring) and rings.ring.dtype == ref.ring.dtype
 
 
 def test_fast_path_on_a_large_random_hull():
