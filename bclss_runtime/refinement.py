@@ -26,6 +26,7 @@ so the counter-clockwise order that the BCLSS spoke rule needs is carried throug
 levels; the rings of new vertices are built counter-clockwise too.
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,10 +49,14 @@ class RefinementLevel:
         ``edges[:, e] = (i, j)`` with ``i < j``.
     edge_half : (2,E) int64 array
         Half-edge ``i -> j`` and ``j -> i`` (``3f + k``), -1 where absent (boundary).
-    groups : dict
+    groups : Mapping
         ``groups[(k, on_boundary)] = (verts (G,), ring (k,G), ring_edges (k,G))``:
         counter-clockwise one-ring and spoke edges of each vertex (a column); a
-        boundary vertex's ring runs from one boundary neighbour to the other.
+        boundary vertex's ring runs from one boundary neighbour to the other. For a
+        level made from a connectivity, built on first use.
+    conn : MeshConnectivity or None
+        The connectivity a level 0 was made from (its CSR rings serve the padded stencil
+        blocks of a small level, :func:`~bclss_runtime.stencil_engine.padded_level`).
     """
 
     n: int
@@ -59,11 +64,46 @@ class RefinementLevel:
     face_edges: np.ndarray
     edges: np.ndarray
     edge_half: np.ndarray
-    groups: dict
+    groups: Mapping
+    conn: object = None
+
+
+class _ConnectivityGroups(Mapping):
+    """The vertex groups of a level 0, made from its connectivity on first use."""
+
+    def __init__(self, conn):
+        self._conn, self._groups = conn, None
+
+    def _get(self):
+        if self._groups is None:
+            self._groups, self._conn = _groups(self._conn), None
+        return self._groups
+
+    def __getitem__(self, key):
+        return self._get()[key]
+
+    def __iter__(self):
+        return iter(self._get())
+
+    def __len__(self):
+        return len(self._get())
 
 
 def level_from_connectivity(conn):
     """The :class:`RefinementLevel` of a validated mesh's connectivity."""
+    return RefinementLevel(
+        n=conn.n_vertices,
+        faces=np.asarray(conn.faces),
+        face_edges=np.asarray(conn.face_edges),
+        edges=np.ascontiguousarray(conn.edges.T),
+        edge_half=np.ascontiguousarray(conn.edge_halfedges.T),
+        groups=_ConnectivityGroups(conn),
+        conn=conn,
+    )
+
+
+def _groups(conn):
+    """``RefinementLevel.groups`` of a connectivity: its vertices by (valence, boundary)."""
     groups = {}
     off, ring, ring_edges = conn.ring_offsets, conn.ring, conn.ring_edges
     keys = conn.valence * 2 + conn.is_boundary_vertex
@@ -79,14 +119,7 @@ def level_from_connectivity(conn):
         k, b = key // 2, bool(key % 2)
         idx = off.take(verts) + np.arange(k)[:, None]
         groups[(k, b)] = (verts, ring.take(idx), ring_edges.take(idx))
-    return RefinementLevel(
-        n=conn.n_vertices,
-        faces=np.asarray(conn.faces),
-        face_edges=np.asarray(conn.face_edges),
-        edges=np.ascontiguousarray(conn.edges.T),
-        edge_half=np.ascontiguousarray(conn.edge_halfedges.T),
-        groups=groups,
-    )
+    return groups
 
 
 def opposite_vertex(faces, half):

@@ -18,10 +18,10 @@ from functools import lru_cache
 import numpy as np
 
 from .refinement import opposite_corners
-from .stencils import bclss_spoke_weights, loop_beta, loop_kappa
+from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta, loop_kappa
 
-__all__ = ["CHUNK", "chunks", "vertex_blocks", "modified_groups", "edge_blocks",
-           "subdivision_blocks", "apply_blocks", "csr_from_blocks"]
+__all__ = ["CHUNK", "SMALL_LEVEL", "chunks", "vertex_blocks", "modified_groups", "edge_blocks",
+           "subdivision_blocks", "padded_level", "apply_blocks", "csr_from_blocks"]
 
 CHUNK = 16384  # rows per gather: keeps temporaries small and cache-resident
 
@@ -104,6 +104,13 @@ def edge_blocks(lev, scheme):
                     verts.take(g, out=cols[0])
                     ring.take(g, axis=1, out=cols[1:])
                     yield n + ring_edges.ravel().take(f[s:t]), cols, w.take(j, axis=1)
+    yield from _plain_edge_blocks(lev, spoke)
+
+
+def _plain_edge_blocks(lev, spoke):
+    """Loop's interior edge rule (on the edges not in ``spoke``) and boundary midpoints."""
+    n = lev.n
+    n_edges = lev.edges.shape[1]
     half = lev.edge_half
     boundary = (half < 0).any(axis=0)
     interior = ~boundary if spoke is None else ~boundary & ~spoke
@@ -129,20 +136,140 @@ def edge_blocks(lev, scheme):
         yield n + e, lev.edges.take(e, axis=1), _BOUNDARY_EDGE_W
 
 
-def subdivision_blocks(lev, scheme):
-    """All stencil blocks of one subdivision step of ``lev`` (vertex points, then edge points)."""
+def subdivision_blocks(lev, scheme, padded=False):
+    """All stencil blocks of one subdivision step of ``lev`` (vertex points, then edge points).
+
+    ``padded`` (for ``apply_blocks(..., pad=True)``, where :func:`padded_level` allows it):
+    the vertex points and the BCLSS spokes of a small level 0 as one padded block each,
+    made from the connectivity's CSR rings.
+    """
+    if padded:
+        yield _padded_vertex_block(lev.conn)
+        spoke = None
+        if scheme == "bclss":
+            block, spoke = _padded_spoke_block(lev.conn, lev.n, lev.edges.shape[1])
+            if block is not None:
+                yield block
+        yield from _plain_edge_blocks(lev, spoke)
+        return
     yield from vertex_blocks(lev)
     yield from edge_blocks(lev, scheme)
 
 
-def apply_blocks(blocks, V, n_out):
+# -- padded blocks of small levels ------------------------------------------------------
+# On a small mesh the fixed cost of a block (a handful of numpy calls) outweighs its work,
+# so all vertex points form one block, and all BCLSS spokes another: a stencil with fewer
+# terms than the block's width is padded with terms -0.0 * (a zero row appended to V),
+# which add nothing bit for bit (x + -0.0 == x for every x, -0.0 included), so the sums
+# equal those of the per-group blocks exactly.
+
+SMALL_LEVEL = 1 << 13
+"""Levels of at most this many vertices, made from a connectivity, take padded blocks."""
+
+
+def padded_level(lev):
+    """May ``lev``'s stencils be applied as padded blocks (small, from a connectivity, no
+    vertex of a valence far above the rest)?"""
+    conn = lev.conn
+    if conn is None or lev.n > SMALL_LEVEL:
+        return False
+    val = np.asarray(conn.valence)
+    return int(val.max()) * val.size <= 2 * int(val.sum()) + 1024
+
+
+def _padded_table(tables, width):
+    """Rows of ``tables`` ((k, w) arrays), each padded with -0.0 to ``width``, as the
+    columns of a (width, K) array (a block's weights are its columns, taken by row)."""
+    out = np.full((width, sum(len(t) for t in tables)), -0.0)
+    r = 0
+    for t in tables:
+        out[:t.shape[1], r:r + len(t)] = t.T
+        r += len(t)
+    out.setflags(write=False)
+    return out
+
+
+@lru_cache(maxsize=256)
+def _vertex_table(keys, width):
+    """Vertex-point weights by key ``2 k + boundary`` (row), padded to ``width``."""
+    rows = [np.full((1, width), -0.0)] * (keys[-1] + 1)
+    for key in keys:
+        rows[key] = _vertex_weights(key // 2, bool(key % 2), False)[None, :]
+    return _padded_table(rows, width)
+
+
+@lru_cache(maxsize=256)
+def _spoke_table(ks, width):
+    """(table, base): BCLSS spoke weights, column ``base[k] + j`` spoke j of valence k."""
+    base = np.zeros(ks[-1] + 1, dtype=np.int64)
+    base[list(ks)] = np.cumsum((0,) + ks[:-1])
+    base.setflags(write=False)
+    return _padded_table([_spoke_weights(k).T for k in ks], width), base
+
+
+def _padded_vertex_block(conn):
+    n = conn.n_vertices
+    val = np.asarray(conn.valence)
+    bnd = np.asarray(conn.is_boundary_vertex)
+    off = np.asarray(conn.ring_offsets)
+    terms = np.where(bnd, 2, val)  # ring terms of the rule: all neighbours, or the two boundary ones
+    width = int(terms.max())
+    slot = np.arange(width)[:, None]
+    idx = off[:-1] + slot
+    if bnd.any():
+        idx[1, bnd] = off[1:][bnd] - 1  # the boundary neighbours: first and last of the ring
+    np.minimum(idx, off[-1] - 1, out=idx)
+    cols = np.empty((width + 1, n), dtype=np.int64)
+    cols[0] = np.arange(n)
+    cols[1:] = np.where(slot < terms, np.asarray(conn.ring).take(idx), n)
+    key = 2 * val + bnd
+    table = _vertex_table(tuple(np.flatnonzero(np.bincount(key)).tolist()), width + 1)
+    return slice(0, n), cols, table.take(key, axis=1)
+
+
+def _padded_spoke_block(conn, n, n_edges):
+    """(block or None, spoke mask): the BCLSS spokes of every modified vertex, padded."""
+    val = np.asarray(conn.valence)
+    owner = np.flatnonzero(~np.asarray(conn.is_boundary_vertex) & is_bclss_modified(val))
+    if owner.size == 0:
+        return None, None
+    k = val.take(owner)
+    width = int(k.max())
+    slot = np.arange(width)[:, None]
+    idx = np.asarray(conn.ring_offsets).take(owner) + slot
+    valid = slot < k
+    np.minimum(idx, val.sum() - 1, out=idx)
+    ring_e = np.asarray(conn.ring_edges).take(idx)
+    spoke = np.bincount(ring_e[valid], minlength=n_edges) == 1  # 2: joins two modified vertices
+    j, g = np.nonzero(valid & spoke.take(ring_e))
+    if j.size == 0:
+        return None, spoke
+    cols = np.empty((width + 1, j.size), dtype=np.int64)
+    owner.take(g, out=cols[0])
+    np.copyto(cols[1:], n)
+    np.copyto(cols[1:], np.asarray(conn.ring).take(idx.take(g, axis=1)), where=valid.take(g, axis=1))
+    table, base = _spoke_table(tuple(np.flatnonzero(np.bincount(k)).tolist()), width + 1)
+    rows = n + ring_e[j, g]
+    return (rows, cols, table.take(base.take(k.take(g)) + j, axis=1)), spoke
+
+
+def apply_blocks(blocks, V, n_out, pad=False):
     """``S @ V`` without forming S; same summation order as the CSR rows.
 
     A block's terms ``w_c V[cols[c]]`` are gathered at once, (w, R, 3), and summed over
     c by ``np.add.reduce`` along the first axis, which adds them one after the other
-    (term 0, then + term 1, ...), as the CSR rows list them.
+    (term 0, then + term 1, ...), as the CSR rows list them. ``pad``: the blocks are
+    ``subdivision_blocks(..., padded=True)``, whose padding terms read row ``len(V)``, a zero row.
     """
     out = np.empty((n_out, 3))
+    if pad:  # small: coordinates as rows (3, n + 1), the zero column last
+        VT = np.zeros((3, V.shape[0] + 1))
+        VT[:, :-1] = V.T
+        for rows, cols, w in blocks:
+            P = np.take(VT, cols, axis=1)  # (3, w, R): long inner loops on a small mesh
+            P *= w if w.ndim == 2 else w[:, None]
+            out[rows] = np.add.reduce(P, axis=1).T
+        return out
     for rows, cols, w in blocks:
         out[rows] = _block_sum(V, cols, w)
     return out

@@ -44,7 +44,7 @@ from .mesh import as_mesh
 from .parameters import check_int, check_output_size, check_scheme
 from .refinement import child_faces, level_from_connectivity, refine
 from .rings import RingTopology, modified_vertices
-from .stencil_engine import apply_blocks, csr_from_blocks, subdivision_blocks
+from .stencil_engine import apply_blocks, csr_from_blocks, padded_level, subdivision_blocks
 
 __all__ = ["subdivision_matrix", "subdivide", "Refiner"]
 
@@ -127,7 +127,8 @@ class Refiner:
         if lev is None:
             raise RuntimeError("Refiner: no step after a final step")  # internal misuse
         n_l, E_l = lev.n, lev.edges.shape[1]
-        V = apply_blocks(subdivision_blocks(lev, self.scheme), V, n_l + E_l)
+        small = padded_level(lev)
+        V = apply_blocks(subdivision_blocks(lev, self.scheme, padded=small), V, n_l + E_l, pad=small)
         self._ring = n_l + self._ring_edges
         bnd_edge = (lev.edge_half < 0).any(axis=0)
         self._val = np.concatenate([self._val, np.where(bnd_edge, 4, 6)])

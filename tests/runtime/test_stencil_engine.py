@@ -116,3 +116,44 @@ def test_modified_groups_and_chunks(bunny):
         np.flatnonzero((valence >= 5) & (valence != 6)).tolist()
     assert all(k >= 5 and k != 6 for k in mods)
     assert list(chunks(10, 4)) == [(0, 4), (4, 8), (8, 10)] and list(chunks(0, 4)) == []
+
+
+def _padded_cases():
+    from bclss_runtime.bundled import bundled_mesh
+
+    from .synthetic_meshes import cone, icosphere, sector_net
+
+    V, F = bundled_mesh()
+    flat = np.array(V, dtype=float)
+    flat[:, 2] = -0.0  # planar, signed zeros
+    flat[::3, :2] = -0.0
+    return {"bunny": (V, F), "bunny flat, signed zeros": (flat, F), "grid (boundary)": grid(6, 5),
+            "icosphere": icosphere(2), "cone9": cone(9), "sector7": sector_net(7, 3)[:2]}
+
+
+@pytest.mark.parametrize("name", list(_padded_cases()))
+@pytest.mark.parametrize("scheme", ["bclss", "loop"])
+def test_padded_blocks_equal_the_group_blocks_bit_for_bit(name, scheme):
+    """A small level 0 is applied as padded blocks (vertex points, BCLSS spokes) made from
+    the CSR rings; the per-group blocks (checked above against the rules and the CSR
+    operator) give the same bits, signed zeros included."""
+    from bclss_runtime.stencil_engine import padded_level
+
+    V, F = _padded_cases()[name]
+    V = np.asarray(V, dtype=float)
+    lev = _level(V, F)
+    assert padded_level(lev)
+    n_out = lev.n + lev.edges.shape[1]
+    got = apply_blocks(subdivision_blocks(lev, scheme, padded=True), V, n_out, pad=True)
+    ref = apply_blocks(subdivision_blocks(lev, scheme), V, n_out)
+    assert got.tobytes() == ref.tobytes()
+
+
+def test_padded_level_only_for_small_even_levels():
+    from bclss_runtime.stencil_engine import SMALL_LEVEL, padded_level
+
+    from .synthetic_meshes import cone, icosphere
+
+    assert not padded_level(_level(*cone(300)))  # one valence far above the rest
+    V, F = icosphere(int(np.ceil(np.log(SMALL_LEVEL / 10) / np.log(4))))
+    assert V.shape[0] > SMALL_LEVEL and not padded_level(_level(V, F))
