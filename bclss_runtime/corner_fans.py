@@ -42,6 +42,7 @@ _SORT_BELOW = 1 << 22
 _SMALL = 1 << 16  # extra (padded) work up to which blocks of different k are merged
 _PAD = -1  # ring entry / corner of a padding slot; never a vertex, never "owned"
 _PAD_T = -2  # third of a padding corner: matches no head
+_INT32_MAX = np.iinfo(np.int32).max
 
 
 def fan_connectivity(F, n, rings_only=False):
@@ -257,21 +258,21 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     sink = K * G
     kv = nfa.take(verts)
     base = indptr.take(verts)
-    idx = base[:, None] + np.arange(K)  # (G, K) positions in vertex order
+    idx = np.add.outer(np.arange(K), base)  # (K, G) positions in vertex order
     k_lo = int(kv.min())
     padded = k_lo < K
     if padded:
         pad = np.arange(K)[:, None] >= kv  # (K, G)
         np.minimum(idx, ht.size - 1, out=idx)  # stay in bounds; padding is overwritten
-    HT = np.ascontiguousarray(ht.take(idx).T).view(np.int32).reshape(K, G, 2)
+    HT = ht.take(idx).view(np.int32).reshape(K, G, 2)
     Hs = np.empty(sink + 1, dtype=np.int32)  # heads, with the walk's sink appended
     H = Hs[:sink].reshape(K, G)
     H[...] = HT[:, :, 0]
     Hs[sink] = _PAD
     T = np.ascontiguousarray(HT[:, :, 1])
     if padded:
-        H[pad] = _PAD
-        T[pad] = _PAD_T
+        np.putmask(H, pad, _PAD)
+        np.putmask(T, pad, _PAD_T)
     dt = np.int8 if K < 127 else np.int16
     eq = T[None, :, :] == H[:, None, :]  # eq[i, j]: head i is third j
     n_heads = eq.sum(axis=0, dtype=dt)  # per third: heads equal to it (1; 0 at the fan's end)
@@ -299,7 +300,7 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     np.multiply(succ, G, out=flat, dtype=np.intp)
     flat += col
     ends |= succ == start.astype(dt)
-    flat[ends] = sink
+    np.putmask(flat, ends, sink)
     nxt[sink] = sink
     walk = np.empty((K + 1, G), dtype=np.intp)
     np.multiply(start, G, out=walk[0])
@@ -321,13 +322,13 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     fan.ring = ring
     if corner is not None:
         Cs = np.empty(sink + 1, dtype=np.int32)
-        Cs[:sink].reshape(K, G)[...] = corner.take(idx).T
+        corner.take(idx, out=Cs[:sink].reshape(K, G))
         Cs[sink] = _PAD
         fan.corner = Cs.take(walk[:K])
         # rank of each larger neighbour among the vertex's larger neighbours: its edge's
         # place in the sorted edge list
         owned = ring > verts.astype(np.int32)  # padding is never owned
-        key = np.where(owned, ring, np.iinfo(np.int32).max)  # the others sort last
+        key = np.where(owned, ring, _INT32_MAX)  # the others sort last
         fan.rank = (key[None, :, :] < key[:, None, :]).sum(axis=1, dtype=np.int16)
         fan.owned = owned
         fan.n_owned = owned.sum(axis=0)
@@ -376,7 +377,7 @@ def _write(fan, out):
         val = fan.kv + fan.boundary
         slots = np.arange(Kp)[:, None]
         spos = offv[None, :] + slots  # (K+1, G) ring slots; beyond a ring: the sink
-        spos[slots >= val] = out.ring.size - 1
+        np.putmask(spos, slots >= val, out.ring.size - 1)
         spos = spos.T.copy()  # vertex by vertex: the writes run along the ring
         out.ring[spos] = ring.T
     if not out.full:
