@@ -29,6 +29,7 @@ import numpy as np
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
+    put_rows,
     ring_major_first_step,
     ring_major_matmul,
     ring_major_normal_components,
@@ -412,7 +413,7 @@ def _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, ou
     out["note"][rows[flat]] = "flat: h = 0"
     out["level"][rows] = ~exact
     out["exact"][rows] = exact
-    out["d"][rows] = dg
+    put_rows(out["d"], rows, np.ascontiguousarray(dg), 18)
     out["normal"][rows] = nrm
     out["h"][rows] = hg
     out["r"][rows] = rg

@@ -409,12 +409,27 @@ def ring_major_first_step(X, loop_spokes, scheme="bclss"):
         rows = np.flatnonzero(ls.any(axis=0))
         if 2 * rows.size > ls.shape[1]:
             alt = ring_major_matmul(Bl[1:], X)
-            np.copyto(out[1:], alt, where=np.repeat(ls[:, :, None], 3, axis=2))
+            put_rows(out[1:], np.flatnonzero(ls), alt, 3, gather=True)  # spoke j of vertex g: row j G + g
         else:
             alt = ring_major_matmul(Bl[1:], X[:, rows])
             sel = ls[:, rows][:, :, None]
             out[1:, rows] = np.where(sel, alt, out[1:, rows])
     return out
+
+
+def _as_rows(a, width):
+    """C-contiguous ``a`` as a 1-D array of items of ``width`` elements (a view; never a copy)."""
+    v = a.view()
+    v.shape = (-1, width)  # raises rather than copies
+    return v.view(np.dtype((np.void, width * a.itemsize)))[:, 0]
+
+
+def put_rows(dst, rows, src, width, gather=False):
+    """Row ``rows[i]`` of ``dst`` (rows of ``width`` elements) := row i of ``src``, or with
+    ``gather`` row ``rows[i]`` of ``src``. Each row is copied as one item: 2-3x faster than
+    numpy's element-wise fancy assignment of short rows, the same bytes."""
+    s = _as_rows(src, width)
+    _as_rows(dst, width)[rows] = s.take(rows) if gather else s
 
 
 def ring_major_coefficients(X, W):
