@@ -414,8 +414,8 @@ def _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, ou
     out["level"][rows] = ~exact
     out["exact"][rows] = exact
     put_rows(out["d"], rows, np.ascontiguousarray(dg), 18)
-    out["normal"][rows] = nrm
-    out["h"][rows] = hg
+    put_rows(out["normal"], rows, np.ascontiguousarray(nrm), 3)
+    put_rows(out["h"], rows, np.ascontiguousarray(hg), 3)
     out["r"][rows] = rg
     out["theta"][rows] = thg
     out["code"][rows] = cg

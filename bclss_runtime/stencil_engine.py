@@ -17,6 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from .eigencoefficients import put_rows
 from .refinement import opposite_corners
 from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta, loop_kappa
 
@@ -271,7 +272,10 @@ def apply_blocks(blocks, V, n_out, pad=False):
             out[rows] = np.add.reduce(P, axis=1).T
         return out
     for rows, cols, w in blocks:
-        out[rows] = _block_sum(V, cols, w)
+        if isinstance(rows, slice):
+            out[rows] = _block_sum(V, cols, w)
+        else:
+            put_rows(out, rows, np.ascontiguousarray(_block_sum(V, cols, w)), 3)
     return out
 
 
