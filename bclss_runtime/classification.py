@@ -307,13 +307,11 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
                code=code, margin=margin, decided=decided, note=note)
     modified = np.zeros(val.size, bool) if scheme == "loop" else modified_vertices(topo)
     interior34 = ~lbnd & (lval < 5)
-    for v in np.unique(lval[interior34]):
+    for v in np.flatnonzero(np.bincount(lval[interior34])).tolist():
         note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
     inner = ~lbnd & (lval >= 5) & (lval != 6)
-    for n in np.unique(lval[inner]):
-        n = int(n)
-        sel = np.flatnonzero(inner & (lval == n))  # rows of the valence-n vertices
+    for n, sel in _rows_by_valence(np.where(inner, lval, 0)):
         if n not in have:
             note[sel] = f"valence {n} not in the tables"
             continue
@@ -327,10 +325,9 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
             _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, out)
         done[sel] = True
     if not done.all():
-        rest = ~done
-        d[rest] = np.nan
-        normal[rest] = np.nan
-        h[rest] = np.nan
+        rest = np.flatnonzero(~done)
+        for a, w in ((d, 18), (normal, 3), (h, 3)):
+            put_rows(a, rest, _NAN_ROWS[:w], w)
         r[rest] = np.nan
         theta[rest] = np.nan
     return Classification(
@@ -349,6 +346,21 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         decided_by=decided,
         note=note,
     )
+
+
+_NAN_ROWS = np.full(18, np.nan)
+
+
+def _rows_by_valence(key):
+    """(n, rows) for every n > 0 in ``key``: the rows with that key, ascending (one stable
+    radix sort of the keys instead of a pass per valence)."""
+    count = np.bincount(key)
+    if count.size <= 1:
+        return
+    order = np.argsort(key.astype(np.uint8) if count.size <= 256 else key, kind="stable")
+    ends = np.cumsum(count).tolist()
+    for n in np.flatnonzero(count[1:]).tolist():
+        yield n + 1, order[ends[n]:ends[n + 1]]
 
 
 def _interior_rings(topo, n, verts, all_listed):
