@@ -182,6 +182,11 @@ def run_tree(tree, meshes, repeat, cases, compiled="1"):
     return res
 
 
+def _s(t):
+    """Seconds with four significant digits (the bunny takes well under a millisecond)."""
+    return f"{t:9.4f}" if t >= 0.01 else f"{t:9.6f}"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", type=Path, help="checkout of the runtime to compare with")
@@ -205,15 +210,15 @@ def main(argv=None):
     print(f"medians of {args.repeat} runs (bunny: {20 * args.repeat}); CPU s (wall s); "
           f"ratio = peer CPU / ours CPU; peak = tracemalloc peak of one call (x its input "
           f"(i) or output (o) arrays); rss = growth of the peak RSS during one call, fresh process")
-    print(f"{'case':22s} {'tree':8s} {'ours cpu (wall)':>18s} {'peer cpu (wall)':>18s} {'ratio':>6s} "
+    print(f"{'case':22s} {'tree':8s} {'ours cpu (wall)':>21s} {'peer cpu (wall)':>21s} {'ratio':>6s} "
           f"{'goal':>5s} {'peak MB':>8s} {'x size':>7s} {'bound':>6s} {'rss MB':>7s} {'peer rss':>8s}")
     for case in cases:
         goal, bound, of = GOALS[case]
         for label, _, _ in trees:
             r = results[label][case]
             ratio = r["peer_cpu"] / r["cpu"]
-            print(f"{case:22s} {label:8s} {r['cpu']:9.4f} ({r['wall']:6.4f}) "
-                  f"{r['peer_cpu']:9.4f} ({r['peer_wall']:6.4f}) {ratio:6.2f} {goal:5.1f} "
+            print(f"{case:22s} {label:8s} {_s(r['cpu'])} ({_s(r['wall'])}) "
+                  f"{_s(r['peer_cpu'])} ({_s(r['peer_wall'])}) {ratio:6.2f} {goal:5.1f} "
                   f"{r['peak'] / 1e6:8.1f} {r['peak'] / r['size']:6.2f}{of[0]} "
                   f"{'' if bound is None else f'{bound:.1f}':>6s} {r['rss'] / 1e6:7.1f} "
                   f"{r['peer_rss'] / 1e6:8.1f}")
