@@ -235,6 +235,9 @@ def _blocks(nfa):
                 break
             hi, exact, verts = hi + 1, more, verts + count[k]
         k_lo, k_hi = ks[lo], ks[hi]
+        if lo == 0 and hi == len(ks) - 1:  # one block of every vertex
+            blocks.append((k_hi, np.arange(nfa.size)))
+            break
         sel = nfa == k_lo if k_lo == k_hi else (nfa >= k_lo) & (nfa <= k_hi)
         blocks.append((k_hi, np.flatnonzero(sel)))
         lo = hi + 1
@@ -256,8 +259,10 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     """
     G = verts.size
     sink = K * G
-    kv = nfa.take(verts)
-    base = indptr.take(verts)
+    if G == nfa.size:  # every vertex (verts is 0 .. n-1)
+        kv, base = nfa, indptr[:-1]
+    else:
+        kv, base = nfa.take(verts), indptr.take(verts)
     idx = np.add.outer(np.arange(K), base)  # (K, G) positions in vertex order
     k_lo = int(kv.min())
     padded = k_lo < K

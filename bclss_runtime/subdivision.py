@@ -89,15 +89,23 @@ class Refiner:
         self._val = np.asarray(conn.valence)
         self._bv = np.asarray(conn.is_boundary_vertex)
         self.tracked = np.flatnonzero(modified_vertices(conn))
-        tv = self._val[self.tracked]
-        toff = np.zeros(self.tracked.size + 1, dtype=np.int64)
-        np.cumsum(tv, out=toff[1:])
-        within = np.arange(toff[-1], dtype=np.int64) - np.repeat(toff[:-1], tv)
-        flat = np.repeat(np.asarray(conn.ring_offsets)[self.tracked], tv) + within
-        self._ring_edges = np.asarray(conn.ring_edges)[flat]
-        self._owner = np.repeat(self.tracked, tv)
-        self._tv = tv
-        self._ring = None
+        self._tv = self._val[self.tracked]
+        self._conn = conn  # the tracked vertices' spoke edges are taken from it on first use
+        self._ring_edges = self._owner = None
+        self._ring = self._ring_base = None  # rings(): _ring, or _ring_base + the spoke edges
+
+    def _spoke_edges(self):
+        """The tracked vertices' spoke edges at the current level (flat, ring order)."""
+        if self._ring_edges is None:
+            conn, tv = self._conn, self._tv
+            toff = np.zeros(self.tracked.size + 1, dtype=np.int64)
+            np.cumsum(tv, out=toff[1:])
+            within = np.arange(toff[-1], dtype=np.int64) - np.repeat(toff[:-1], tv)
+            flat = np.repeat(np.asarray(conn.ring_offsets)[self.tracked], tv) + within
+            self._ring_edges = np.asarray(conn.ring_edges)[flat]
+            self._owner = np.repeat(self.tracked, tv)
+            self._conn = None
+        return self._ring_edges
 
     @property
     def is_boundary_vertex(self):
@@ -129,7 +137,7 @@ class Refiner:
         n_l, E_l = lev.n, lev.edges.shape[1]
         small = padded_level(lev)
         V = apply_blocks(subdivision_blocks(lev, self.scheme, padded=small), V, n_l + E_l, pad=small)
-        self._ring = n_l + self._ring_edges
+        self._ring, self._ring_base = None, n_l  # after a final step made on first use
         bnd_edge = (lev.edge_half < 0).any(axis=0)
         self._val = np.concatenate([self._val, np.where(bnd_edge, 4, 6)])
         self._bv = np.concatenate([self._bv, bnd_edge])
@@ -139,7 +147,9 @@ class Refiner:
             self.lev = None
         else:
             faces = child_faces(lev)
-            self._ring_edges = 2 * self._ring_edges + (self._owner != lev.edges[0, self._ring_edges])
+            re = self._spoke_edges()
+            self._ring = n_l + re
+            self._ring_edges = 2 * re + (self._owner != lev.edges[0, re])
             self.lev = refine(lev, faces)
         self.faces = faces
         self.level += 1
@@ -151,7 +161,7 @@ class Refiner:
         Valences and boundary flags of every vertex; rings of the tracked vertices
         (empty rings for all others, which are regular).
         """
-        if self._ring is None:
+        if self._ring_base is None:
             raise RuntimeError("Refiner.rings: take a step first")  # internal misuse
         N = self._val.size
         length = np.zeros(N, dtype=np.int64)
@@ -160,7 +170,8 @@ class Refiner:
         np.cumsum(length, out=offsets[1:])
         # tracked vertices are ascending, so their rings are already in offset order
         return RingTopology(n_vertices=int(N), valence=self._val, is_boundary_vertex=self._bv,
-                            ring_offsets=offsets, ring=self._ring)
+                            ring_offsets=offsets,
+                            ring=self._ring if self._ring is not None else self._ring_base + self._spoke_edges())
 
 
 def subdivision_matrix(V, F=None, scheme="bclss"):

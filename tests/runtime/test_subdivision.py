@@ -252,9 +252,19 @@ def test_tracked_rings_equal_connectivity_of_the_refined_mesh():
     conn = mesh_connectivity(V, F)
     track = np.flatnonzero(~conn.is_boundary_vertex & is_bclss_modified(conn.valence))
     ref, V2 = Refiner(conn, "bclss"), V
-    for levels in (1, 2):
-        V2 = ref.step(V2)
-        F2, topo = ref.faces, ref.rings()
+    steps = [(1, None), (2, None)]  # (levels, refiner) stepping on; then final steps, fresh refiners
+    for levels in (1, 2, 3):
+        last = Refiner(conn, "bclss")
+        W = V
+        for i in range(levels):
+            W = last.step(W, final=i + 1 == levels)  # rings() after a final step: made on first use
+        steps.append((levels, (last, W)))
+    for levels, done in steps:
+        if done is None:
+            V2 = ref.step(V2)
+            F2, topo = ref.faces, ref.rings()
+        else:
+            F2, topo, V2 = done[0].faces, done[0].rings(), done[1]
         V3, F3 = subdivide(V, F, levels)
         np.testing.assert_array_equal(V2, V3)
         np.testing.assert_array_equal(F2, F3)
