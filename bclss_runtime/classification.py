@@ -228,8 +228,10 @@ def classify(V, F=None, tables=None, scheme="bclss", require_charts=True):
     Notes
     -----
     docs/classification.md (d = W p, normal, h, r, theta, exactness) and section 5 (chart).
-    Per valence, in chunks of vertices: the rings gathered ring-major and multiplied
-    block by block (bit-identical to one product per ring; :mod:`bclss_runtime.eigencoefficients`).
+    Per valence, in chunks of vertices: the rings taken ring-major (from plain arrays on
+    the numpy path straight from the fan walk, :class:`~bclss_runtime.corner_fans.FanRings`)
+    and multiplied block by block (bit-identical to one product per ring;
+    :mod:`bclss_runtime.eigencoefficients`).
 
     Examples
     --------

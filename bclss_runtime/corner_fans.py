@@ -16,7 +16,10 @@ Vertices are processed in blocks of equal (or, to keep the number of numpy calls
 small meshes, padded) number of corners k, as ``(k, G)`` arrays, in chunks that bound the
 temporaries: first every fan is matched and walked (:func:`_walk`), then, once the
 valences and so the ring offsets are known, the walked fans are written out
-(:func:`_write`). Any irregularity (an edge used twice in one direction, an edge of more
+(:func:`_write`). With the rings only (:func:`fan_rings`, what classification and the
+readers' validation ask for) the walked fans are kept instead, as a :class:`FanRings`: the
+CSR rings are written on first use, and classification reads each valence's rings
+ring-major straight from the fans. Any irregularity (an edge used twice in one direction, an edge of more
 than two faces, a vertex whose corners form more than one fan, an interior vertex of
 valence < 3, a vertex without faces, a fan of more than :data:`MAX_CORNERS` faces) makes
 :func:`fan_connectivity` return None: the checked path of

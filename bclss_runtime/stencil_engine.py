@@ -7,7 +7,9 @@ vertices of equal valence (:func:`vertex_blocks`, also the limit stencils) and p
 rule (:func:`edge_blocks`: BCLSS spokes, Loop's interior rule, boundary midpoints).
 :func:`apply_blocks` evaluates them with vectorised gathers, without forming a matrix;
 :func:`csr_from_blocks` forms the sparse operator ``S`` instead. Both sum a block's
-columns in the same order, so ``S @ V`` and :func:`apply_blocks` agree bit for bit.
+columns in the same order, so ``S @ V`` and :func:`apply_blocks` agree bit for bit. A small
+level 0 (:func:`padded_level`) is applied with fewer, padded blocks
+(``subdivision_blocks(..., padded=True)``), which give the same bits.
 
 The rules are those of docs/stencils.md; the topology they read is a
 :class:`~bclss_runtime.refinement.RefinementLevel`.
