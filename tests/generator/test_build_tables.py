@@ -1,5 +1,6 @@
 """generator.build_tables, eigen_tables, chart_tables: one valence's datasets against the
-shipped tables (written by the same generator: bit for bit) and Loop's closed forms."""
+shipped tables (written by the same generator: the closed-form parts bit for bit, the float64
+chart part to a few ulps) and Loop's closed forms."""
 
 import numpy as np
 import pytest
@@ -40,8 +41,14 @@ def test_eigen_datasets_loop_weights(shipped):
 
 def test_chart_datasets_equal_the_shipped_chart(shipped):
     data, evidence = chart_datasets(5, "bclss")
-    for name in ("r_min", "r_max", "r_lo", "r_hi", "chart"):
-        np.testing.assert_array_equal(_value(data[name]), shipped.get(5, "bclss", name), err_msg=name)
+    np.testing.assert_array_equal(_value(data["chart"]), shipped.get(5, "bclss", "chart"))
+    # The chart part is float64 sampling plus an SLSQP polish (finite-difference gradients), so
+    # it is reproducible to rounding only on the CPU that wrote the file: regenerated on an
+    # AMD EPYC with AVX-512 (2026-12-24), r_max of n = 5 came out 3.4e-15 (7e-15 relative) off,
+    # the rest bit for bit. 2e-14 is six times that; the tables claim 2e-12 (convergence).
+    for name in ("r_min", "r_max", "r_lo", "r_hi"):
+        np.testing.assert_allclose(_value(data[name]), shipped.get(5, "bclss", name), rtol=0, atol=2e-14,
+                                   err_msg=name)
     assert abs(evidence["r_min_convergence"]) < 2e-12  # the README: two resolutions agree to < 2e-12
 
 
