@@ -13,12 +13,26 @@ import pytest
 
 from bclss_runtime.atomic_write import atomic_output, check_output_path, new_file_mode
 from bclss_runtime.errors import MeshError, TableError
+from tests.fuzz.isolation import default_signals
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def leftovers(directory, name):
     return sorted(p.name for p in Path(directory).iterdir() if p.name.startswith(f".{name}."))
+
+
+@pytest.fixture
+def default_handlers():
+    """SIGINT and SIGTERM with Python's default handlers for the test. A suite started in the
+    background by a non-interactive shell inherits SIGINT ignored, and atomic_output rightly
+    leaves an ignored signal alone: these tests are about the default case."""
+    olds = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    yield
+    for sig, old in olds.items():
+        signal.signal(sig, old)
 
 
 @pytest.fixture
@@ -222,7 +236,7 @@ def test_interrupted_mesh_write_leaves_old_target(tmp_path, sig):
     target = tmp_path / "big.obj"
     target.write_text("old contents\n")
     proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(target)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_signals)
     try:
         assert proc.stdout.readline().strip() == "ready"
         deadline = time.monotonic() + 60
@@ -245,7 +259,7 @@ def test_interrupted_mesh_write_leaves_old_target(tmp_path, sig):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_an_interrupt_outside_the_generator_still_removes_the_temporary(tmp_path, sig):
+def test_an_interrupt_outside_the_generator_still_removes_the_temporary(tmp_path, sig, default_handlers):
     """The race a fuzz run found: the signal lands after the block, in contextlib's __exit__,
     before the generator resumes (so no except clause of atomic_output runs). The handler
     itself removes the temporary file. Simulated by calling the installed handler while the
@@ -271,7 +285,7 @@ def test_an_interrupt_outside_the_generator_still_removes_the_temporary(tmp_path
         signal.signal(signal.SIGTERM, previous)
 
 
-def test_the_temporary_is_live_before_it_exists(tmp_path, monkeypatch):
+def test_the_temporary_is_live_before_it_exists(tmp_path, monkeypatch, default_handlers):
     """A signal may land between the creation of the temporary file and the moment its name is
     returned (a process-directed signal goes to any thread; the main thread then runs the
     handler at its next instruction). The name is in the live set before the file exists, so
@@ -294,3 +308,18 @@ def test_the_temporary_is_live_before_it_exists(tmp_path, monkeypatch):
     monkeypatch.undo()
     assert seen and seen[0][1]  # live before the call returned
     assert leftovers(tmp_path, "x.obj") == [] and not aw._LIVE
+
+
+def test_an_ignored_signal_stays_ignored(tmp_path):
+    """A process that runs with SIGINT ignored (started by nohup, or in the background by a
+    script) keeps it ignored while a file is written: atomic_output installs no handler of its
+    own for it, and the file is still written completely."""
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        with atomic_output(tmp_path / "f.txt") as tmp:
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            Path(tmp).write_text("new")
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert (tmp_path / "f.txt").read_text() == "new" and leftovers(tmp_path, "f.txt") == []

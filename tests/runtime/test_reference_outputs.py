@@ -1,4 +1,5 @@
-"""The redesigned runtime reproduces the pre-redesign outputs on the bunny bit for bit.
+"""The redesigned runtime reproduces the pre-redesign outputs on the bunny bit for bit
+(on another CPU, outputs of BLAS products to rounding: ``CROSS_CPU``).
 
 ``tests/data/bunny_reference.npz`` holds the outputs of every public function written by
 the runtime before the topology redesign (``tests/data/make_bunny_reference.py``, commit
@@ -47,6 +48,13 @@ RENUMBERED = ("symmetric_b2_V", "symmetric_eps_V_head", "symmetric_eps_V_sha256"
               "symmetric_eps_F_sha256")
 
 
+CROSS_CPU = {  # key -> tolerance: the tangents come from BLAS products, whose kernels (and so
+    # their rounding) depend on the CPU; on an AMD EPYC with AVX-512 (2026-12-24) the unit
+    # normals differ from the reference machine's by at most 2.7e-15 (BCLSS) and 1.5e-15 (Loop)
+    "limit_normals_bclss": 1e-14, "limit_normals_loop": 1e-14,
+}
+
+
 def test_same_names(now, ref):
     assert sorted(now) == sorted(ref)
 
@@ -59,8 +67,14 @@ def _same(a, b):
 
 
 def test_bit_identical_outputs(now, ref):
-    differ = [k for k in ref if k not in RENUMBERED and k not in RETARGETED and not _same(now[k], ref[k])]
+    differ = [k for k in ref if k not in RENUMBERED and k not in RETARGETED and k not in CROSS_CPU
+              and not _same(now[k], ref[k])]
     assert not differ, differ
+
+
+def test_outputs_from_blas_products_agree_to_rounding(now, ref):
+    for key, tol in CROSS_CPU.items():
+        np.testing.assert_allclose(now[key], ref[key], rtol=0, atol=tol, err_msg=key)
 
 
 def test_retargeted_optimize_outputs_agree_to_the_search_resolution(now, ref):
