@@ -36,8 +36,8 @@ __all__ = ["GROUP", "certify_valence", "certify_datasets", "verify_certificates"
 GROUP = "bclss/certificates"
 CERTIFIED_RANGE = (5, 24)  # enclosures of r_min / r_max where they are not 0 or 1; the rest for all
 WIDTHS = (4e-9, 1e-7)  # enclosure widths tried in turn (4e-9 closes for every BCLSS n = 5, 7..24)
-MAX_BOXES = 1_500_000  # boxes tested per attempt (the largest proof, n = 18's r_min, tests about 230k)
-FLAG_BOXES = 1_000_000  # per monotone-row flag (the largest, Loop n = 64's psi45_hyperbolic, about 320k)
+MAX_BOXES = 1_500_000  # boxes tested per attempt (the largest BCLSS proof, n = 21's r_min: 137k leaves, about 275k)
+FLAG_BOXES = 1_000_000  # per monotone-row flag (the largest, Loop n = 64's psi45_hyperbolic: 145k leaves, about 290k)
 
 
 def _prefix(n, scheme):

@@ -121,3 +121,36 @@ def test_definite_form_refutes_where_some_theta_is_elliptic(shipped_tables):
     m11, mdet, _, _, c11, cdet = definite_lower(_forms(poly, bx))
     assert c11[0] < 0 or cdet[0] < 0
     assert not (m11[0] > 0 and mdet[0] > 0)
+
+
+@pytest.mark.parametrize("L", [12, 16])
+def test_square_frame_form_stays_inside_the_patch(L, shipped_tables):
+    """Loop n = 12's r_max is attained on patch 5's edge u + v = 1, where -D grows toward the
+    edge. At r = r_max + 1e-6, over boxes on that edge, the form in (s, tau) is positive (and
+    below every sample), while the same form over the box's (u, v) rectangle, which reaches
+    beyond the edge, is negative: what kept Loop's r_max from closing."""
+    from generator.certify import _uv
+    from generator.interval_arrays import point
+    from generator.taylor_forms import _taylor2, taylor2_square
+
+    n, scheme = 12, "loop"
+    poly = patch_polynomials(n, scheme)
+    at = np.asarray(shipped_tables.get(n, scheme, "r_max_at"), dtype=float)
+    tri, u, v = _uv(poly, at)
+    assert abs(u + v - 1) < 1e-12  # on the edge
+    r = float(shipped_tables.get(n, scheme, "r_max")) + 1e-6
+    S = (1 - r) / r
+    i = [int(u * 2 ** L), 2 ** L - 1, int(at[3] / (2 * np.pi) * 2 ** L), 0]
+    bx = _box(tri, [L, L, L, 0], i)
+    f = _forms(poly, bx)
+    s = point(np.array([S]))
+    z = [y + x * s for x, y in zip(f.alpha, f.beta)]
+    zc = [y + x * s for x, y in zip(f.alpha_c, f.beta_c)]
+    h = (z[0] * z[2] - z[1] * z[1]) * -1.0
+    hc = (zc[0] * zc[2] - zc[1] * zc[1]) * -1.0
+    square, _ = taylor2_square(h, hc, f)
+    rectangle, _ = _taylor2(h, hc, (f.hu, f.hv, f.hth))
+    Q, th, _ = _samples(n, scheme, tri, [L, L, L, 0], i, 0.0, np.random.default_rng(L))
+    c = np.stack([np.full_like(th, S), np.cos(th), np.sin(th)], 1)
+    samples = -np.einsum("ki,kij,kj->k", c, Q, c)
+    assert rectangle[0] < 0 < square[0] <= samples.min() + REL * np.abs(Q).max()
