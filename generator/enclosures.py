@@ -27,7 +27,8 @@ test, a few thousand scalar operations) took 1.1 ms in python-flint's arb balls 
 9.8 ms in mpmath's ``iv`` intervals (pure Python), while the full box test of
 :mod:`generator.certify` (second-order Taylor form at two t-ends, natural and
 theta-free tests: about three times the work) took 0.075 ms per box in the vectorised
-float64 interval arrays of :mod:`generator.interval_arrays` over a batch of 4096 boxes.
+float64 interval arrays of :mod:`generator.interval_arrays` over a batch of 4096 boxes
+(0.024 ms with BLAS on one thread and the Taylor form in four variables added, 2026-12-24).
 arb is therefore used for everything computed once (constants, eigenvectors, patch
 coefficients) and for the witnesses, where its arbitrary precision and proven radii
 matter; the branch and bound evaluates batches of boxes in outward-rounded float64
