@@ -29,10 +29,10 @@ from typing import Optional
 import numpy as np
 
 from .errors import ParameterError
-from .evaluation_kernels import CHUNK_POINTS, PERM, PIECE_COLUMNS, Workspace, evaluate_pieces, n_outputs
+from .evaluation_kernels import CHUNK_POINTS, OFFSET, PERM, Workspace, evaluate_pieces, n_outputs, unit_piece
 from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, LevelData, classify_faces,
-                                 eigen_mono, eigen_patch, ev_frame, face_coefficients, face_nets, regular_nets,
-                                 spline_ring_pieces)
+                                 eigen_mono, eigen_patch, ev_frame, face_coefficients, face_frames, face_nets,
+                                 regular_nets, spline_ring_pieces)
 from .mesh import as_mesh
 from .parameters import check_int, check_output_size, check_scheme, resolve_tables
 from .rings import modified_vertices
@@ -250,7 +250,7 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     for dep in np.unique(depth).tolist():
         at = np.flatnonzero(depth == dep) if dep or depth.any() else np.arange(face.size)
         _level_pieces(levels, tables, derivatives, dep, at, f[at], s, t, J, piece, tab, vertex)
-    pieces = np.concatenate(tab) if tab else np.zeros((1, PIECE_COLUMNS))  # (all at vertices)
+    pieces = np.concatenate(tab) if tab else unit_piece(1)  # (all at vertices)
     out = np.empty((n_outputs(derivatives), face.size))  # component-major rows (see evaluate_pieces)
     ws = None
     for a, b in _chunks(face.size):
@@ -370,10 +370,17 @@ def _level_pieces(levels, tables, order, dep, rows, f, s, t, J, piece, tab, vert
         uf, inv = _compact(f[reg], lev.faces.shape[0])
         net = regular_nets(lev, lev.faces[uf])  # (q, 12)
         C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))[:, PERM]
-        mono = np.zeros((uf.size, PIECE_COLUMNS // 3, 3))  # slot order; offset (slot 15) 0
-        np.einsum("km,qkc->qmc", C, lev.V[net], out=mono[:, :15])
+        mono = unit_piece(uf.size)  # world coordinates: Q = I, factors 1
+        # the net relative to its first point (the offset): the derivative coefficients are
+        # sums of differences (~ the edge length h), not of positions (rounding ~ 1e-16 |V| / h);
+        # one (15, 12) x (12, 3) product per face (a stacked matmul: the same BLAS call for every
+        # face, so a face's coefficients do not depend on the batch, unlike one large product)
+        X = lev.V[net]  # (q, 12, 3)
+        mono[:, OFFSET] = X[:, 0]
+        X -= X[:, :1]
+        mono[:, :45] = np.matmul(C.T, X).reshape(uf.size, 45)
         piece[rows if reg.size == f.size else rows[reg]] = inv + _base(tab)
-        tab.append(mono.reshape(uf.size, PIECE_COLUMNS))
+        tab.append(mono)
     ev = np.flatnonzero(kind == EIGEN)
     if ev.size:
         corner = corner_all[f[ev]]
@@ -403,6 +410,7 @@ def _eigen(lev, tables, scheme, order, rows, f, s, t, J, identity, corner_of, n,
     patch = eigen_patch(tables, n, scheme)
     uf, inv = _compact(f, lev.faces.shape[0])
     coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner_of[uf], n))
+    Q, local, offset, planar = face_frames(coef_f, p0_f)
     a, b, Js = ev_frame(corner_of[f], s[rows], t[rows])
     at_vertex = a + b < 2.0 ** -MAX_DEPTH
     if at_vertex.any():
@@ -416,14 +424,15 @@ def _eigen(lev, tables, scheme, order, rows, f, s, t, J, identity, corner_of, n,
     w = np.flatnonzero(~at_vertex)
     if w.size == 0:
         return
-    m, up, i, j, stb, scale = spline_ring_pieces(a[w], b[w])
-    pieces, pidx = eigen_mono(patch, coef_f, p0_f, inv[w], m, up, i, j)
+    m, up, i, j, stb, sign = spline_ring_pieces(a[w], b[w])
+    pieces, pidx = eigen_mono(patch, local, offset, Q, planar, inv[w], m, up, i, j)
     rw = rows[w]
     piece[rw] = pidx + _base(tab)
     tab.append(pieces)
     s[rw], t[rw] = stb
-    if order:  # d(s', t')/d(u, v) = scale Js J (exact: small integers times a power of 2)
-        K = np.take(Js, w, axis=1) * scale
+    if order:  # d(s', t')/d(u, v) = 2^(m+2) sign Js J; the kernel takes it without 2^(m+2), which
+        # is in the pieces' factors g1, g2 (exact: small integers times a power of 2)
+        K = np.take(Js, w, axis=1) * sign
         if identity:
             J[:, rw] = K
         else:

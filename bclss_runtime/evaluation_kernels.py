@@ -2,34 +2,59 @@
 
 Internal to :mod:`bclss_runtime.evaluation` (docs/exact_evaluation.md). Every point evaluates a
 quartic polynomial piece in its own parameters (s, t); the pieces' monomial coefficients are
-formed per piece (:mod:`bclss_runtime.evaluation_patches`) and gathered per point. The cost
-is dominated by passes over per-point arrays, so a chunk of :data:`CHUNK_POINTS` points goes
-through a fixed sequence of in-place ufuncs and ``einsum`` contractions on preallocated,
-component-major (``(.., 3, P)``) buffers that stay in cache:
+formed per piece (:mod:`bclss_runtime.evaluation_patches`) and gathered per point.
 
-1. gather the pieces' 48 numbers row by row (contiguous 384-byte rows: cheap; a random
+**Local frame and factored scales.** A piece is written in a local orthonormal frame Q (columns
+e1, e2, e3) with the scales of its coordinates factored out: the surface is
+
+    x(s, t) = offset + g0 Q (y1(s, t), y2(s, t), rho y3(s, t)),
+
+its first (second) derivatives carry g1 (g2) in place of g0, and the piece's Gauss and mean
+curvature are ``kappa^2`` and ``kappa`` times those of the scaled surface. A regular piece has
+Q = I and all factors 1. An eigen piece at ring level m has e1, e2 spanning the tangent plane at
+its extraordinary vertex and e3 its normal, g0 = lambda^m, g1 = 2^(m+2) g0, g2 = 4^(m+2) g0,
+rho = (nu / lambda)^m and kappa = (nu / lambda^2)^m (nu: the largest eigenvalue of a mode
+that leaves the tangent plane), so that y1 .. y3 and their derivatives are O(1) at every m.
+Near the vertex the tangential part of x_uu is about (lambda / nu)^m times its normal part;
+formed in world coordinates, the rounding of the former swamped the latter (K, H off by
+2^m x 1e-16 relative, and NaN beyond about 2^-300). In the frame, the fundamental forms are
+sums of terms of one size, each accurate to rounding.
+
+The cost is dominated by passes over per-point arrays, so a chunk of :data:`CHUNK_POINTS`
+points goes through a fixed sequence of in-place ufuncs and ``einsum`` contractions on
+preallocated, component-major (``(.., 3, P)``) buffers that stay in cache:
+
+1. gather the pieces' 64 numbers row by row (contiguous 512-byte rows: cheap; a random
    gather of the transposed table would cost several times more) and transpose them in
    cache-sized blocks;
 2. form the 15 products ``s^i t^j`` once, and the derivative bases (``i s^(i-1) t^j`` ...) by
    one gather and one scaling of those products;
 3. one contraction per output row (value, d/ds, d/dt, d2/ds2, d2/dsdt, d2/dt2): the monomials
    are held in the evaluation order :data:`SLOTS`, in which each row reads a contiguous slice;
-4. the chain rule to the level-0 (u, v), the normal and the fundamental forms, written
-   straight into the chunk's columns of the outputs (the points are evaluated in the
-   caller's order: scattering 23 output rows would cost more than all of the above).
+4. normal, K and H in the local frame and in (s, t) (both invariant under the change of
+   parameters); the chain rule to the level-0 (u, v), the factors and one rotation per group
+   of vectors to world coordinates, written straight into the chunk's columns of the outputs
+   (the points are evaluated in the caller's order: scattering 23 output rows would cost more
+   than all of the above).
 """
 
 import numpy as np
 
 from .box_spline import MONOMIALS
 
-__all__ = ["CHUNK_POINTS", "SLOTS", "PERM", "PIECE_COLUMNS", "Workspace", "evaluate_pieces", "n_outputs"]
+__all__ = ["CHUNK_POINTS", "SLOTS", "PERM", "PIECE_COLUMNS", "OFFSET", "FRAME", "FACTORS", "Workspace",
+           "evaluate_pieces", "n_outputs", "unit_piece"]
 
 CHUNK_POINTS = 4096
-"""Points evaluated at once (the chunk's buffers, about 6 MB, stay in cache; 2048 and 4096 measured alike)."""
+"""Points evaluated at once (the chunk's buffers, about 7 MB, stay in cache; 2048 and 4096 measured alike)."""
 _TRANSPOSE_BLOCK = 512
-PIECE_COLUMNS = 48
-"""Columns of a piece: 15 monomials x 3 coordinates (slot-major), then the position offset (3)."""
+PIECE_COLUMNS = 64
+"""Columns of a piece: 15 monomials x 3 local coordinates (slot-major), the offset (3), the
+frame Q (9, row-major: world_i = sum_j Q[i, j] local_j), the factors g0, g1, g2, rho, kappa
+(5) and 2 unused (0)."""
+OFFSET = slice(45, 48)
+FRAME = slice(48, 57)
+FACTORS = slice(57, 62)
 
 SLOTS = ((0, 0), (0, 1), (0, 2), (0, 3), (0, 4), (1, 3), (1, 2), (2, 2), (1, 1), (2, 1), (3, 1),
          (1, 0), (2, 0), (3, 0), (4, 0))
@@ -66,6 +91,14 @@ def n_outputs(order):
     return (3, 12, 23)[order]
 
 
+def unit_piece(count):
+    """(count, 64) pieces with zero coefficients and offset, Q = I and all factors 1."""
+    pieces = np.zeros((count, PIECE_COLUMNS))
+    pieces[:, FRAME] = np.eye(3).ravel()
+    pieces[:, FACTORS] = 1.0
+    return pieces
+
+
 class Workspace:
     """Preallocated buffers for chunks of P points and derivative order ``order``."""
 
@@ -73,11 +106,13 @@ class Workspace:
         rows = (1, 3, 6)[order]
         self.P, self.order, self.rows = P, order, rows
         self.gathered = np.empty((P, PIECE_COLUMNS))
-        self.mono = np.empty((16, 3, P))
+        self.mono = np.empty((PIECE_COLUMNS, P))
         self.W = np.empty((15, P))
         self.D = np.empty((_SRC.size, P))
         self.res = np.empty((rows, 3, P))
-        self.tmp = np.empty((5, 3, P))
+        self.vec = np.empty((3, 3, P))  # local vectors before their rotation
+        self.tmp = np.empty((6, P))
+        self.nl = np.empty((3, P))  # local unit normal
 
 
 def _powers(W, s, t):
@@ -99,6 +134,13 @@ def _powers(W, s, t):
     np.multiply(W[13], t, out=W[10])
 
 
+def _rotate(Q, local, rho, g, out):
+    """out (v, 3, P) = g Q diag(1, 1, rho) local (v, 3, P); ``local`` is overwritten."""
+    local[:, 2] *= rho
+    local *= g
+    np.einsum("ijp,vjp->vip", Q, local, out=out)
+
+
 def evaluate_pieces(ws, pieces, idx, s, t, J, out):
     """Evaluate the pieces ``pieces[idx]`` at (s, t) into ``out``.
 
@@ -106,14 +148,15 @@ def evaluate_pieces(ws, pieces, idx, s, t, J, out):
     ----------
     ws : Workspace
         Of size P = ``idx.size``.
-    pieces : (U, 48) float64
-        Monomial coefficients of the pieces, slot-major (``[slot * 3 + coordinate]``, slots in
-        :data:`SLOTS` order), then an offset (3) added to the positions.
+    pieces : (U, 64) float64
+        Pieces (:data:`PIECE_COLUMNS`, module docstring): monomial coefficients slot-major
+        (``[slot * 3 + coordinate]``, slots in :data:`SLOTS` order), offset, frame, factors.
     idx : (P,) int64
         Piece of each point.
     s, t : (P,) float64
     J : tuple of four (P,) float64, or None
-        d(s, t)/d(u, v) entries (J00, J01, J10, J11); None for the identity.
+        d(s, t)/d(u, v) entries (J00, J01, J10, J11) up to the factors g1 / g0 (the scale of
+        the piece's parameters); None for the identity.
     out : (n_outputs(order), P) float64
         Written: position (3), then for order >= 1 du, dv (3 each), for order 2 duu, duv, dvv
         (3 each), then the unit normal (3), and for order 2 K and H. Each row contiguous.
@@ -124,12 +167,16 @@ def evaluate_pieces(ws, pieces, idx, s, t, J, out):
     mono = ws.mono
     for a in range(0, P, _TRANSPOSE_BLOCK):
         b = min(a + _TRANSPOSE_BLOCK, P)
-        np.copyto(mono[:, :, a:b], g[a:b].reshape(b - a, 16, 3).transpose(1, 2, 0))
+        np.copyto(mono[:, a:b], g[a:b].T)
+    coef = mono[:45].reshape(15, 3, P)
+    Q = mono[FRAME].reshape(3, 3, P)
+    g0, g1, g2, rho, kappa = mono[FACTORS]
     W = ws.W
     _powers(W, s, t)
-    pos = B[0:3]
-    np.einsum("mp,mcp->cp", W, mono[:15], out=pos)
-    pos += mono[15]
+    vec = ws.vec
+    np.einsum("mp,mcp->cp", W, coef, out=vec[0])
+    _rotate(Q, vec[:1], rho, g0, B[0:3][None])
+    B[0:3] += mono[OFFSET]
     if order == 0:
         return
     D, res = ws.D, ws.res
@@ -137,92 +184,111 @@ def evaluate_pieces(ws, pieces, idx, s, t, J, out):
     D *= _FACT
     for r in range(1, ws.rows):
         lo, hi = _SLICE[r]
-        np.einsum("mp,mcp->cp", D[_BOUNDS[r - 1]:_BOUNDS[r]], mono[lo:hi], out=res[r])
-    xu, xv = B[3:6], B[6:9]
-    tmp = ws.tmp
+        np.einsum("mp,mcp->cp", D[_BOUNDS[r - 1]:_BOUNDS[r]], coef[lo:hi], out=res[r])
+    nl, w = ws.nl, ws.tmp
+    D2 = _local_normal(res[1], res[2], rho, nl, w)
+    if order == 2:
+        _curvatures(res, rho, kappa, nl, D2, w, B[21], B[22])
+    # the world normal: Q times the local one
+    np.einsum("ijp,jp->ip", Q, nl, out=B[3 * ws.rows:3 * ws.rows + 3])
+    xs, xt = res[1], res[2]
     if J is None:
-        xu[...] = res[1]
-        xv[...] = res[2]
+        vec[0] = xs
+        vec[1] = xt
     else:
         J00, J01, J10, J11 = J
         # (s, t) = J (u, v) + const: x_u = x_s J00 + x_t J10, x_v = x_s J01 + x_t J11
-        np.multiply(res[1], J00, out=xu)
-        np.multiply(res[2], J10, out=tmp[0])
-        xu += tmp[0]
-        np.multiply(res[1], J01, out=xv)
-        np.multiply(res[2], J11, out=tmp[0])
-        xv += tmp[0]
+        np.multiply(xs, J00, out=vec[0])
+        vec[0] += np.multiply(xt, J10, out=vec[2])
+        np.multiply(xs, J01, out=vec[1])
+        vec[1] += np.multiply(xt, J11, out=vec[2])
+    _rotate(Q, vec[:2], rho, g1, B[3:9].reshape(2, 3, P))
     if order == 2:
-        xss, xst, xtt = res[3], res[4], res[5]
-        duu, duv, dvv = B[9:12], B[12:15], B[15:18]
         if J is None:
-            duu[...], duv[...], dvv[...] = xss, xst, xtt
-        else:  # J^T H J, each product formed as J (J H) so that large J with tiny H cannot overflow
-            a0, a1, b0, b1, w = tmp
-            np.multiply(xss, J00, out=a0)  # (H J)[0, 0]
-            np.multiply(xst, J10, out=w)
-            a0 += w
-            np.multiply(xss, J01, out=a1)  # (H J)[0, 1]
-            np.multiply(xst, J11, out=w)
-            a1 += w
-            np.multiply(xst, J00, out=b0)  # (H J)[1, 0]
-            np.multiply(xtt, J10, out=w)
-            b0 += w
-            np.multiply(xst, J01, out=b1)  # (H J)[1, 1]
-            np.multiply(xtt, J11, out=w)
-            b1 += w
-            np.multiply(a0, J00, out=duu)
-            np.multiply(b0, J10, out=w)
-            duu += w
-            np.multiply(a1, J00, out=duv)
-            np.multiply(b1, J10, out=w)
-            duv += w
-            np.multiply(a1, J01, out=dvv)
-            np.multiply(b1, J11, out=w)
-            dvv += w
-    nrm = B[3 * ws.rows:3 * ws.rows + 3]
-    w = tmp[0]
-    np.multiply(xu[1], xv[2], out=nrm[0])
-    np.multiply(xu[2], xv[1], out=w[0])
-    nrm[0] -= w[0]
-    np.multiply(xu[2], xv[0], out=nrm[1])
-    np.multiply(xu[0], xv[2], out=w[0])
-    nrm[1] -= w[0]
-    np.multiply(xu[0], xv[1], out=nrm[2])
-    np.multiply(xu[1], xv[0], out=w[0])
-    nrm[2] -= w[0]
+            vec[:] = res[3:6]
+        else:
+            _hessian(res[3], res[4], res[5], J, vec)
+        _rotate(Q, vec, rho, g2, B[9:18].reshape(3, 3, P))
+
+
+def _hessian(xss, xst, xtt, J, vec):
+    """vec = (x_uu, x_uv, x_vv) = J^T H J (local, all (3, P))."""
+    J00, J01, J10, J11 = J
+    # x_uu = xss J00^2 + 2 xst J00 J10 + xtt J10^2, and so on; formed as J (H J) with the
+    # small exact entries of J (integers times powers of 2)
+    a0 = xss * J00 + xst * J10  # (H J)[., 0] first row
+    b0 = xst * J00 + xtt * J10
+    a1 = xss * J01 + xst * J11
+    b1 = xst * J01 + xtt * J11
+    np.multiply(a0, J00, out=vec[0])
+    vec[0] += b0 * J10
+    np.multiply(a1, J00, out=vec[1])
+    vec[1] += b1 * J10
+    np.multiply(a1, J01, out=vec[2])
+    vec[2] += b1 * J11
+
+
+def _local_normal(xs, xt, rho, nl, w):
+    """Unit normal of the scaled local surface into ``nl``; returns its length D (a view of w).
+
+    With x_s = (a, rho alpha), x_t = (b, rho beta) (the true local derivatives over g1):
+    x_s x x_t = (rho m0, rho m1, n2) with m0 = a1 beta - alpha b1, m1 = alpha b0 - a0 beta,
+    n2 = a0 b1 - a1 b0; nl holds (m0, m1, n2) scaled by (rho, rho, 1) / D and w[0:2] m0 / D,
+    m1 / D (what the second fundamental form needs)."""
+    a0, a1, al = xs
+    b0, b1, be = xt
+    m0, m1, n2, D = w[0], w[1], nl[2], w[2]
+    np.multiply(a1, be, out=m0)
+    m0 -= np.multiply(al, b1, out=D)
+    np.multiply(al, b0, out=m1)
+    m1 -= np.multiply(a0, be, out=D)
+    np.multiply(a0, b1, out=n2)
+    n2 -= np.multiply(a1, b0, out=D)
+    np.multiply(m0, m0, out=D)
+    D += np.multiply(m1, m1, out=nl[0])
+    D *= rho
+    D *= rho
+    D += np.multiply(n2, n2, out=nl[0])
     with np.errstate(invalid="ignore", divide="ignore"):
-        n2 = np.einsum("cp,cp->p", nrm, nrm, out=w[1])
-        np.sqrt(n2, out=n2)
-        nrm /= n2
-        if order == 2:
-            _curvatures(B, xu, xv, nrm, tmp)
+        np.sqrt(D, out=D)
+        m0 /= D
+        m1 /= D
+        n2 /= D
+    np.multiply(m0, rho, out=nl[0])
+    np.multiply(m1, rho, out=nl[1])
+    return D
 
 
-def _curvatures(B, xu, xv, nrm, tmp):
-    """K and H into the block's last two rows from the fundamental forms."""
-    E, Fm, G, L, M = tmp[1, 0], tmp[1, 1], tmp[1, 2], tmp[2, 0], tmp[2, 1]
-    N, det, x = tmp[2, 2], tmp[3, 0], tmp[3, 1]
-    np.einsum("cp,cp->p", xu, xu, out=E)
-    np.einsum("cp,cp->p", xu, xv, out=Fm)
-    np.einsum("cp,cp->p", xv, xv, out=G)
-    np.einsum("cp,cp->p", B[9:12], nrm, out=L)
-    np.einsum("cp,cp->p", B[12:15], nrm, out=M)
-    np.einsum("cp,cp->p", B[15:18], nrm, out=N)
-    K, H = B[21], B[22]
-    np.multiply(E, G, out=det)
-    np.multiply(Fm, Fm, out=x)
-    det -= x  # E G - F^2
-    np.multiply(L, N, out=K)
-    np.multiply(M, M, out=x)
-    K -= x
-    K /= det  # (L N - M^2) / det
-    np.multiply(E, N, out=H)
-    np.multiply(Fm, 2.0, out=x)
-    x *= M
-    H -= x
-    np.multiply(G, L, out=x)
-    H += x  # E N - 2 F M + G L
-    det *= 2.0
-    H /= det
-    np.negative(H, out=H)
+def _curvatures(res, rho, kappa, nl, D, w, K, H):
+    """K and H from the scaled fundamental forms (module docstring):
+
+    E = a.a + (rho alpha)^2 (F, G alike), L = (x_ss . (m0, m1, n2)) / D (M, N alike); then
+    K = kappa^2 (L N - M^2) / (E G - F^2), H = -kappa (E N - 2 F M + G L) / (2 (E G - F^2))."""
+    xs, xt = res[1], res[2]
+    m0, m1, n2 = w[0], w[1], nl[2]
+    E, Fm, G, x = w[3], w[4], w[5], w[2]  # D (w[2]) is no longer needed
+    ra, rb = xs[2] * rho, xt[2] * rho
+    np.multiply(xs[0], xs[0], out=E)
+    E += xs[1] * xs[1]
+    E += ra * ra
+    np.multiply(xs[0], xt[0], out=Fm)
+    Fm += xs[1] * xt[1]
+    Fm += ra * rb
+    np.multiply(xt[0], xt[0], out=G)
+    G += xt[1] * xt[1]
+    G += rb * rb
+    L, M, N = (r[0] * m0 + r[1] * m1 + r[2] * n2 for r in res[3:6])
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        np.multiply(E, G, out=x)
+        x -= Fm * Fm  # E G - F^2
+        np.multiply(L, N, out=K)
+        K -= M * M
+        K /= x
+        K *= kappa
+        K *= kappa
+        np.multiply(E, N, out=H)
+        H -= 2.0 * Fm * M
+        H += G * L
+        x *= -2.0
+        H /= x
+        H *= kappa

@@ -23,7 +23,7 @@ from functools import lru_cache
 import numpy as np
 
 from .errors import TableError
-from .evaluation_kernels import PERM
+from .evaluation_kernels import FACTORS, FRAME, OFFSET, PERM, PIECE_COLUMNS
 
 __all__ = ["REGULAR", "EIGEN", "REFINE", "BOUNDARY", "LevelData", "classify_faces", "eigen_patch",
            "MAX_DEPTH"]
@@ -174,6 +174,9 @@ class EigenPatch:
     down : (12,) bool
     lut : (2, 5, 5) int64
         Triangle index of (kind, X, Y), -1 where none.
+    nu : float
+        The largest eigenvalue of the modes other than 0 (the constant) and 4, 5 (lambda, the
+        tangent plane): the scale of the surface's distance from its tangent plane.
     """
 
     def __init__(self, tables, n, scheme):
@@ -192,33 +195,58 @@ class EigenPatch:
         tris = np.asarray(tables.get(n, scheme, g + "triangles"))
         C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
         self.T = np.einsum("km,tkj->tmj", C, values[net_index])  # (12, 15, K)
-        # mode 0 is all ones: its limit function is exactly 1. Rounding in C^T 1 would leave
-        # ~1e-16 in the non-constant monomials, which the scale 2^(m+2) of the derivatives
-        # would amplify next to the vertex (the true derivatives there shrink like (2 lambda)^m)
+        # mode 0 is all ones: its limit function is exactly 1 (it enters the pieces' offsets)
         self.T[:, :, 0] = 0.0
         self.T[:, 0, 0] = 1.0
         self.T_slots = np.ascontiguousarray(self.T[:, PERM, :].transpose(0, 2, 1))  # (12, K, 15), slot order
         self.down = tris[:, 0] == 1
         self.lut = np.full((2, 5, 5), -1, dtype=np.int64)
         self.lut[tris[:, 0], tris[:, 1], tris[:, 2]] = np.arange(12)
-        self._powers = np.ones((1, lam.size))
+        normal = np.ones(lam.size, dtype=bool)
+        normal[list(_PLANE)] = False
+        if any(i in _PLANE or j in _PLANE for i, j in self.chains):  # internal: the table layout
+            raise TableError(f"valence {n} ({scheme}): a Jordan chain through the modes 0, 4, 5")
+        self.lam1, self.nu = float(lam[4]), float(lam[normal].max())
+        tangential = np.arange(lam.size) != 0
+        # per-mode ratios whose m-th powers weigh the tangential and the normal coordinates
+        self._ratios = np.stack([np.where(tangential, lam / self.lam1, 0.0), np.where(normal, lam / self.nu, 0.0)])
+        self._powers = np.ones((1, 2, lam.size))
 
     def powers(self, m):
-        """(P, K) lam^m and, for the chains, (P, len(chains)) m lam^(m-1)."""
+        """Weights of the modes at ring levels m (P,): (P, 2, K) ``(lam / lam1)^m`` (tangential;
+        0 for mode 0) and ``(lam / nu)^m`` (normal; 0 for modes 0, 4, 5), and for the chains
+        (P, 2, len(chains)) ``m lam^(m-1) / lam1^m`` and ``m lam^(m-1) / nu^m``."""
         top = int(m.max()) if m.size else 0
         if top >= self._powers.shape[0]:
             rows = [self._powers]
             last = self._powers[-1]
             for _ in range(self._powers.shape[0], top + 1):
-                last = last * self.lam
-                rows.append(last[None, :])
+                last = last * self._ratios
+                rows.append(last[None])
             self._powers = np.concatenate(rows)
         lp = self._powers[m]
         jp = None
         if self.chains:
-            prev = self._powers[np.maximum(m - 1, 0)][:, [i for i, _ in self.chains]]
-            jp = np.where(m[:, None] > 0, m[:, None] * prev, 0.0)
+            src = [i for i, _ in self.chains]
+            prev = self._powers[np.maximum(m - 1, 0)][:, :, src]  # (P, 2, c)
+            scale = np.array([self.lam1, self.nu])[None, :, None]
+            jp = np.where(m[:, None, None] > 0, m[:, None, None] * prev / scale, 0.0)
         return lp, jp
+
+    def factors(self, m):
+        """(5, P) g0 = lam1^m, g1 = 2^(m+2) g0, g2 = 4^(m+2) g0, rho = (nu / lam1)^m and
+        kappa = (nu / lam1^2)^m at ring levels m (P,) (evaluation_kernels)."""
+        um, inv = np.unique(m, return_inverse=True)
+        lam, nu = self.lam1, self.nu
+        bases = np.array([lam, 2.0 * lam, 4.0 * lam, nu / lam, nu / lam / lam])[:, None]
+        with np.errstate(over="ignore", under="ignore"):
+            f = np.power(bases, um[None, :].astype(np.float64))
+        f[1] *= 4.0
+        f[2] *= 16.0
+        return f[:, inv]
+
+
+_PLANE = (0, 4, 5)  # the constant mode and the tangent plane's (lambda) pair
 
 
 @lru_cache(maxsize=256)
@@ -235,6 +263,43 @@ def face_coefficients(patch, level, nets):
     return np.einsum("ki,qic->kcq", patch.coefficients, P), p0
 
 
+def face_frames(coef, p0):
+    """Local frames of eigen faces and their coefficients in them.
+
+    Parameters
+    ----------
+    coef : (K, 3, q) float64
+        Eigen-coefficients (world), from :func:`face_coefficients`.
+    p0 : (q, 3) float64
+
+    Returns
+    -------
+    Q : (q, 3, 3) float64
+        Columns e1 = c4 / |c4|, e2 (c5 made orthogonal to e1), e3 = e1 x e2: the tangent plane
+        and the normal at the extraordinary vertex; world_i = sum_j Q[i, j] local_j.
+    local : (K, 3, q) float64
+        ``Q^T c``, with mode 0 set to 0 (it is the offset) and the normal coordinate of modes
+        4, 5 set to exactly 0 (they span the plane e1, e2; their computed e3 components are
+        rounding, which the scale (lambda / nu)^m would amplify).
+    offset : (q, 3) float64
+        The limit point p0 + c0.
+    planar : (q,) bool
+        False where c4, c5 span no plane (a degenerate net): there Q = I and nothing is zeroed.
+    """
+    c4, c5 = coef[4].T, coef[5].T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e1 = c4 / np.linalg.norm(c4, axis=1, keepdims=True)
+        w = c5 - np.einsum("qc,qc->q", c5, e1)[:, None] * e1
+        e2 = w / np.linalg.norm(w, axis=1, keepdims=True)
+    Q = np.stack([e1, e2, np.cross(e1, e2)], axis=2)
+    planar = np.isfinite(Q).all(axis=(1, 2))
+    Q[~planar] = np.eye(3)
+    local = np.einsum("qij,kiq->kjq", Q, coef)
+    local[0] = 0.0
+    local[4:6, 2, planar] = 0.0
+    return Q, local, p0 + coef[0].T, planar
+
+
 def spline_ring_pieces(a, b):
     """Power m of A, triangle and parameters of sector points (a, b), 0 < a + b <= 1.
 
@@ -247,8 +312,9 @@ def spline_ring_pieces(a, b):
         Level-(m+2) lattice corner (X, Y) of the triangle (tables ``evaluation/triangles``).
     st : (2, P) float64
         Parameters on the triangle's box-spline patch (up: (x1, x2); down: (1 - x1, 1 - x2)).
-    scale : (P,) float64
-        d(st)/d(a, b) = scale I: 2^(m+2), negated on down triangles.
+    sign : (P,) float64
+        d(st)/d(a, b) = 2^(m+2) sign I: sign -1 on down triangles (the factor 2^(m+2) is in
+        the pieces' factors g1, g2).
     """
     f, e = np.frexp(a + b)
     m = (-e + (f == 0.5)).astype(np.int64)
@@ -262,12 +328,12 @@ def spline_ring_pieces(a, b):
     # extrapolates by those ulps (i + j = 3 is always up, i + j = 1 always down)
     up = ((x1 + x2 <= 1) | (i + j >= 3)) & (i + j >= 2)
     st = np.stack([np.where(up, x1, 1 - x1), np.where(up, x2, 1 - x2)])
-    scale = np.ldexp(np.where(up, 1.0, -1.0), m + 2)
-    return m, up, i.astype(np.int64), j.astype(np.int64), st, scale
+    return m, up, i.astype(np.int64), j.astype(np.int64), st, np.where(up, 1.0, -1.0)
 
 
-def eigen_mono(patch, coef, offset, fidx, m, up, i, j):
-    """Monomial coefficients of eigen pieces: one matrix product per triangle.
+def eigen_mono(patch, local, offset, Q, planar, fidx, m, up, i, j):
+    """Eigen pieces (:data:`~bclss_runtime.evaluation_kernels.PIECE_COLUMNS`): one matrix product
+    per triangle.
 
     Points of one face on the same triangle and ring level share their piece, so the pieces
     are formed once per distinct (face, triangle, m) and then gathered.
@@ -275,19 +341,17 @@ def eigen_mono(patch, coef, offset, fidx, m, up, i, j):
     Parameters
     ----------
     patch : EigenPatch
-    coef : (K, 3, q) float64
-        Eigen-coefficients of the faces.
-    offset : (q, 3) float64
-        p0 of the faces (stored with their pieces).
+    local, offset, Q, planar : from :func:`face_frames` (q faces)
     fidx : (P,) int64
-        Face (column of ``coef``) of each point.
+        Face (column of ``local``) of each point.
     m, up, i, j : from :func:`spline_ring_pieces`
 
     Returns
     -------
-    pieces : (U, 48) float64
-        Monomial coefficients (15 x 3, translated by -p0) of the U distinct pieces, in the
-        evaluation order :data:`~bclss_runtime.evaluation_kernels.SLOTS`, then p0 (3).
+    pieces : (U, 64) float64
+        The U distinct pieces: monomial coefficients of the local coordinates, tangential ones
+        over lambda^m and the normal one over nu^m (in the evaluation order
+        :data:`~bclss_runtime.evaluation_kernels.SLOTS`), the offset, Q and the factors.
     inv : (P,) int64
         Piece of each point.
     """
@@ -295,33 +359,41 @@ def eigen_mono(patch, coef, offset, fidx, m, up, i, j):
     if (t < 0).any():  # internal: the lookup covers 2 <= X + Y <= 4
         raise RuntimeError("exact evaluation: a point fell outside the spline ring")
     span = int(m.max()) + 1
-    q = coef.shape[2]
+    q = local.shape[2]
     key = (t * q + fidx) * span + m  # pieces sorted by triangle: one contiguous block each
     uk, inv = np.unique(key, return_inverse=True)
     um = uk % span
     uf = (uk // span) % q
     bounds = np.searchsorted(uk // (span * q), np.arange(13))
     lp, jp = patch.powers(um)
-    K = patch.lam.size
-    coefT = np.ascontiguousarray(coef.transpose(2, 1, 0))  # (q, 3, K)
-    # OpenBLAS threads a product above about 2^18 multiply-adds: on a shared machine its
-    # threads spin and cost more CPU time than they save
-    step = max(1, (1 << 18) // (15 * K))
-    pieces = np.empty((uk.size, 16, 3))
-    pieces[:, 15] = offset[uf]
+    flat = ~planar[uf]
+    if flat.any():  # no frame: the normal coordinate weighs like the tangential ones (nu = lambda)
+        lp[flat, 1] = lp[flat, 0]
+        if jp is not None:
+            jp[flat, 1] = jp[flat, 0]
+    cT = np.ascontiguousarray(local.transpose(2, 1, 0))  # (q, 3, K)
+    pieces = np.zeros((uk.size, PIECE_COLUMNS))
+    pieces[:, OFFSET] = offset[uf]
+    pieces[:, FRAME] = Q[uf].reshape(-1, 9)
+    fac = patch.factors(um)
+    if flat.any():
+        fac[3, flat] = 1.0
+        fac[4, flat] = 1.0 / fac[0, flat]
+    pieces[:, FACTORS] = fac.T
+    rows = np.array([0, 0, 1])  # coordinate -> weight row (tangential, tangential, normal)
     for tri in range(12):
         a, b = int(bounds[tri]), int(bounds[tri + 1])
         if a == b:
             continue
-        E = coefT[uf[a:b]] * lp[a:b, None, :]  # (p, 3, K)
+        E = cT[uf[a:b]] * lp[a:b][:, rows, :]  # (p, 3, K)
         for c, (src, dst) in enumerate(patch.chains):
-            E[:, :, dst] += coefT[uf[a:b], :, src] * jp[a:b, c, None]
-        E = E.reshape(-1, K)
-        R = np.empty((E.shape[0], 15))  # (3 p, 15)
-        for lo in range(0, E.shape[0], step):  # products small enough for one BLAS thread
-            np.matmul(E[lo:lo + step], patch.T_slots[tri], out=R[lo:lo + step])
-        pieces[a:b, :15] = R.reshape(b - a, 3, 15).transpose(0, 2, 1)
-    return pieces.reshape(uk.size, 48), inv
+            E[:, :, dst] += cT[uf[a:b], :, src] * jp[a:b][:, rows, c]
+        # one (3, K) x (K, 15) product per piece (stacked: the same BLAS call for every piece, so
+        # a piece does not depend on the batch, unlike one large product; and none is large
+        # enough for OpenBLAS to start threads, which on a shared machine cost more than they save)
+        R = np.matmul(E, patch.T_slots[tri])  # (p, 3, 15)
+        pieces[a:b, :45] = R.transpose(0, 2, 1).reshape(b - a, 45)
+    return pieces, inv
 
 
 def ev_frame(corner, s, t):

@@ -1,20 +1,26 @@
 """The chunk kernel of exact evaluation against the polynomial calculus written out here.
 
-A piece is 15 monomial coefficients s^i t^j per coordinate (in the kernel's SLOTS order) plus
-an offset; the reference below evaluates it, differentiates it term by term, applies the chain
-rule through (s, t) = J (u, v) + c, and forms the normal and K, H from the fundamental forms
-by their textbook definitions, point by point.
+A piece is 15 monomial coefficients s^i t^j per local coordinate (in the kernel's SLOTS order),
+an offset, a frame Q and the factors g0, g1, g2, rho, kappa (evaluation_kernels): the world
+surface is ``offset + g0 Q diag(1, 1, rho) y(s, t)`` with (s, t) = sigma J (u, v) + c,
+sigma = g1 / g0 = sqrt(g2 / g0), and kappa = rho / g0. The reference below forms that world
+polynomial, evaluates it, differentiates it term by term, applies the chain rule, and forms the
+normal and K, H from the fundamental forms by their textbook definitions, point by point.
 """
 
 import numpy as np
 import pytest
 
-from bclss_runtime.evaluation_kernels import SLOTS, Workspace, evaluate_pieces, n_outputs
+from bclss_runtime.evaluation_kernels import FACTORS, FRAME, OFFSET, SLOTS, Workspace, evaluate_pieces, n_outputs, \
+    unit_piece
 
 
 def _reference(piece, s, t, J):
-    coef = piece[:45].reshape(15, 3)
-    off = piece[45:]
+    g0, g1, g2, rho, kappa = piece[FACTORS]
+    sigma = g1 / g0
+    Q = piece[FRAME].reshape(3, 3)
+    coef = piece[:45].reshape(15, 3) @ np.diag([1.0, 1.0, rho]) @ Q.T * g0  # world coefficients
+    off = piece[OFFSET]
 
     def d(a, b):  # d^(a+b) / ds^a dt^b of the polynomial at (s, t)
         total = np.zeros(3)
@@ -27,7 +33,7 @@ def _reference(piece, s, t, J):
     x = d(0, 0) + off
     xs, xt = d(1, 0), d(0, 1)
     H2 = np.array([[d(2, 0), d(1, 1)], [d(1, 1), d(0, 2)]])  # (2, 2, 3)
-    Jm = np.array([[J[0], J[1]], [J[2], J[3]]])
+    Jm = sigma * np.array([[J[0], J[1]], [J[2], J[3]]])
     xu = xs * Jm[0, 0] + xt * Jm[1, 0]
     xv = xs * Jm[0, 1] + xt * Jm[1, 1]
     second = np.einsum("ai,abc,bj->ijc", Jm, H2, Jm)  # J^T H J
@@ -40,20 +46,30 @@ def _reference(piece, s, t, J):
     return np.concatenate([x, xu, xv, second[0, 0], second[0, 1], second[1, 1], n, [K, Hm]])
 
 
-def _graph_pieces(rng, U):
-    """Pieces of graph surfaces (s, t, z(s, t)) plus noise: well-conditioned fundamental forms."""
-    pieces = 0.1 * rng.normal(size=(U, 48))
+def _graph_pieces(rng, U, framed):
+    """Pieces of graph surfaces (s, t, z(s, t)) plus noise: well-conditioned fundamental forms;
+    ``framed``: in a random rotated frame, with factors (g0 = 0.3, sigma = 8, rho = 0.2)."""
+    pieces = unit_piece(U)
+    pieces[:, :45] = 0.1 * rng.normal(size=(U, 45))
+    pieces[:, OFFSET] = rng.normal(size=(U, 3))
     col = {e: k for k, e in enumerate(SLOTS)}
-    pieces[:, 3 * col[(1, 0)] + 0] += 1.0  # x = s + ...
-    pieces[:, 3 * col[(0, 1)] + 1] += 1.0  # y = t + ...
+    pieces[:, 3 * col[(1, 0)] + 0] += 1.0  # y1 = s + ...
+    pieces[:, 3 * col[(0, 1)] + 1] += 1.0  # y2 = t + ...
+    if framed:
+        for p in range(U):
+            Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+            pieces[p, FRAME] = (Q * np.sign(np.linalg.det(Q))).ravel()
+        g0, sigma, rho = 0.3, 8.0, 0.2
+        pieces[:, FACTORS] = [g0, g0 * sigma, g0 * sigma**2, rho, rho / g0]
     return pieces
 
 
+@pytest.mark.parametrize("framed", [False, True])
 @pytest.mark.parametrize("with_J", [False, True])
-def test_kernel_is_the_polynomial_calculus(with_J):
-    rng = np.random.default_rng(11 + with_J)
+def test_kernel_is_the_polynomial_calculus(with_J, framed):
+    rng = np.random.default_rng(11 + with_J + 2 * framed)
     U, P = 7, 300
-    pieces = _graph_pieces(rng, U)
+    pieces = _graph_pieces(rng, U, framed)
     idx = rng.integers(0, U, P)
     s, t = rng.random(P), rng.random(P)
     s, t = np.minimum(s, 1 - t), t
@@ -68,14 +84,15 @@ def test_kernel_is_the_polynomial_calculus(with_J):
     ref = np.stack([_reference(pieces[idx[p]], s[p], t[p], Jr) for p in range(P)], axis=1)
     scale = np.abs(ref).max(axis=1, keepdims=True)
     err = np.abs(out - ref) / scale
-    # measured: 3.3e-16 (positions, derivatives, normals), 8.6e-16 (K, H) of each row's largest value
-    assert err[:21].max() <= 1e-15, err[:21].max()
-    assert err[21:].max() <= 3e-15, err[21:].max()
+    # measured: 5.8e-16 (positions, derivatives, normals), 4.1e-15 (K, H; the kernel forms them in
+    # (s, t), the reference in (u, v): both round) of each row's largest value
+    assert err[:21].max() <= 1.5e-15, err[:21].max()
+    assert err[21:].max() <= 1e-14, err[21:].max()
 
 
 def test_lower_orders_write_their_rows_only():
     rng = np.random.default_rng(3)
-    pieces = _graph_pieces(rng, 4)
+    pieces = _graph_pieces(rng, 4, True)
     idx = rng.integers(0, 4, 50)
     s, t = rng.random(50) / 2, rng.random(50) / 2
     full = np.empty((n_outputs(2), 50))
