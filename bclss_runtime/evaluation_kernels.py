@@ -135,10 +135,12 @@ def _powers(W, s, t):
 
 
 def _rotate(Q, local, rho, g, out):
-    """out (v, 3, P) = g Q diag(1, 1, rho) local (v, 3, P); ``local`` is overwritten."""
+    """out (v, 3, P) = g Q diag(1, 1, rho) local (v, 3, P); ``local`` is overwritten. The factor
+    comes last: where g overflows (second derivatives within about 2^-880 of a vertex of high
+    valence, beyond the float range) the world coordinates become infinities of their signs."""
     local[:, 2] *= rho
-    local *= g
     np.einsum("ijp,vjp->vip", Q, local, out=out)
+    out *= g
 
 
 def evaluate_pieces(ws, pieces, idx, s, t, J, out):

@@ -1,20 +1,27 @@
-"""bclss_runtime.evaluation: the fast evaluation reproduces the outputs of the evaluation before it.
+"""bclss_runtime.evaluation: the evaluation reproduces the outputs of the evaluation before it.
 
 ``tests/data/evaluate_reference.npz`` holds ``evaluate``'s outputs at 10,000 fixed points of the
 bunny as written by the runtime before the speed-up of issue 16 (commit 40fb97a, by
 ``tests/data/make_evaluate_reference.py``); the exactness itself is tested in
-test_evaluation.py (against deep subdivision, the limit stencil, finite differences). The new
-code sums the monomials in another order and finds the child face of a point from its lattice
-triangle instead of child by child, so results agree to rounding, not bit for bit:
+test_evaluation.py (against deep subdivision, the limit stencil, finite differences) and the
+rounding in test_evaluation_accuracy.py (against a high-precision evaluation). The code has
+changed since: it sums the monomials in another order, finds the child face of a point from its
+lattice triangle, forms regular pieces from their nets' differences and eigen pieces in the
+vertex's frame. The stored values have rounding errors of their own, measured against the
+high-precision evaluation (all 10,000 points, both schemes, relative): first derivatives and
+normals 4.5e-14, second derivatives 2.8e-12, K 5.0e-10 and H 8.7e-11 away from corners (K is
+small next to the principal curvatures at some points: relative to (k1^2 + k2^2) / 2 the K
+error is 7.2e-12), while the current outputs are within 3.3e-15, 3.2e-13, 6.7e-11 and 7.0e-12
+of it (K: 1.4e-13 of (k1^2 + k2^2) / 2). So results agree to the stored values' rounding, not bit for bit:
 
-* points 400.. (random): every output to rounding (tolerances below, per point, relative);
+* points 400.. (random): every output to the stored values' rounding (tolerances below, per
+  point, relative);
 * points 300..399 (within 2^-40 .. 2^-10 of a corner, deep spline rings): positions, derivatives
-  and normals to rounding; K and H are not compared: there E G - F^2 is ~ |x_u x x_v|^2 and
-  both versions' curvatures are rounding noise of that cancellation (they differ by 2e-2
-  relative);
+  and normals to rounding; K and H are not compared: the stored values are rounding noise there
+  (off by up to 2.3e-2 relative: the cancellation the eigen frame removes);
 * points 0..299 (on edges and corners): they lie on the boundary of two child faces, and the
-  new routing may take the other one (a different polynomial piece at a different level):
-  values agree to the rounding of both pieces.
+  routing may take the other one (a different polynomial piece at a different level): values
+  agree to the rounding of both pieces.
 """
 
 from pathlib import Path
@@ -29,12 +36,14 @@ DATA = Path(__file__).resolve().parent.parent / "data" / "evaluate_reference.npz
 VECTORS = ("position", "du", "dv", "duu", "duv", "dvv", "normal")
 SCALARS = ("gauss_curvature", "mean_curvature")
 EDGE, DEEP, INNER = slice(0, 300), slice(300, 400), slice(400, None)
-# per-point relative tolerances, a few times the largest error measured over both schemes
-POSITION_TOL = 1e-15  # measured 6.7e-16 (3 ulp)
-DERIVATIVE_TOL = 3e-14  # du .. dvv, normal; measured 1.1e-14 (loop duu)
+# per-point relative tolerances, a few times the largest difference measured over both schemes
+# (which is the stored values' own error, see above)
+POSITION_TOL = 1e-15  # measured 8.3e-16 (loop)
+DERIVATIVE_TOL = 1.5e-13  # du, dv, normal; measured 4.8e-14 (bclss du)
+SECOND_DERIVATIVE_TOL = 1.2e-11  # duu, duv, dvv; measured 4.0e-12 (bclss dvv)
 EDGE_DERIVATIVE_TOL = 5e-12  # measured 1.5e-12 (bclss duu)
-CURVATURE_TOL = 2e-11  # measured 5.7e-13 (K), 5.2e-12 (H)
-EDGE_CURVATURE_TOL = 1e-10  # measured 2.6e-11
+CURVATURE_TOL = {"gauss_curvature": 1.5e-9, "mean_curvature": 3e-10}  # measured 5.1e-10, 8.7e-11 (bclss)
+EDGE_CURVATURE_TOL = 1e-10  # measured 2.4e-11
 
 
 @pytest.fixture(scope="module")
@@ -62,10 +71,11 @@ def test_outputs_equal_the_stored_ones_to_rounding(reference, scheme):
         if name == "position":
             assert rel.max() < POSITION_TOL, name
         elif name in VECTORS:
-            assert rel[DEEP].max() < DERIVATIVE_TOL and rel[INNER].max() < DERIVATIVE_TOL, name
+            tol = SECOND_DERIVATIVE_TOL if name in ("duu", "duv", "dvv") else DERIVATIVE_TOL
+            assert rel[DEEP].max() < tol and rel[INNER].max() < tol, name
             assert rel[EDGE].max() < EDGE_DERIVATIVE_TOL, name
         else:
-            assert rel[INNER].max() < CURVATURE_TOL, name
+            assert rel[INNER].max() < CURVATURE_TOL[name], name
             assert rel[EDGE].max() < EDGE_CURVATURE_TOL, name
     level = reference[f"{scheme}_level"]
     assert np.array_equal(e.level[300:], level[300:])
