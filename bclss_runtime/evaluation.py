@@ -119,10 +119,21 @@ class _Levels:
         return self.levels[depth]
 
     def kinds(self, depth):
-        """(kind, corner) of every face of level ``depth`` (classify_faces), computed once."""
+        """(kind, corner) of the faces of level ``depth`` (classify_faces), computed once: at
+        depth >= 1 only for the children of the previous level's REFINE faces (no point reaches
+        another face there), -1 elsewhere."""
         while len(self._kinds) <= depth:
-            lev = self.get(len(self._kinds))
-            self._kinds.append(classify_faces(lev, np.arange(lev.faces.shape[0]), self.modifies))
+            d = len(self._kinds)
+            lev = self.get(d)
+            if d == 0:
+                self._kinds.append(classify_faces(lev, np.arange(lev.faces.shape[0]), self.modifies))
+                continue
+            parents = np.flatnonzero(self._kinds[d - 1][0] == REFINE)
+            faces = ((parents[:, None] << 2) + np.arange(4)).ravel()
+            kind = np.full(lev.faces.shape[0], -1, dtype=np.int64)
+            corner = np.zeros(lev.faces.shape[0], dtype=np.int64)
+            kind[faces], corner[faces] = classify_faces(lev, faces, self.modifies)
+            self._kinds.append((kind, corner))
         return self._kinds[depth]
 
 
@@ -329,18 +340,12 @@ def _route(levels, face, u, v):
     up = ((X - i) + (Y - j) <= 1.0) | (i + j >= n - 1)
     tau = lut[i.astype(np.int64), j.astype(np.int64), up.view(np.int8)]
     tt, f0 = tau[todo], face[todo]
-    for dep in range(1, D + 1):
-        kind = levels.kinds(dep)[0][(f0 << (2 * dep)) + path[dep * T + tt]]
-        if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
-            raise RuntimeError("exact evaluation reached a boundary face")
-        done = kind != REFINE
-        if dep == D and not done.all():  # internal: three steps always isolate a face
-            raise RuntimeError(f"exact evaluation: a point of face {int(face[todo[~done][0]])} not isolated")
-        depth[todo[done]] = dep
-        keep = ~done
-        if not keep.any():
-            break
-        todo, tt, f0 = todo[keep], tt[keep], f0[keep]
+    uf, rank = _compact(f0, face.max() + 1)
+    if uf.size * T <= tt.size:  # many points per face: the depth of every (face, lattice triangle)
+        grid = _depths(levels, np.repeat(uf, T), np.tile(np.arange(T), uf.size), path, T, D)
+        depth[todo] = grid[rank * T + tt]
+    else:
+        depth[todo] = _depths(levels, f0, tt, path, T, D)
     key = depth * T + tau
     f = (face << (2 * depth)) + path[key]
     x = np.ldexp(u, depth)
@@ -352,6 +357,26 @@ def _route(levels, face, u, v):
     np.clip(s, 0.0, 1.0, out=s)
     np.clip(t, 0.0, 1.0, out=t)
     return depth, f, s, t, np.take(Jt, key, axis=1)
+
+
+def _depths(levels, f0, tt, path, T, D):
+    """Isolation depth (1..D) of level-0 faces f0 (REFINE) at lattice triangles tt (both (k,)):
+    the first level at which the triangle's ancestor face evaluates directly."""
+    depth = np.zeros(f0.size, dtype=np.int64)
+    todo = np.arange(f0.size)
+    for dep in range(1, D + 1):
+        kind = levels.kinds(dep)[0][(f0 << (2 * dep)) + path[dep * T + tt]]
+        if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
+            raise RuntimeError("exact evaluation reached a boundary face")
+        done = kind != REFINE
+        if dep == D and not done.all():  # internal: three steps always isolate a face
+            raise RuntimeError(f"exact evaluation: a point of face {int(f0[~done][0])} not isolated")
+        depth[todo[done]] = dep
+        keep = ~done
+        if not keep.any():
+            break
+        todo, tt, f0 = todo[keep], tt[keep], f0[keep]
+    return depth
 
 
 def _chunks(size):

@@ -47,7 +47,7 @@ __all__ = ["CHUNK_POINTS", "SLOTS", "PERM", "PIECE_COLUMNS", "OFFSET", "FRAME", 
 
 CHUNK_POINTS = 4096
 """Points evaluated at once (the chunk's buffers, about 7 MB, stay in cache; 2048 and 4096 measured alike)."""
-_TRANSPOSE_BLOCK = 512
+_TRANSPOSE_BLOCK = 64  # points per transposed block (64: 32 kB in, 32 kB out; measured fastest)
 PIECE_COLUMNS = 64
 """Columns of a piece: 15 monomials x 3 local coordinates (slot-major), the offset (3), the
 frame Q (9, row-major: world_i = sum_j Q[i, j] local_j), the factors g0, g1, g2, rho, kappa
@@ -111,8 +111,9 @@ class Workspace:
         self.D = np.empty((_SRC.size, P))
         self.res = np.empty((rows, 3, P))
         self.vec = np.empty((3, 3, P))  # local vectors before their rotation
-        self.tmp = np.empty((6, P))
+        self.tmp = np.empty((12, P))
         self.nl = np.empty((3, P))  # local unit normal
+        self.hj = np.empty((4, 3, P))
 
 
 def _powers(W, s, t):
@@ -209,25 +210,29 @@ def evaluate_pieces(ws, pieces, idx, s, t, J, out):
         if J is None:
             vec[:] = res[3:6]
         else:
-            _hessian(res[3], res[4], res[5], J, vec)
+            _hessian(res[3], res[4], res[5], J, vec, ws.hj)
         _rotate(Q, vec, rho, g2, B[9:18].reshape(3, 3, P))
 
 
-def _hessian(xss, xst, xtt, J, vec):
-    """vec = (x_uu, x_uv, x_vv) = J^T H J (local, all (3, P))."""
+def _hessian(xss, xst, xtt, J, vec, hj):
+    """vec = (x_uu, x_uv, x_vv) = J^T H J (local, all (3, P)); hj (4, 3, P) scratch."""
     J00, J01, J10, J11 = J
-    # x_uu = xss J00^2 + 2 xst J00 J10 + xtt J10^2, and so on; formed as J (H J) with the
-    # small exact entries of J (integers times powers of 2)
-    a0 = xss * J00 + xst * J10  # (H J)[., 0] first row
-    b0 = xst * J00 + xtt * J10
-    a1 = xss * J01 + xst * J11
-    b1 = xst * J01 + xtt * J11
+    # formed as J (H J) with the small exact entries of J (integers times powers of 2)
+    a0, b0, a1, b1 = hj
+    np.multiply(xss, J00, out=a0)  # (H J)[0, 0]
+    a0 += np.multiply(xst, J10, out=vec[2])
+    np.multiply(xst, J00, out=b0)  # (H J)[1, 0]
+    b0 += np.multiply(xtt, J10, out=vec[2])
+    np.multiply(xss, J01, out=a1)  # (H J)[0, 1]
+    a1 += np.multiply(xst, J11, out=vec[2])
+    np.multiply(xst, J01, out=b1)  # (H J)[1, 1]
+    b1 += np.multiply(xtt, J11, out=vec[2])
     np.multiply(a0, J00, out=vec[0])
-    vec[0] += b0 * J10
+    vec[0] += np.multiply(b0, J10, out=a0)
     np.multiply(a1, J00, out=vec[1])
-    vec[1] += b1 * J10
+    vec[1] += np.multiply(b1, J10, out=a0)
     np.multiply(a1, J01, out=vec[2])
-    vec[2] += b1 * J11
+    vec[2] += np.multiply(b1, J11, out=a0)
 
 
 def _local_normal(xs, xt, rho, nl, w):
@@ -235,29 +240,26 @@ def _local_normal(xs, xt, rho, nl, w):
 
     With x_s = (a, rho alpha), x_t = (b, rho beta) (the true local derivatives over g1):
     x_s x x_t = (rho m0, rho m1, n2) with m0 = a1 beta - alpha b1, m1 = alpha b0 - a0 beta,
-    n2 = a0 b1 - a1 b0; nl holds (m0, m1, n2) scaled by (rho, rho, 1) / D and w[0:2] m0 / D,
-    m1 / D (what the second fundamental form needs)."""
+    n2 = a0 b1 - a1 b0; nl holds (m0, m1, n2) scaled by (rho, rho, 1) / D and w[0:3]
+    (m0, m1, n2) / D (what the second fundamental form needs)."""
     a0, a1, al = xs
     b0, b1, be = xt
-    m0, m1, n2, D = w[0], w[1], nl[2], w[2]
-    np.multiply(a1, be, out=m0)
-    m0 -= np.multiply(al, b1, out=D)
-    np.multiply(al, b0, out=m1)
-    m1 -= np.multiply(a0, be, out=D)
-    np.multiply(a0, b1, out=n2)
-    n2 -= np.multiply(a1, b0, out=D)
-    np.multiply(m0, m0, out=D)
-    D += np.multiply(m1, m1, out=nl[0])
+    m, D = w[0:3], w[3]
+    np.multiply(a1, be, out=m[0])
+    m[0] -= np.multiply(al, b1, out=D)
+    np.multiply(al, b0, out=m[1])
+    m[1] -= np.multiply(a0, be, out=D)
+    np.multiply(a0, b1, out=m[2])
+    m[2] -= np.multiply(a1, b0, out=D)
+    np.einsum("cp,cp->p", m[:2], m[:2], out=D)
     D *= rho
     D *= rho
-    D += np.multiply(n2, n2, out=nl[0])
+    D += np.multiply(m[2], m[2], out=nl[0])
     with np.errstate(invalid="ignore", divide="ignore"):
         np.sqrt(D, out=D)
-        m0 /= D
-        m1 /= D
-        n2 /= D
-    np.multiply(m0, rho, out=nl[0])
-    np.multiply(m1, rho, out=nl[1])
+        m /= D
+    np.multiply(m[:2], rho, out=nl[:2])
+    nl[2] = m[2]
     return D
 
 
@@ -267,30 +269,32 @@ def _curvatures(res, rho, kappa, nl, D, w, K, H):
     E = a.a + (rho alpha)^2 (F, G alike), L = (x_ss . (m0, m1, n2)) / D (M, N alike); then
     K = kappa^2 (L N - M^2) / (E G - F^2), H = -kappa (E N - 2 F M + G L) / (2 (E G - F^2))."""
     xs, xt = res[1], res[2]
-    m0, m1, n2 = w[0], w[1], nl[2]
-    E, Fm, G, x = w[3], w[4], w[5], w[2]  # D (w[2]) is no longer needed
-    ra, rb = xs[2] * rho, xt[2] * rho
-    np.multiply(xs[0], xs[0], out=E)
-    E += xs[1] * xs[1]
-    E += ra * ra
-    np.multiply(xs[0], xt[0], out=Fm)
-    Fm += xs[1] * xt[1]
-    Fm += ra * rb
-    np.multiply(xt[0], xt[0], out=G)
-    G += xt[1] * xt[1]
-    G += rb * rb
-    L, M, N = (r[0] * m0 + r[1] * m1 + r[2] * n2 for r in res[3:6])
+    m = w[0:3]
+    E, Fm, G, x, ra, rb = w[3], w[4], w[5], w[6], w[7], w[8]  # D (w[3]) is no longer needed
+    np.multiply(xs[2], rho, out=ra)
+    np.multiply(xt[2], rho, out=rb)
+    np.einsum("cp,cp->p", xs[:2], xs[:2], out=E)
+    E += np.multiply(ra, ra, out=x)
+    np.einsum("cp,cp->p", xs[:2], xt[:2], out=Fm)
+    Fm += np.multiply(ra, rb, out=x)
+    np.einsum("cp,cp->p", xt[:2], xt[:2], out=G)
+    G += np.multiply(rb, rb, out=x)
+    L, M, N = w[9], w[10], w[11]
+    for r, out in zip(res[3:6], (L, M, N)):
+        np.einsum("cp,cp->p", r, m, out=out)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         np.multiply(E, G, out=x)
-        x -= Fm * Fm  # E G - F^2
+        x -= np.multiply(Fm, Fm, out=ra)  # E G - F^2
         np.multiply(L, N, out=K)
-        K -= M * M
+        K -= np.multiply(M, M, out=ra)
         K /= x
         K *= kappa
         K *= kappa
         np.multiply(E, N, out=H)
-        H -= 2.0 * Fm * M
-        H += G * L
+        Fm *= M
+        Fm *= 2.0
+        H -= Fm
+        H += np.multiply(G, L, out=ra)
         x *= -2.0
         H /= x
         H *= kappa

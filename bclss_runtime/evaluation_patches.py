@@ -211,6 +211,7 @@ class EigenPatch:
         # per-mode ratios whose m-th powers weigh the tangential and the normal coordinates
         self._ratios = np.stack([np.where(tangential, lam / self.lam1, 0.0), np.where(normal, lam / self.nu, 0.0)])
         self._powers = np.ones((1, 2, lam.size))
+        self._factors = np.ones((5, 0))
 
     def powers(self, m):
         """Weights of the modes at ring levels m (P,): (P, 2, K) ``(lam / lam1)^m`` (tangential;
@@ -235,15 +236,18 @@ class EigenPatch:
 
     def factors(self, m):
         """(5, P) g0 = lam1^m, g1 = 2^(m+2) g0, g2 = 4^(m+2) g0, rho = (nu / lam1)^m and
-        kappa = (nu / lam1^2)^m at ring levels m (P,) (evaluation_kernels)."""
-        um, inv = np.unique(m, return_inverse=True)
-        lam, nu = self.lam1, self.nu
-        bases = np.array([lam, 2.0 * lam, 4.0 * lam, nu / lam, nu / lam / lam])[:, None]
-        with np.errstate(over="ignore", under="ignore"):
-            f = np.power(bases, um[None, :].astype(np.float64))
-        f[1] *= 4.0
-        f[2] *= 16.0
-        return f[:, inv]
+        kappa = (nu / lam1^2)^m at ring levels m (P,) (evaluation_kernels); each a correctly
+        rounded power of its rounded base (relative error about m 1e-16)."""
+        top = int(m.max()) + 1 if m.size else 1
+        if top > self._factors.shape[1]:
+            lam, nu = self.lam1, self.nu
+            bases = np.array([lam, 2.0 * lam, 4.0 * lam, nu / lam, nu / lam / lam])[:, None]
+            with np.errstate(over="ignore", under="ignore"):  # inf where the true value overflows
+                f = np.power(bases, np.arange(max(top, 64), dtype=np.float64)[None, :])
+                f[1] *= 4.0
+                f[2] *= 16.0
+            self._factors = f
+        return self._factors[:, m]
 
 
 _PLANE = (0, 4, 5)  # the constant mode and the tangent plane's (lambda) pair
@@ -294,10 +298,10 @@ def face_frames(coef, p0):
     Q = np.stack([e1, e2, np.cross(e1, e2)], axis=2)
     planar = np.isfinite(Q).all(axis=(1, 2))
     Q[~planar] = np.eye(3)
-    local = np.einsum("qij,kiq->kjq", Q, coef)
-    local[0] = 0.0
-    local[4:6, 2, planar] = 0.0
-    return Q, local, p0 + coef[0].T, planar
+    local = np.matmul(coef.transpose(2, 0, 1), Q)  # (q, K, 3): local_j = sum_i c_i Q[i, j]
+    local[:, 0] = 0.0
+    local[planar, 4:6, 2] = 0.0
+    return Q, local.transpose(1, 2, 0), p0 + coef[0].T, planar
 
 
 def spline_ring_pieces(a, b):
@@ -361,7 +365,7 @@ def eigen_mono(patch, local, offset, Q, planar, fidx, m, up, i, j):
     span = int(m.max()) + 1
     q = local.shape[2]
     key = (t * q + fidx) * span + m  # pieces sorted by triangle: one contiguous block each
-    uk, inv = np.unique(key, return_inverse=True)
+    uk, inv = _distinct(key, 12 * q * span)
     um = uk % span
     uf = (uk // span) % q
     bounds = np.searchsorted(uk // (span * q), np.arange(13))
@@ -394,6 +398,20 @@ def eigen_mono(patch, local, offset, Q, planar, fidx, m, up, i, j):
         R = np.matmul(E, patch.T_slots[tri])  # (p, 3, 15)
         pieces[a:b, :45] = R.transpose(0, 2, 1).reshape(b - a, 45)
     return pieces, inv
+
+
+def _distinct(key, size):
+    """Sorted distinct values of ``key`` (in 0..size-1) and each key's position among them:
+    ``np.unique(key, return_inverse=True)``, by a table of the key space where that is small
+    (no sort)."""
+    if size > 4 * key.size + 4096:
+        return np.unique(key, return_inverse=True)
+    seen = np.zeros(size, dtype=bool)
+    seen[key] = True
+    uk = np.flatnonzero(seen)
+    rank = np.empty(size, dtype=np.int64)
+    rank[uk] = np.arange(uk.size)
+    return uk, rank[key]
 
 
 def ev_frame(corner, s, t):
