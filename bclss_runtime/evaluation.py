@@ -14,8 +14,9 @@ approximation beyond float64 rounding (docs/exact_evaluation.md):
   valence 3), so the cost does not grow with m;
 * any other interior face (two or three extraordinary corners; for the BCLSS also a face
   reached by the modified spoke rule of a nearby extraordinary vertex) is isolated by
-  subdividing: its point is mapped to one of the four children (:class:`Refiner`, children
-  ``4f .. 4f+3``) until it lies on a face of the first two kinds. One step suffices for Loop
+  subdividing the neighbourhood of such faces (:mod:`bclss_runtime.evaluation_levels`): its
+  point is mapped to one of the four children (children ``4f .. 4f+3``) until it lies on a
+  face of the first two kinds. One step suffices for Loop
   when two extraordinary vertices are not adjacent, two in general; the BCLSS needs at most
   one more for faces next to an extraordinary vertex's 1-ring (at most three in all).
 
@@ -29,13 +30,12 @@ from typing import Optional
 import numpy as np
 
 from .errors import ParameterError
+from .evaluation_levels import Levels as _Levels
 from .evaluation_kernels import CHUNK_POINTS, OFFSET, PERM, Workspace, evaluate_pieces, n_outputs, unit_piece
-from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, LevelData, classify_faces,
-                                 eigen_mono, eigen_patch, ev_frame, face_coefficients, face_frames, face_nets,
+from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, eigen_mono, eigen_patch, ev_frame, face_coefficients, face_frames, face_nets,
                                  regular_nets, spline_ring_pieces)
 from .mesh import as_mesh
-from .parameters import check_int, check_output_size, check_scheme, resolve_tables
-from .rings import modified_vertices
+from .parameters import check_int, check_scheme, resolve_tables
 
 __all__ = ["evaluate", "LimitEvaluation", "CHUNK_POINTS", "MAX_LEVELS"]
 
@@ -86,55 +86,6 @@ class LimitEvaluation:
     gauss_curvature: Optional[np.ndarray]
     mean_curvature: Optional[np.ndarray]
     level: np.ndarray
-
-
-class _Levels:
-    """Level data of the mesh and its refinements, built on demand."""
-
-    def __init__(self, mesh, scheme, max_faces=None):
-        from .subdivision import Refiner
-
-        self.max_faces = max_faces
-        conn = mesh.connectivity
-        self.scheme = scheme
-        self.modifies = scheme == "bclss"
-        nv = mesh.n_vertices
-        mod = modified_vertices(conn) if self.modifies else np.zeros(nv, dtype=bool)
-        self.levels = [LevelData(mesh.F, mesh.V, np.asarray(conn.valence), np.asarray(conn.is_boundary_vertex),
-                                 np.asarray(conn.ring_offsets), np.asarray(conn.ring), mod)]
-        self._refiner = Refiner(conn, scheme)
-        self._V = mesh.V
-        self._kinds = []
-
-    def get(self, depth):
-        while len(self.levels) <= depth:
-            check_output_size(self.levels[0].faces.shape[0], len(self.levels), self.max_faces,
-                              what="isolating faces for exact evaluation: subdivision")
-            ref = self._refiner
-            self._V = ref.step(self._V)
-            mod = np.zeros(self._V.shape[0], dtype=bool)
-            if self.modifies:
-                mod[ref.tracked] = True
-            self.levels.append(LevelData.from_groups(ref.faces, self._V, ref.lev.groups, mod))
-        return self.levels[depth]
-
-    def kinds(self, depth):
-        """(kind, corner) of the faces of level ``depth`` (classify_faces), computed once: at
-        depth >= 1 only for the children of the previous level's REFINE faces (no point reaches
-        another face there), -1 elsewhere."""
-        while len(self._kinds) <= depth:
-            d = len(self._kinds)
-            lev = self.get(d)
-            if d == 0:
-                self._kinds.append(classify_faces(lev, np.arange(lev.faces.shape[0]), self.modifies))
-                continue
-            parents = np.flatnonzero(self._kinds[d - 1][0] == REFINE)
-            faces = ((parents[:, None] << 2) + np.arange(4)).ravel()
-            kind = np.full(lev.faces.shape[0], -1, dtype=np.int64)
-            corner = np.zeros(lev.faces.shape[0], dtype=np.int64)
-            kind[faces], corner[faces] = classify_faces(lev, faces, self.modifies)
-            self._kinds.append((kind, corner))
-        return self._kinds[depth]
 
 
 def _points(mesh, face, u, v):
@@ -201,9 +152,9 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     tables : Tables, path or None
         Table file with the ``evaluation/`` datasets (default: the embedded tables).
     max_faces : int, optional
-        Refuse to isolate faces by subdividing the mesh beyond this many faces (default
-        :data:`~bclss_runtime.parameters.MAX_FACES`); the whole mesh is refined, up to 4^3 times
-        its faces.
+        Refuse to isolate faces by subdividing beyond this many faces (default
+        :data:`~bclss_runtime.parameters.MAX_FACES`); what is refined is the isolation region
+        (the faces that need it and two rings of faces around them), up to 4^3 times its faces.
 
     Returns
     -------
@@ -228,9 +179,9 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     -----
     docs/exact_evaluation.md. Direct evaluation on faces with at most one extraordinary
     corner; other faces are first subdivided with :class:`~bclss_runtime.subdivision.Refiner`
-    (whole mesh, one to three steps, only as deep as some point needs; the point follows its
-    face's children ``4f .. 4f+3``). Cost per point does not depend on how near it is to an
-    extraordinary vertex.
+    (their neighbourhood only, one to three steps, only as deep as some point needs; the point
+    follows its face's children ``4f .. 4f+3``). Cost per point does not depend on how near it
+    is to an extraordinary vertex.
 
     Examples
     --------
@@ -341,13 +292,16 @@ def _route(levels, face, u, v):
     tau = lut[i.astype(np.int64), j.astype(np.int64), up.view(np.int8)]
     tt, f0 = tau[todo], face[todo]
     uf, rank = _compact(f0, face.max() + 1)
+    levels.isolate(uf)  # levels >= 1: the refinement of these faces' neighbourhood
+    f0 = levels.region_of[f0]
     if uf.size * T <= tt.size:  # many points per face: the depth of every (face, lattice triangle)
-        grid = _depths(levels, np.repeat(uf, T), np.tile(np.arange(T), uf.size), path, T, D)
+        grid = _depths(levels, np.repeat(levels.region_of[uf], T), np.tile(np.arange(T), uf.size), path, T, D)
         depth[todo] = grid[rank * T + tt]
     else:
         depth[todo] = _depths(levels, f0, tt, path, T, D)
     key = depth * T + tau
-    f = (face << (2 * depth)) + path[key]
+    f = face.copy()  # level 0: the mesh's faces; deeper: the isolation region's
+    f[todo] = (levels.region_of[face[todo]] << (2 * depth[todo])) + path[key[todo]]
     x = np.ldexp(u, depth)
     x -= corner[0][key]
     y = np.ldexp(v, depth)
@@ -370,7 +324,7 @@ def _depths(levels, f0, tt, path, T, D):
             raise RuntimeError("exact evaluation reached a boundary face")
         done = kind != REFINE
         if dep == D and not done.all():  # internal: three steps always isolate a face
-            raise RuntimeError(f"exact evaluation: a point of face {int(f0[~done][0])} not isolated")
+            raise RuntimeError(f"exact evaluation: a point not isolated after {D} steps")
         depth[todo[done]] = dep
         keep = ~done
         if not keep.any():

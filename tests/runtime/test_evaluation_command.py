@@ -71,12 +71,13 @@ def test_triangulate_and_drop_unreferenced(files, tmp_path, capsys):
 
 def test_max_faces_bounds_the_isolation(files, tmp_path, capsys):
     """The bunny's BCLSS faces with two extraordinary corners are isolated by three steps of
-    the whole mesh (902 x 4^3 = 57,728 faces): refused below that, done at it."""
+    their neighbourhood; with 20,000 samples every face that needs it has points, and the
+    neighbourhood is the whole mesh (902 x 4^3 = 57,728 faces): refused below that, done at it."""
     plain, _ = files
     out = tmp_path / "m.npz"
-    assert main(["evaluate", str(plain), "--samples", "50", "--seed", "1", "--max-faces", "57727", "-o", str(out)]) == 2
+    assert main(["evaluate", str(plain), "--samples", "20000", "--seed", "1", "--max-faces", "57727", "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert "3 levels would make 57,728 faces" in err and "limit of 57,727 faces" in err and not out.exists()
-    assert main(["evaluate", str(plain), "--samples", "50", "--seed", "1", "--max-faces", "57728", "-o", str(out)]) == 0
+    assert main(["evaluate", str(plain), "--samples", "20000", "--seed", "1", "--max-faces", "57728", "-o", str(out)]) == 0
     V, F = bundled_mesh()
-    assert _same_as_library(out, V, F, 50, 1, "bclss").level.max() == 3
+    assert _same_as_library(out, V, F, 20000, 1, "bclss").level.max() == 3
