@@ -32,8 +32,9 @@ import numpy as np
 from .errors import ParameterError
 from .evaluation_levels import Levels as _Levels
 from .evaluation_kernels import CHUNK_POINTS, OFFSET, PERM, Workspace, evaluate_pieces, n_outputs, unit_piece
-from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, eigen_mono, eigen_patch, ev_frame, face_coefficients, face_frames, face_nets,
-                                 regular_nets, spline_ring_pieces)
+from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, box_spline_coefficients, eigen_mono,
+                                 eigen_patch, ev_frame, face_coefficients, face_frames, face_nets, regular_nets,
+                                 spline_ring_pieces)
 from .mesh import as_mesh
 from .parameters import check_int, check_scheme, resolve_tables
 
@@ -348,7 +349,7 @@ def _level_pieces(levels, tables, order, dep, rows, f, s, t, J, piece, tab, vert
     if reg.size:
         uf, inv = _compact(f[reg], lev.faces.shape[0])
         net = regular_nets(lev, lev.faces[uf])  # (q, 12)
-        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))[:, PERM]
+        C = box_spline_coefficients(tables)[:, PERM]
         mono = unit_piece(uf.size)  # world coordinates: Q = I, factors 1
         # the net relative to its first point (the offset): the derivative coefficients are
         # sums of differences (~ the edge length h), not of positions (rounding ~ 1e-16 |V| / h);

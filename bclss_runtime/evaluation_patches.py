@@ -26,7 +26,7 @@ from .errors import TableError
 from .evaluation_kernels import FACTORS, FRAME, OFFSET, PERM, PIECE_COLUMNS
 
 __all__ = ["REGULAR", "EIGEN", "REFINE", "BOUNDARY", "LevelData", "classify_faces", "eigen_patch",
-           "MAX_DEPTH"]
+           "box_spline_coefficients", "MAX_DEPTH"]
 
 REGULAR, EIGEN, REFINE, BOUNDARY = 0, 1, 2, 3
 MAX_DEPTH = 900
@@ -193,7 +193,7 @@ class EigenPatch:
         values = np.asarray(tables.get(n, scheme, g + "net_values"))
         net_index = np.asarray(tables.get(n, scheme, g + "net_index"))
         tris = np.asarray(tables.get(n, scheme, g + "triangles"))
-        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))
+        C = box_spline_coefficients(tables)
         self.T = np.einsum("km,tkj->tmj", C, values[net_index])  # (12, 15, K)
         # mode 0 is all ones: its limit function is exactly 1 (it enters the pieces' offsets)
         self.T[:, :, 0] = 0.0
@@ -248,6 +248,23 @@ class EigenPatch:
                 f[2] *= 16.0
             self._factors = f
         return self._factors[:, m]
+
+
+def box_spline_coefficients(tables):
+    """(12, 15) quartic box-spline coefficients of the table file (``bclss/box_spline/``).
+
+    Raises
+    ------
+    TableError
+        The file lacks them: ``bclss-tables generate --no-charts`` writes the eigen part
+        (``evaluation/`` included) but not the box spline, which belongs to the chart part.
+    """
+    try:
+        return np.asarray(tables.dataset("bclss/box_spline/coefficients"))
+    except TableError as exc:
+        raise TableError(f"{exc}; exact evaluation needs the quartic box spline, which `bclss-tables generate` "
+                         "writes with the shape charts (a file written with --no-charts lacks it): generate "
+                         "the tables without --no-charts") from None
 
 
 _PLANE = (0, 4, 5)  # the constant mode and the tangent plane's (lambda) pair

@@ -13,17 +13,29 @@ linearly over the level-L triangle holding each point: its error against the exa
 its time. The error falls by about 4 per level, so the level needed for our accuracy (1e-14) is
 extrapolated from the last two levels and printed: far beyond any memory.
 
+Isolation: 20 random points on an irregular mesh (the bunny subdivided twice, 14,432 faces,
+with 3,000 random edge flips: thousands of adjacent extraordinary vertices), BCLSS: ours refines
+the isolation region only (bclss_runtime.evaluation_levels); the peer is the same evaluation
+refining the whole mesh (what the runtime did before), same run; the outputs must be equal bit
+for bit.
+
 Usage: ``python benchmarks/bench_evaluate.py [--points N] [--repeat 3] [--levels 5]``.
 """
 
 import argparse
+import os
 import statistics
+import sys
 import time
 
 import numpy as np
 
+import bclss_runtime.evaluation_levels as evaluation_levels
 from bclss_runtime import Mesh, bundled_mesh, evaluate, limit_positions, load_tables, subdivide
 from bclss_runtime.evaluation import _CHILD_J, _CHILD_SHIFT
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from tests.runtime.synthetic_meshes import flip_edges  # noqa: E402  (the mesh builder the tests use)
 
 
 def _cpu(fn, repeat):
@@ -101,6 +113,28 @@ def main():
               f"({mesh.n_faces * 4.0 ** need:.1e} faces)")
     if igl is None:
         print("\npeer igl.loop: libigl not installed")
+    _isolation(args.repeat, tables)
+
+
+def _isolation(repeat, tables):
+    V, F = subdivide(*bundled_mesh("bunny"), 2, "loop")
+    mesh = Mesh(V, flip_edges(F, np.random.default_rng(0), 3000))
+    rng = np.random.default_rng(2)
+    f = rng.integers(0, mesh.n_faces, 20)
+    u, v = 0.5 * rng.random(20), 0.5 * rng.random(20)
+    ours_t, ours = _cpu(lambda: evaluate(mesh, None, f, u, v, tables=tables), repeat)
+    region = evaluation_levels.isolation_region
+    evaluation_levels.isolation_region = lambda conn, faces, rings: np.arange(conn.faces.shape[0])
+    try:
+        whole_t, whole = _cpu(lambda: evaluate(mesh, None, f, u, v, tables=tables), repeat)
+    finally:
+        evaluation_levels.isolation_region = region
+    same = all(np.array_equal(getattr(ours, k), getattr(whole, k), equal_nan=True)
+               for k in ("position", "du", "dv", "duu", "duv", "dvv", "normal", "gauss_curvature", "mean_curvature"))
+    extraordinary = int((np.asarray(mesh.connectivity.valence) != 6).sum())
+    print(f"\n[isolation, bclss] 20 points on {mesh.n_faces:,} faces ({extraordinary:,} extraordinary vertices), "
+          f"levels up to {ours.level.max()}: ours (local region) {ours_t:.3f} s; peer, the whole mesh refined: "
+          f"{whole_t:.3f} s; equal bit for bit: {same}")
 
 
 if __name__ == "__main__":

@@ -404,3 +404,17 @@ def test_isolation_respects_max_faces():
     with pytest.raises(ParameterError, match="isolating faces for exact evaluation.*max_faces"):
         evaluate(V, F, np.arange(len(F)), 0.2, 0.2, max_faces=10_000)  # level 2 needs 14,432
     assert evaluate(V, F, 5, 0.2, 0.2, max_faces=10_000, scheme="loop").level[0] <= 1
+
+
+def test_tables_written_without_charts_are_refused_with_the_reason():
+    """``bclss-tables generate --no-charts`` writes the evaluation/ group but not the box spline
+    (part of the chart part, tests/generator/test_cli.py): a TableError that says so."""
+    from bclss_runtime import TableError
+
+    from .synthetic_tables import chart_free_tables
+
+    t = chart_free_tables()
+    V, F, _ = sector_net(5, 3)
+    for face in (0, 20):  # an eigen face, then a regular one
+        with pytest.raises(TableError, match=r"no dataset 'bclss/box_spline/coefficients'.*--no-charts lacks it"):
+            evaluate(V, F, face, 0.2, 0.2, tables=t)

@@ -20,39 +20,9 @@ from bclss_runtime.mesh import Mesh
 from bclss_runtime.subdivision import subdivide
 
 from ..fuzz.meshes import icosphere
+from .synthetic_meshes import flip_edges
 
 FIELDS = ("position", "du", "dv", "duu", "duv", "dvv", "normal", "gauss_curvature", "mean_curvature", "level")
-
-
-def flip_edges(F, rng, count):
-    """Up to ``count`` random edge flips keeping an oriented manifold (tests/fuzz/meshes.py's
-    rule: edge (a, b) of faces (a, b, c), (b, a, d) becomes (c, d), refused when c-d is an edge
-    or a or b would drop below valence 3), with the half-edges kept up to date (that helper
-    rebuilds them per flip: minutes for thousands of flips)."""
-    F = np.array(F, dtype=np.int64)
-    half = {}
-    nb = {}
-    for f, (a, b, c) in enumerate(F.tolist()):
-        for x, y in ((a, b), (b, c), (c, a)):
-            half[(x, y)] = f
-            nb.setdefault(x, set()).add(y)
-            nb.setdefault(y, set()).add(x)
-    for _ in range(count):
-        f, k = int(rng.integers(len(F))), int(rng.integers(3))
-        a, b, c = (int(F[f, (k + i) % 3]) for i in range(3))
-        g = half.get((b, a))
-        if g is None:
-            continue
-        d = next(int(x) for x in F[g] if x != a and x != b)
-        if c == d or d in nb[c] or len(nb[a]) <= 3 or len(nb[b]) <= 3:
-            continue
-        for x, y in ((a, b), (b, c), (c, a), (b, a), (a, d), (d, b)):
-            del half[(x, y)]
-        F[f], F[g] = (a, d, c), (d, b, c)
-        for face, (x, y, z) in ((f, (a, d, c)), (g, (d, b, c))):
-            half[(x, y)], half[(y, z)], half[(z, x)] = face, face, face
-        nb[a].discard(b), nb[b].discard(a), nb[c].add(d), nb[d].add(c)
-    return F
 
 
 def _irregular(name):
