@@ -29,6 +29,7 @@ import numpy as np
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
+    put_rows,
     ring_major_first_step,
     ring_major_matmul,
     ring_major_normal_components,
@@ -227,8 +228,10 @@ def classify(V, F=None, tables=None, scheme="bclss", require_charts=True):
     Notes
     -----
     docs/classification.md (d = W p, normal, h, r, theta, exactness) and section 5 (chart).
-    Per valence, in chunks of vertices: the rings gathered ring-major and multiplied
-    block by block (bit-identical to one product per ring; :mod:`bclss_runtime.eigencoefficients`).
+    Per valence, in chunks of vertices: the rings taken ring-major (from plain arrays on
+    the numpy path straight from the fan walk, :class:`~bclss_runtime.corner_fans.FanRings`)
+    and multiplied block by block (bit-identical to one product per ring;
+    :mod:`bclss_runtime.eigencoefficients`).
 
     Examples
     --------
@@ -306,29 +309,27 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
                code=code, margin=margin, decided=decided, note=note)
     modified = np.zeros(val.size, bool) if scheme == "loop" else modified_vertices(topo)
     interior34 = ~lbnd & (lval < 5)
-    for v in np.unique(lval[interior34]):
+    for v in np.flatnonzero(np.bincount(lval[interior34])).tolist():
         note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
     inner = ~lbnd & (lval >= 5) & (lval != 6)
-    for n in np.unique(lval[inner]):
-        n = int(n)
-        sel = np.flatnonzero(inner & (lval == n))  # rows of the valence-n vertices
+    for n, sel in _rows_by_valence(np.where(inner, lval, 0)):
         if n not in have:
             note[sel] = f"valence {n} not in the tables"
             continue
         W = np.asarray(tables.get(n, scheme, "W"), dtype=np.float64)
         bounds = tables.chart_bounds(n, scheme) if has_chart(tables, n, scheme) else None
         wscale = np.linalg.norm(W[3:6], 2)
-        for start in range(0, sel.size, _CHUNK):
-            rows = sel[start:start + _CHUNK]
-            _classify_rows(rows, listed[rows], n, V, topo, modified, W, wscale, bounds, scheme,
-                           out)
+        start = 0
+        for verts, ring in _interior_rings(topo, n, listed[sel], vertices is None):
+            rows = sel[start:start + verts.size]
+            start += verts.size
+            _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, out)
         done[sel] = True
     if not done.all():
-        rest = ~done
-        d[rest] = np.nan
-        normal[rest] = np.nan
-        h[rest] = np.nan
+        rest = np.flatnonzero(~done)
+        for a, w in ((d, 18), (normal, 3), (h, 3)):
+            put_rows(a, rest, _NAN_ROWS[:w], w)
         r[rest] = np.nan
         theta[rest] = np.nan
     return Classification(
@@ -349,17 +350,48 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     )
 
 
-def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme, out):
-    """Classify the valence-n vertices ``verts`` (rows ``rows`` of the result) in ``out``.
+_NAN_ROWS = np.full(18, np.nan)
 
-    The rings are gathered ring-major (:mod:`bclss_runtime.eigencoefficients`); a vertex
-    with a spoke to another BCLSS-modified vertex is classified on its level-1 ring.
-    ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
+
+def _rows_by_valence(key):
+    """(n, rows) for every n > 0 in ``key``: the rows with that key, ascending (one stable
+    radix sort of the keys instead of a pass per valence)."""
+    count = np.bincount(key)
+    if count.size <= 1:
+        return
+    order = np.argsort(key.astype(np.uint8) if count.size <= 256 else key, kind="stable")
+    ends = np.cumsum(count).tolist()
+    for n in np.flatnonzero(count[1:]).tolist():
+        yield n + 1, order[ends[n]:ends[n + 1]]
+
+
+def _interior_rings(topo, n, verts, all_listed):
+    """(verts, ring) pieces of at most _CHUNK vertices, ``ring`` (n, G) ring-major.
+
+    From a :class:`~bclss_runtime.corner_fans.FanRings` (plain arrays on the numpy path) the
+    rings come straight from the walked fans, the same vertices in the same order when all
+    listed vertices are classified; otherwise they are gathered from the CSR rings.
+    """
+    if all_listed and hasattr(topo, "interior_rings"):
+        yield from topo.interior_rings(n, _CHUNK)
+        return
+    for start in range(0, verts.size, _CHUNK):
+        piece = verts[start:start + _CHUNK]
+        yield piece, gather_rings(topo, piece, n, ring_major=True)
+
+
+def _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, out):
+    """Classify the vertices ``verts`` (rows ``rows`` of the result) in ``out``.
+
+    ``ring`` (n, G) holds their rings ring-major (:mod:`bclss_runtime.eigencoefficients`);
+    a vertex with a spoke to another BCLSS-modified vertex is classified on its level-1
+    ring. ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
     (first_step_rings, ring_coefficients, oriented_normal_components) give.
     """
+    n = ring.shape[0]
     closed = np.empty((n + 1, verts.size), dtype=np.int64)  # ring-major [v, p_1..p_n]
     closed[0] = verts
-    closed[1:] = gather_rings(topo, verts, n, ring_major=True)
+    closed[1:] = ring
     loop_spokes = np.take(modified, closed[1:])  # (n, G)
     exact = ~loop_spokes.any(axis=0)
     X = np.take(V, closed, axis=0)  # (n+1, G, 3): X[i, g] = p_i of vertex g
@@ -395,9 +427,9 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
     out["note"][rows[flat]] = "flat: h = 0"
     out["level"][rows] = ~exact
     out["exact"][rows] = exact
-    out["d"][rows] = dg
-    out["normal"][rows] = nrm
-    out["h"][rows] = hg
+    put_rows(out["d"], rows, np.ascontiguousarray(dg), 18)
+    put_rows(out["normal"], rows, np.ascontiguousarray(nrm), 3)
+    put_rows(out["h"], rows, np.ascontiguousarray(hg), 3)
     out["r"][rows] = rg
     out["theta"][rows] = thg
     out["code"][rows] = cg

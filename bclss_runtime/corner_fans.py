@@ -16,7 +16,10 @@ Vertices are processed in blocks of equal (or, to keep the number of numpy calls
 small meshes, padded) number of corners k, as ``(k, G)`` arrays, in chunks that bound the
 temporaries: first every fan is matched and walked (:func:`_walk`), then, once the
 valences and so the ring offsets are known, the walked fans are written out
-(:func:`_write`). Any irregularity (an edge used twice in one direction, an edge of more
+(:func:`_write`). With the rings only (:func:`fan_rings`, what classification and the
+readers' validation ask for) the walked fans are kept instead, as a :class:`FanRings`: the
+CSR rings are written on first use, and classification reads each valence's rings
+ring-major straight from the fans. Any irregularity (an edge used twice in one direction, an edge of more
 than two faces, a vertex whose corners form more than one fan, an interior vertex of
 valence < 3, a vertex without faces, a fan of more than :data:`MAX_CORNERS` faces) makes
 :func:`fan_connectivity` return None: the checked path of
@@ -28,7 +31,7 @@ import sys
 
 import numpy as np
 
-__all__ = ["MAX_CORNERS", "fan_connectivity"]
+__all__ = ["MAX_CORNERS", "FanRings", "fan_connectivity", "fan_rings"]
 
 MAX_CORNERS = 255
 """Vertices with more faces than this are left to the checked path (the matching costs k^2)."""
@@ -42,6 +45,7 @@ _SORT_BELOW = 1 << 22
 _SMALL = 1 << 16  # extra (padded) work up to which blocks of different k are merged
 _PAD = -1  # ring entry / corner of a padding slot; never a vertex, never "owned"
 _PAD_T = -2  # third of a padding corner: matches no head
+_INT32_MAX = np.iinfo(np.int32).max
 
 
 def fan_connectivity(F, n, rings_only=False):
@@ -66,6 +70,52 @@ def fan_connectivity(F, n, rings_only=False):
         half-edges without twin, ascending). None whenever something is not a regular
         fan (see the module docstring).
     """
+    if rings_only:
+        rings = fan_rings(F, n)
+        return None if rings is None else dict(
+            valence=rings.valence, is_boundary_vertex=rings.is_boundary_vertex,
+            ring_offsets=rings.ring_offsets, ring=rings.ring)
+    walked = _walk_fans(F, n, full=True)
+    if walked is None:
+        return None
+    valence, bnd, fans, n_owned = walked
+    m = F.shape[0]
+    offsets = _offsets(valence)
+    R = int(offsets[-1])
+    out = _Out(R, n, 3 * m, offsets, n_owned)
+    while fans:  # free each chunk once written
+        _write(fans.pop(), out)
+    face_edges = out.face_edges.astype(np.int64)
+    return dict(
+        valence=valence, is_boundary_vertex=bnd, ring_offsets=offsets, ring=out.ring[:R],
+        edges=out.edges.astype(np.int64).T,  # (E, 2) views of (2, E): refinement's layout
+        face_edges=face_edges.reshape(m, 3),
+        edge_halfedges=out.edge_half.astype(np.int64).T,
+        ring_edges=face_edges.take(out.spoke[:R]),
+        start=out.start,
+        boundary_half=np.sort(out.start[bnd]),
+    )
+
+
+def fan_rings(F, n):
+    """Valences, boundary flags and one-rings of faces ``F``, or None if the mesh is irregular.
+
+    The same checks and rings as ``fan_connectivity(F, n, rings_only=True)``, returned as a
+    :class:`FanRings` that keeps the walked fans and writes the CSR ``ring`` only when it is
+    first read.
+    """
+    walked = _walk_fans(F, n, full=False)
+    return None if walked is None else FanRings(n, walked[0], walked[1], walked[2])
+
+
+def _offsets(valence):
+    offsets = np.zeros(valence.size + 1, dtype=np.int64)
+    np.cumsum(valence, out=offsets[1:])
+    return offsets
+
+
+def _walk_fans(F, n, full):
+    """Match and walk every vertex's fan: (valence, boundary, fans, n_owned) or None."""
     m = F.shape[0]
     nh = 3 * m
     if nh >= 2**31 - 2 or n >= 2**31 - 2 or m == 0:
@@ -81,40 +131,74 @@ def fan_connectivity(F, n, rings_only=False):
         return None
     fans = []
     bnd = np.zeros(n, dtype=bool)
-    n_owned = None if rings_only else np.zeros(n, dtype=np.int64)
+    n_owned = np.zeros(n, dtype=np.int64) if full else None
     for K, verts in _blocks(nfa):
         G = max(1, _CHUNK // (K * K))
         for s in range(0, verts.size, G):
-            fan = _walk(verts[s:s + G], K, nfa, indptr, ht, None if rings_only else corner)
+            fan = _walk(verts[s:s + G], K, nfa, indptr, ht, corner if full else None)
             if fan is None:
                 return None
             bnd[fan.verts] = fan.boundary
-            if not rings_only:
+            if full:
                 n_owned[fan.verts] = fan.n_owned
             fans.append(fan)
     del ht, corner
     valence = nfa.astype(np.int64)
     valence += bnd
-    offsets = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(valence, out=offsets[1:])
-    R = int(offsets[-1])
-    out = _Out(R, n, nh, offsets, n_owned)
-    while fans:  # free each chunk once written
-        _write(fans.pop(), out)
-    arrays = dict(valence=valence, is_boundary_vertex=bnd, ring_offsets=offsets,
-                  ring=out.ring[:R])
-    if rings_only:
-        return arrays
-    face_edges = out.face_edges.astype(np.int64)
-    arrays.update(
-        edges=out.edges.astype(np.int64).T,  # (E, 2) views of (2, E): refinement's layout
-        face_edges=face_edges.reshape(m, 3),
-        edge_halfedges=out.edge_half.astype(np.int64).T,
-        ring_edges=face_edges.take(out.spoke[:R]),
-        start=out.start,
-        boundary_half=np.sort(out.start[bnd]),
-    )
-    return arrays
+    return valence, bnd, fans, n_owned
+
+
+class FanRings:
+    """Valences, boundary flags and one-rings of a valid mesh, the rings kept as walked fans.
+
+    The attributes of :class:`~bclss_runtime.rings.RingTopology` (``n_vertices``,
+    ``valence``, ``is_boundary_vertex``, ``ring_offsets``, ``ring``); ``ring`` is written
+    from the fans on first use, as :func:`fan_connectivity` writes it. Classification reads
+    the rings it needs straight from the fans instead (:meth:`interior_rings`), so a mesh
+    that is only validated or classified never has its CSR rings written.
+    """
+
+    def __init__(self, n, valence, bnd, fans):
+        self.n_vertices = int(n)
+        self.valence = valence
+        self.is_boundary_vertex = bnd
+        self.ring_offsets = _offsets(valence)
+        self._fans = fans
+        self._ring = None
+
+    @property
+    def ring(self):
+        """(R,) int64: the CSR rings (written on first use)."""
+        if self._ring is None:
+            R = int(self.ring_offsets[-1])
+            out = _Out(R, self.n_vertices, 0, self.ring_offsets, None)
+            for fan in self._fans:
+                _write(fan, out)
+            self._ring = out.ring[:R]
+        return self._ring
+
+    def interior_rings(self, n, size):
+        """The rings of the interior vertices of valence ``n``, ring-major, from the fans.
+
+        Yields ``(verts, ring)``: ascending vertex ids (all of them over the pieces, in
+        order) and their rings as an (n, G) int32 array, ``ring[j, g]`` = neighbour j of
+        vertex g, as :func:`~bclss_runtime.rings.gather_rings` gives them (``ring_major``),
+        in pieces of at most ``size`` vertices.
+        """
+        for fan in self._fans:
+            if not fan.k_lo <= n <= fan.k_hi:
+                continue
+            take = fan.kv == n
+            take &= ~fan.boundary
+            if take.all():
+                verts, ring = fan.verts, fan.ring[:n]
+            else:
+                cols = np.flatnonzero(take)
+                if cols.size == 0:
+                    continue
+                verts, ring = fan.verts.take(cols), fan.ring[:n].take(cols, axis=1)
+            for s in range(0, verts.size, size):
+                yield verts[s:s + size], ring[:, s:s + size]
 
 
 def _corners_by_vertex(F, payload, n):
@@ -154,6 +238,9 @@ def _blocks(nfa):
                 break
             hi, exact, verts = hi + 1, more, verts + count[k]
         k_lo, k_hi = ks[lo], ks[hi]
+        if lo == 0 and hi == len(ks) - 1:  # one block of every vertex
+            blocks.append((k_hi, np.arange(nfa.size)))
+            break
         sel = nfa == k_lo if k_lo == k_hi else (nfa >= k_lo) & (nfa <= k_hi)
         blocks.append((k_hi, np.flatnonzero(sel)))
         lo = hi + 1
@@ -163,7 +250,8 @@ def _blocks(nfa):
 class _Fan:
     """The walked fans of a chunk of G vertices, in walk order, as (K+1, G) arrays."""
 
-    __slots__ = ("verts", "kv", "boundary", "ring", "corner", "rank", "owned", "n_owned")
+    __slots__ = ("verts", "kv", "k_lo", "k_hi", "boundary", "ring", "corner", "rank", "owned",
+                 "n_owned")
 
 
 def _walk(verts, K, nfa, indptr, ht, corner):
@@ -174,22 +262,25 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     """
     G = verts.size
     sink = K * G
-    kv = nfa.take(verts)
-    base = indptr.take(verts)
-    idx = base[:, None] + np.arange(K)  # (G, K) positions in vertex order
-    padded = bool(kv.min() < K)
+    if G == nfa.size:  # every vertex (verts is 0 .. n-1)
+        kv, base = nfa, indptr[:-1]
+    else:
+        kv, base = nfa.take(verts), indptr.take(verts)
+    idx = np.add.outer(np.arange(K), base)  # (K, G) positions in vertex order
+    k_lo = int(kv.min())
+    padded = k_lo < K
     if padded:
         pad = np.arange(K)[:, None] >= kv  # (K, G)
         np.minimum(idx, ht.size - 1, out=idx)  # stay in bounds; padding is overwritten
-    HT = np.ascontiguousarray(ht.take(idx).T).view(np.int32).reshape(K, G, 2)
+    HT = ht.take(idx).view(np.int32).reshape(K, G, 2)
     Hs = np.empty(sink + 1, dtype=np.int32)  # heads, with the walk's sink appended
     H = Hs[:sink].reshape(K, G)
     H[...] = HT[:, :, 0]
     Hs[sink] = _PAD
     T = np.ascontiguousarray(HT[:, :, 1])
     if padded:
-        H[pad] = _PAD
-        T[pad] = _PAD_T
+        np.putmask(H, pad, _PAD)
+        np.putmask(T, pad, _PAD_T)
     dt = np.int8 if K < 127 else np.int16
     eq = T[None, :, :] == H[:, None, :]  # eq[i, j]: head i is third j
     n_heads = eq.sum(axis=0, dtype=dt)  # per third: heads equal to it (1; 0 at the fan's end)
@@ -199,7 +290,7 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     ends = n_heads == 0  # the corner's third is no head: the fan ends there (or padding)
     end = ends & ~pad if padded else ends
     boundary = end.any(axis=0)
-    if kv.min() < 3 and (~boundary & (kv < 3)).any():
+    if k_lo < 3 and (~boundary & (kv < 3)).any():
         return None
     col = np.arange(G)
     if boundary.any():
@@ -217,7 +308,7 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     np.multiply(succ, G, out=flat, dtype=np.intp)
     flat += col
     ends |= succ == start.astype(dt)
-    flat[ends] = sink
+    np.putmask(flat, ends, sink)
     nxt[sink] = sink
     walk = np.empty((K + 1, G), dtype=np.intp)
     np.multiply(start, G, out=walk[0])
@@ -228,6 +319,7 @@ def _walk(verts, K, nfa, indptr, ht, corner):
         return None  # the fan closes or ends early: more than one fan at the vertex
     fan = _Fan()
     fan.verts, fan.kv, fan.boundary = verts, kv, boundary
+    fan.k_lo, fan.k_hi = k_lo, K
     ring = np.empty((K + 1, G), dtype=np.int32)  # the ring in walk order (padding beyond)
     Hs.take(walk[:K], out=ring[:K])
     ring[K] = _PAD
@@ -238,13 +330,13 @@ def _walk(verts, K, nfa, indptr, ht, corner):
     fan.ring = ring
     if corner is not None:
         Cs = np.empty(sink + 1, dtype=np.int32)
-        Cs[:sink].reshape(K, G)[...] = corner.take(idx).T
+        corner.take(idx, out=Cs[:sink].reshape(K, G))
         Cs[sink] = _PAD
         fan.corner = Cs.take(walk[:K])
         # rank of each larger neighbour among the vertex's larger neighbours: its edge's
         # place in the sorted edge list
         owned = ring > verts.astype(np.int32)  # padding is never owned
-        key = np.where(owned, ring, np.iinfo(np.int32).max)  # the others sort last
+        key = np.where(owned, ring, _INT32_MAX)  # the others sort last
         fan.rank = (key[None, :, :] < key[:, None, :]).sum(axis=1, dtype=np.int16)
         fan.owned = owned
         fan.n_owned = owned.sum(axis=0)
@@ -293,7 +385,7 @@ def _write(fan, out):
         val = fan.kv + fan.boundary
         slots = np.arange(Kp)[:, None]
         spos = offv[None, :] + slots  # (K+1, G) ring slots; beyond a ring: the sink
-        spos[slots >= val] = out.ring.size - 1
+        np.putmask(spos, slots >= val, out.ring.size - 1)
         spos = spos.T.copy()  # vertex by vertex: the writes run along the ring
         out.ring[spos] = ring.T
     if not out.full:
