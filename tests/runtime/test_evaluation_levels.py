@@ -20,7 +20,7 @@ from bclss_runtime.mesh import Mesh
 from bclss_runtime.subdivision import subdivide
 
 from ..fuzz.meshes import icosphere
-from .synthetic_meshes import flip_edges
+from .synthetic_meshes import flip_edges, sector_net
 
 FIELDS = ("position", "du", "dv", "duu", "duv", "dvv", "normal", "gauss_curvature", "mean_curvature", "level")
 
@@ -33,12 +33,16 @@ def _irregular(name):
     if name == "flipped bunny":
         V, F = subdivide(*bundled_mesh("bunny"), 1, "loop")
         return Mesh(V, flip_edges(F, rng, 2000))
+    if name == "flipped disc":  # a boundary inside the regions
+        V, F, _ = sector_net(7, 6)
+        return Mesh(V, flip_edges(F, rng, 200))
     V, F = icosphere(2)
     return Mesh(V, flip_edges(F, rng, 60))
 
 
 def _points(mesh, rng, faces=4, per_face=300):
-    f = np.repeat(rng.choice(mesh.n_faces, faces, replace=False), per_face)
+    boundary = np.asarray(mesh.connectivity.is_boundary_vertex)[mesh.F].any(axis=1)
+    f = np.repeat(rng.choice(np.flatnonzero(~boundary), faces, replace=False), per_face)
     u, v = rng.random(f.size), rng.random(f.size)
     over = u + v > 1
     u[over], v[over] = 1 - u[over], 1 - v[over]
@@ -50,7 +54,7 @@ def _whole(monkeypatch):
 
 
 @pytest.mark.parametrize("scheme", ["bclss", "loop"])
-@pytest.mark.parametrize("name", ["bunny", "flipped bunny", "flipped icosphere"])
+@pytest.mark.parametrize("name", ["bunny", "flipped bunny", "flipped icosphere", "flipped disc"])
 def test_local_isolation_equals_refining_the_whole_mesh(name, scheme, monkeypatch):
     mesh = _irregular(name)
     rng = np.random.default_rng(len(name))
