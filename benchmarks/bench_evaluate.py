@@ -4,8 +4,8 @@ Ours: ``bclss_runtime.evaluate`` at ``--points`` (default 1,000,000) random (fac
 the bundled bunny (902 faces), derivatives to order 2 (positions, first and second
 derivatives, normals, Gauss and mean curvature), both schemes. Figures: CPU seconds (median of
 ``--repeat`` runs; the machine may be shared, so CPU time rather than wall time), evaluations
-per second, and the set-up alone (validation, isolation by subdivision, classification:
-``evaluate`` of 1 point).
+per second (wall seconds beside them), and the set-up alone (validation, isolation by
+subdivision, classification: ``evaluate`` of 1 point).
 
 Peers, on the same points: subdividing L levels (ours, and libigl's ``igl.loop`` if installed,
 which uses Warren's weight: timing only) and then interpolating the level-L limit positions
@@ -38,12 +38,19 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from tests.runtime.synthetic_meshes import flip_edges  # noqa: E402  (the mesh builder the tests use)
 
 
+_WALL = {}
+
+
 def _cpu(fn, repeat):
-    times, out = [], None
+    """Median CPU seconds of ``repeat`` calls and the last result; the median wall seconds of
+    the same calls go to ``_WALL["last"]``."""
+    times, walls, out = [], [], None
     for _ in range(repeat):
-        t = time.process_time()
+        t, w = time.process_time(), time.perf_counter()
         out = fn()
         times.append(time.process_time() - t)
+        walls.append(time.perf_counter() - w)
+    _WALL["last"] = statistics.median(walls)
     return statistics.median(times), out
 
 
@@ -85,11 +92,12 @@ def main():
         evaluate(mesh, None, f[:1000], u[:1000], v[:1000], scheme=scheme, tables=tables)  # warm the tables
         setup, _ = _cpu(lambda: evaluate(mesh, None, f[:1], u[:1], v[:1], scheme=scheme, tables=tables), args.repeat)
         cpu, e = _cpu(lambda: evaluate(mesh, None, f, u, v, scheme=scheme, tables=tables), args.repeat)
+        wall = _WALL["last"]
         levels = ", ".join(f"{lv}: {c / N:.1%}" for lv, c in enumerate(np.bincount(e.level)))
         print(f"\n[{scheme}] ours: evaluate with derivatives (order 2): {cpu:.3f} s = {N / cpu:,.0f} evaluations/s "
-              f"(set-up {setup:.3f} s; points by isolation level {levels})")
+              f"(wall {wall:.3f} s; set-up {setup:.3f} s; points by isolation level {levels})")
         e0, _ = _cpu(lambda: evaluate(mesh, None, f, u, v, derivatives=0, scheme=scheme, tables=tables), 1)
-        print(f"    positions only: {e0:.3f} s = {N / e0:,.0f} evaluations/s")
+        print(f"    positions only: {e0:.3f} s = {N / e0:,.0f} evaluations/s (wall {_WALL['last']:.3f} s)")
         errs = []
         for L in range(1, args.levels + 1):
             t_sub, (VL, FL) = _cpu(lambda: subdivide(mesh, levels=L, scheme=scheme), 1)
