@@ -14,8 +14,9 @@ approximation beyond float64 rounding (docs/exact_evaluation.md):
   valence 3), so the cost does not grow with m;
 * any other interior face (two or three extraordinary corners; for the BCLSS also a face
   reached by the modified spoke rule of a nearby extraordinary vertex) is isolated by
-  subdividing: its point is mapped to one of the four children (:class:`Refiner`, children
-  ``4f .. 4f+3``) until it lies on a face of the first two kinds. One step suffices for Loop
+  subdividing the neighbourhood of such faces (:mod:`bclss_runtime.evaluation_levels`): its
+  point is mapped to one of the four children (children ``4f .. 4f+3``) until it lies on a
+  face of the first two kinds. One step suffices for Loop
   when two extraordinary vertices are not adjacent, two in general; the BCLSS needs at most
   one more for faces next to an extraordinary vertex's 1-ring (at most three in all).
 
@@ -29,13 +30,13 @@ from typing import Optional
 import numpy as np
 
 from .errors import ParameterError
-from .evaluation_kernels import CHUNK_POINTS, PERM, PIECE_COLUMNS, Workspace, evaluate_pieces, n_outputs
-from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, LevelData, classify_faces,
-                                 eigen_mono, eigen_patch, ev_frame, face_coefficients, face_nets, regular_nets,
+from .evaluation_levels import Levels as _Levels
+from .evaluation_kernels import CHUNK_POINTS, OFFSET, PERM, Workspace, evaluate_pieces, n_outputs, unit_piece
+from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, box_spline_coefficients, eigen_mono,
+                                 eigen_patch, ev_frame, face_coefficients, face_frames, face_nets, regular_nets,
                                  spline_ring_pieces)
 from .mesh import as_mesh
-from .parameters import check_int, check_output_size, check_scheme, resolve_tables
-from .rings import modified_vertices
+from .parameters import check_int, check_scheme, resolve_tables
 
 __all__ = ["evaluate", "LimitEvaluation", "CHUNK_POINTS", "MAX_LEVELS"]
 
@@ -86,44 +87,6 @@ class LimitEvaluation:
     gauss_curvature: Optional[np.ndarray]
     mean_curvature: Optional[np.ndarray]
     level: np.ndarray
-
-
-class _Levels:
-    """Level data of the mesh and its refinements, built on demand."""
-
-    def __init__(self, mesh, scheme, max_faces=None):
-        from .subdivision import Refiner
-
-        self.max_faces = max_faces
-        conn = mesh.connectivity
-        self.scheme = scheme
-        self.modifies = scheme == "bclss"
-        nv = mesh.n_vertices
-        mod = modified_vertices(conn) if self.modifies else np.zeros(nv, dtype=bool)
-        self.levels = [LevelData(mesh.F, mesh.V, np.asarray(conn.valence), np.asarray(conn.is_boundary_vertex),
-                                 np.asarray(conn.ring_offsets), np.asarray(conn.ring), mod)]
-        self._refiner = Refiner(conn, scheme)
-        self._V = mesh.V
-        self._kinds = []
-
-    def get(self, depth):
-        while len(self.levels) <= depth:
-            check_output_size(self.levels[0].faces.shape[0], len(self.levels), self.max_faces,
-                              what="isolating faces for exact evaluation: subdivision")
-            ref = self._refiner
-            self._V = ref.step(self._V)
-            mod = np.zeros(self._V.shape[0], dtype=bool)
-            if self.modifies:
-                mod[ref.tracked] = True
-            self.levels.append(LevelData.from_groups(ref.faces, self._V, ref.lev.groups, mod))
-        return self.levels[depth]
-
-    def kinds(self, depth):
-        """(kind, corner) of every face of level ``depth`` (classify_faces), computed once."""
-        while len(self._kinds) <= depth:
-            lev = self.get(len(self._kinds))
-            self._kinds.append(classify_faces(lev, np.arange(lev.faces.shape[0]), self.modifies))
-        return self._kinds[depth]
 
 
 def _points(mesh, face, u, v):
@@ -190,9 +153,9 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     tables : Tables, path or None
         Table file with the ``evaluation/`` datasets (default: the embedded tables).
     max_faces : int, optional
-        Refuse to isolate faces by subdividing the mesh beyond this many faces (default
-        :data:`~bclss_runtime.parameters.MAX_FACES`); the whole mesh is refined, up to 4^3 times
-        its faces.
+        Refuse to isolate faces by subdividing beyond this many faces (default
+        :data:`~bclss_runtime.parameters.MAX_FACES`); what is refined is the isolation region
+        (the faces that need it and two rings of faces around them), up to 4^3 times its faces.
 
     Returns
     -------
@@ -217,9 +180,9 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     -----
     docs/exact_evaluation.md. Direct evaluation on faces with at most one extraordinary
     corner; other faces are first subdivided with :class:`~bclss_runtime.subdivision.Refiner`
-    (whole mesh, one to three steps, only as deep as some point needs; the point follows its
-    face's children ``4f .. 4f+3``). Cost per point does not depend on how near it is to an
-    extraordinary vertex.
+    (their neighbourhood only, one to three steps, only as deep as some point needs; the point
+    follows its face's children ``4f .. 4f+3``). Cost per point does not depend on how near it
+    is to an extraordinary vertex.
 
     Examples
     --------
@@ -250,7 +213,7 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
     for dep in np.unique(depth).tolist():
         at = np.flatnonzero(depth == dep) if dep or depth.any() else np.arange(face.size)
         _level_pieces(levels, tables, derivatives, dep, at, f[at], s, t, J, piece, tab, vertex)
-    pieces = np.concatenate(tab) if tab else np.zeros((1, PIECE_COLUMNS))  # (all at vertices)
+    pieces = np.concatenate(tab) if tab else unit_piece(1)  # (all at vertices)
     out = np.empty((n_outputs(derivatives), face.size))  # component-major rows (see evaluate_pieces)
     ws = None
     for a, b in _chunks(face.size):
@@ -329,20 +292,17 @@ def _route(levels, face, u, v):
     up = ((X - i) + (Y - j) <= 1.0) | (i + j >= n - 1)
     tau = lut[i.astype(np.int64), j.astype(np.int64), up.view(np.int8)]
     tt, f0 = tau[todo], face[todo]
-    for dep in range(1, D + 1):
-        kind = levels.kinds(dep)[0][(f0 << (2 * dep)) + path[dep * T + tt]]
-        if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
-            raise RuntimeError("exact evaluation reached a boundary face")
-        done = kind != REFINE
-        if dep == D and not done.all():  # internal: three steps always isolate a face
-            raise RuntimeError(f"exact evaluation: a point of face {int(face[todo[~done][0]])} not isolated")
-        depth[todo[done]] = dep
-        keep = ~done
-        if not keep.any():
-            break
-        todo, tt, f0 = todo[keep], tt[keep], f0[keep]
+    uf, rank = _compact(f0, face.max() + 1)
+    levels.isolate(uf)  # levels >= 1: the refinement of these faces' neighbourhood
+    f0 = levels.region_of[f0]
+    if uf.size * T <= tt.size:  # many points per face: the depth of every (face, lattice triangle)
+        grid = _depths(levels, np.repeat(levels.region_of[uf], T), np.tile(np.arange(T), uf.size), path, T, D)
+        depth[todo] = grid[rank * T + tt]
+    else:
+        depth[todo] = _depths(levels, f0, tt, path, T, D)
     key = depth * T + tau
-    f = (face << (2 * depth)) + path[key]
+    f = face.copy()  # level 0: the mesh's faces; deeper: the isolation region's
+    f[todo] = (levels.region_of[face[todo]] << (2 * depth[todo])) + path[key[todo]]
     x = np.ldexp(u, depth)
     x -= corner[0][key]
     y = np.ldexp(v, depth)
@@ -352,6 +312,26 @@ def _route(levels, face, u, v):
     np.clip(s, 0.0, 1.0, out=s)
     np.clip(t, 0.0, 1.0, out=t)
     return depth, f, s, t, np.take(Jt, key, axis=1)
+
+
+def _depths(levels, f0, tt, path, T, D):
+    """Isolation depth (1..D) of level-0 faces f0 (REFINE) at lattice triangles tt (both (k,)):
+    the first level at which the triangle's ancestor face evaluates directly."""
+    depth = np.zeros(f0.size, dtype=np.int64)
+    todo = np.arange(f0.size)
+    for dep in range(1, D + 1):
+        kind = levels.kinds(dep)[0][(f0 << (2 * dep)) + path[dep * T + tt]]
+        if (kind == BOUNDARY).any():  # internal: children of interior faces are interior
+            raise RuntimeError("exact evaluation reached a boundary face")
+        done = kind != REFINE
+        if dep == D and not done.all():  # internal: three steps always isolate a face
+            raise RuntimeError(f"exact evaluation: a point not isolated after {D} steps")
+        depth[todo[done]] = dep
+        keep = ~done
+        if not keep.any():
+            break
+        todo, tt, f0 = todo[keep], tt[keep], f0[keep]
+    return depth
 
 
 def _chunks(size):
@@ -369,11 +349,18 @@ def _level_pieces(levels, tables, order, dep, rows, f, s, t, J, piece, tab, vert
     if reg.size:
         uf, inv = _compact(f[reg], lev.faces.shape[0])
         net = regular_nets(lev, lev.faces[uf])  # (q, 12)
-        C = np.asarray(tables.dataset("bclss/box_spline/coefficients"))[:, PERM]
-        mono = np.zeros((uf.size, PIECE_COLUMNS // 3, 3))  # slot order; offset (slot 15) 0
-        np.einsum("km,qkc->qmc", C, lev.V[net], out=mono[:, :15])
+        C = box_spline_coefficients(tables)[:, PERM]
+        mono = unit_piece(uf.size)  # world coordinates: Q = I, factors 1
+        # the net relative to its first point (the offset): the derivative coefficients are
+        # sums of differences (~ the edge length h), not of positions (rounding ~ 1e-16 |V| / h);
+        # one (15, 12) x (12, 3) product per face (a stacked matmul: the same BLAS call for every
+        # face, so a face's coefficients do not depend on the batch, unlike one large product)
+        X = lev.V[net]  # (q, 12, 3)
+        mono[:, OFFSET] = X[:, 0]
+        X -= X[:, :1]
+        mono[:, :45] = np.matmul(C.T, X).reshape(uf.size, 45)
         piece[rows if reg.size == f.size else rows[reg]] = inv + _base(tab)
-        tab.append(mono.reshape(uf.size, PIECE_COLUMNS))
+        tab.append(mono)
     ev = np.flatnonzero(kind == EIGEN)
     if ev.size:
         corner = corner_all[f[ev]]
@@ -403,6 +390,7 @@ def _eigen(lev, tables, scheme, order, rows, f, s, t, J, identity, corner_of, n,
     patch = eigen_patch(tables, n, scheme)
     uf, inv = _compact(f, lev.faces.shape[0])
     coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner_of[uf], n))
+    Q, local, offset, planar = face_frames(coef_f, p0_f)
     a, b, Js = ev_frame(corner_of[f], s[rows], t[rows])
     at_vertex = a + b < 2.0 ** -MAX_DEPTH
     if at_vertex.any():
@@ -416,14 +404,15 @@ def _eigen(lev, tables, scheme, order, rows, f, s, t, J, identity, corner_of, n,
     w = np.flatnonzero(~at_vertex)
     if w.size == 0:
         return
-    m, up, i, j, stb, scale = spline_ring_pieces(a[w], b[w])
-    pieces, pidx = eigen_mono(patch, coef_f, p0_f, inv[w], m, up, i, j)
+    m, up, i, j, stb, sign = spline_ring_pieces(a[w], b[w])
+    pieces, pidx = eigen_mono(patch, local, offset, Q, planar, inv[w], m, up, i, j)
     rw = rows[w]
     piece[rw] = pidx + _base(tab)
     tab.append(pieces)
     s[rw], t[rw] = stb
-    if order:  # d(s', t')/d(u, v) = scale Js J (exact: small integers times a power of 2)
-        K = np.take(Js, w, axis=1) * scale
+    if order:  # d(s', t')/d(u, v) = 2^(m+2) sign Js J; the kernel takes it without 2^(m+2), which
+        # is in the pieces' factors g1, g2 (exact: small integers times a power of 2)
+        K = np.take(Js, w, axis=1) * sign
         if identity:
             J[:, rw] = K
         else:
