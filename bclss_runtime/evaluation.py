@@ -34,7 +34,7 @@ from .evaluation_levels import Levels as _Levels
 from .evaluation_kernels import CHUNK_POINTS, OFFSET, PERM, Workspace, evaluate_pieces, n_outputs, unit_piece
 from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, box_spline_coefficients, eigen_mono,
                                  eigen_patch, ev_frame, face_coefficients, face_frames, face_nets, regular_nets,
-                                 spline_ring_pieces)
+                                 distinct_values, spline_ring_pieces)
 from .mesh import as_mesh
 from .parameters import check_int, check_scheme, resolve_tables
 
@@ -292,7 +292,7 @@ def _route(levels, face, u, v):
     up = ((X - i) + (Y - j) <= 1.0) | (i + j >= n - 1)
     tau = lut[i.astype(np.int64), j.astype(np.int64), up.view(np.int8)]
     tt, f0 = tau[todo], face[todo]
-    uf, rank = _compact(f0, face.max() + 1)
+    uf, rank = distinct_values(f0, face.max() + 1)
     levels.isolate(uf)  # levels >= 1: the refinement of these faces' neighbourhood
     f0 = levels.region_of[f0]
     if uf.size * T <= tt.size:  # many points per face: the depth of every (face, lattice triangle)
@@ -347,7 +347,7 @@ def _level_pieces(levels, tables, order, dep, rows, f, s, t, J, piece, tab, vert
     kind = kind_all[f]
     reg = np.flatnonzero(kind == REGULAR)
     if reg.size:
-        uf, inv = _compact(f[reg], lev.faces.shape[0])
+        uf, inv = distinct_values(f[reg], lev.faces.shape[0])
         net = regular_nets(lev, lev.faces[uf])  # (q, 12)
         C = box_spline_coefficients(tables)[:, PERM]
         mono = unit_piece(uf.size)  # world coordinates: Q = I, factors 1
@@ -371,24 +371,13 @@ def _level_pieces(levels, tables, order, dep, rows, f, s, t, J, piece, tab, vert
                    tab, vertex)
 
 
-def _compact(f, size):
-    """Distinct values of f (in 0..size-1), sorted, and the position of each f among them
-    (``np.unique(f, return_inverse=True)`` without sorting the points)."""
-    seen = np.zeros(size, dtype=bool)
-    seen[f] = True
-    uf = np.flatnonzero(seen)
-    rank = np.empty(size, dtype=np.int64)
-    rank[uf] = np.arange(uf.size)
-    return uf, rank[f]
-
-
 def _base(tab):
     return sum(x.shape[0] for x in tab)
 
 
 def _eigen(lev, tables, scheme, order, rows, f, s, t, J, identity, corner_of, n, piece, tab, vertex):
     patch = eigen_patch(tables, n, scheme)
-    uf, inv = _compact(f, lev.faces.shape[0])
+    uf, inv = distinct_values(f, lev.faces.shape[0])
     coef_f, p0_f = face_coefficients(patch, lev, face_nets(lev, lev.faces[uf], corner_of[uf], n))
     Q, local, offset, planar = face_frames(coef_f, p0_f)
     a, b, Js = ev_frame(corner_of[f], s[rows], t[rows])

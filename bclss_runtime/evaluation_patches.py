@@ -382,7 +382,7 @@ def eigen_mono(patch, local, offset, Q, planar, fidx, m, up, i, j):
     span = int(m.max()) + 1
     q = local.shape[2]
     key = (t * q + fidx) * span + m  # pieces sorted by triangle: one contiguous block each
-    uk, inv = _distinct(key, 12 * q * span)
+    uk, inv = distinct_values(key, 12 * q * span)
     um = uk % span
     uf = (uk // span) % q
     bounds = np.searchsorted(uk // (span * q), np.arange(13))
@@ -417,7 +417,7 @@ def eigen_mono(patch, local, offset, Q, planar, fidx, m, up, i, j):
     return pieces, inv
 
 
-def _distinct(key, size):
+def distinct_values(key, size):
     """Sorted distinct values of ``key`` (in 0..size-1) and each key's position among them:
     ``np.unique(key, return_inverse=True)``, by a table of the key space where that is small
     (no sort)."""
