@@ -293,7 +293,7 @@ class SymmetricCorrection:
         move = self.displacement_bound.max() if self.vertex.size else 0.0
         return (f"symmetric S_(a={self.a},b={self.b}): {self.vertex.size} corrected, "
                 f"{self.uncorrectable.size} uncorrectable, max predicted limit displacement "
-                f"{move:.3g}, level {self.level}")
+                f"{move:.3g} (mesh units), level {self.level}")
 
 
 def correct_symmetric(V, F=None, a=None, b=1, eps=None, target="nearest", tables=None,
