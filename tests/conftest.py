@@ -41,3 +41,23 @@ def bunny():
     V.setflags(write=False)
     F.setflags(write=False)
     return V, F
+
+
+@pytest.fixture(scope="session", autouse=True)
+def dask_scratch(tmp_path_factory):
+    """Dask's workers keep their scratch space in the session's temporary folder, not in
+    /tmp/dask-scratch-space (left behind with lock files after a run). Set in the
+    environment, so the worker processes of a LocalCluster read it too."""
+    old = os.environ.get("DASK_TEMPORARY_DIRECTORY")
+    os.environ["DASK_TEMPORARY_DIRECTORY"] = str(tmp_path_factory.mktemp("dask"))
+    try:
+        import dask.config
+
+        dask.config.refresh()
+    except ImportError:  # a minimal install has no Dask
+        pass
+    yield
+    if old is None:
+        os.environ.pop("DASK_TEMPORARY_DIRECTORY", None)
+    else:
+        os.environ["DASK_TEMPORARY_DIRECTORY"] = old
