@@ -29,7 +29,6 @@ import numpy as np
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
-    put_rows,
     ring_major_first_step,
     ring_major_matmul,
     ring_major_normal_components,
@@ -38,6 +37,7 @@ from .errors import MeshError, ParameterError, TableError
 from .mesh import validated_rings
 from .parameters import check_scheme, resolve_tables
 from .rings import gather_rings, modified_vertices
+from .row_copy import put_rows
 
 __all__ = [
     "HYPERBOLIC",

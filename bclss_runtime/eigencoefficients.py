@@ -33,6 +33,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from .row_copy import put_rows
 from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta
 
 __all__ = [
@@ -415,21 +416,6 @@ def ring_major_first_step(X, loop_spokes, scheme="bclss"):
             sel = ls[:, rows][:, :, None]
             out[1:, rows] = np.where(sel, alt, out[1:, rows])
     return out
-
-
-def _as_rows(a, width):
-    """C-contiguous ``a`` as a 1-D array of items of ``width`` elements (a view; never a copy)."""
-    v = a.view()
-    v.shape = (-1, width)  # raises rather than copies
-    return v.view(np.dtype((np.void, width * a.itemsize)))[:, 0]
-
-
-def put_rows(dst, rows, src, width, gather=False):
-    """Row ``rows[i]`` of ``dst`` (rows of ``width`` elements) := row i of ``src``, or with
-    ``gather`` row ``rows[i]`` of ``src``. Each row is copied as one item: 2-3x faster than
-    numpy's element-wise fancy assignment of short rows, the same bytes."""
-    s = _as_rows(src, width)
-    _as_rows(dst, width)[rows] = s.take(rows) if gather else s
 
 
 def ring_major_coefficients(X, W):

@@ -19,8 +19,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .eigencoefficients import put_rows
 from .refinement import opposite_corners
+from .row_copy import put_rows
 from .stencils import bclss_spoke_weights, is_bclss_modified, loop_beta, loop_kappa
 
 __all__ = ["CHUNK", "SMALL_LEVEL", "chunks", "vertex_blocks", "modified_groups", "edge_blocks",
