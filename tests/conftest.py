@@ -10,9 +10,14 @@ Fixtures for every test folder (runtime, parity, generator):
   (the runtime tests rely on the true charts).
 * ``bunny``: the bundled bunny ``(V, F)`` (453 vertices, 902 faces), read-only arrays
   shared by the session: a test that needs to change them copies them.
+* ``dask_scratch`` (autouse): Dask's scratch space and the child processes' temporary
+  folder inside the session's temporary folder; the run fails at its end if a process
+  ignored them (``pytest_sessionfinish``).
 """
 
 import os
+import sys
+import tempfile
 
 import pytest
 
@@ -43,21 +48,71 @@ def bunny():
     return V, F
 
 
+_SCRATCH = {}
+"""The session's scratch folders (``dask_scratch``), for the check at the session's end."""
+
+
 @pytest.fixture(scope="session", autouse=True)
 def dask_scratch(tmp_path_factory):
-    """Dask's workers keep their scratch space in the session's temporary folder, not in
-    /tmp/dask-scratch-space (left behind with lock files after a run). Set in the
-    environment, so the worker processes of a LocalCluster read it too."""
-    old = os.environ.get("DASK_TEMPORARY_DIRECTORY")
-    os.environ["DASK_TEMPORARY_DIRECTORY"] = str(tmp_path_factory.mktemp("dask"))
+    """Dask's scratch space, and the temporary folder of every child process, in the
+    session's temporary folder.
+
+    ``DASK_TEMPORARY_DIRECTORY`` (and Dask's configuration in this process) points Dask's
+    schedulers, nannies and workers, in this process or in any child (a LocalCluster's
+    workers, ``dask scheduler`` / ``dask worker`` subprocesses), at ``scratch/dask``
+    instead of ``/tmp/dask-scratch-space``. ``TMPDIR`` sends whatever a child process
+    would put in the system's temporary folder to ``scratch/tmp`` (this process keeps its
+    own: :func:`tempfile.gettempdir` is cached before it is set). Neither is restored at
+    the end: restoring opened a window in which a process still starting or shutting down
+    fell back to ``/tmp``; the variables end with this process.
+    :func:`pytest_sessionfinish` fails the run if Dask's scratch space turns up in
+    ``scratch/tmp`` (a process that ignored the setting) or the setting changed.
+    """
+    tempfile.gettempdir()  # this process's choice, cached before TMPDIR changes
+    base = tmp_path_factory.mktemp("scratch")
+    _SCRATCH.update(dask=base / "dask", tmp=base / "tmp")
+    for folder in _SCRATCH.values():
+        folder.mkdir()
+    os.environ["DASK_TEMPORARY_DIRECTORY"] = str(_SCRATCH["dask"])
+    os.environ["TMPDIR"] = str(_SCRATCH["tmp"])
     try:
         import dask.config
 
         dask.config.refresh()
     except ImportError:  # a minimal install has no Dask
         pass
-    yield
-    if old is None:
-        os.environ.pop("DASK_TEMPORARY_DIRECTORY", None)
-    else:
-        os.environ["DASK_TEMPORARY_DIRECTORY"] = old
+
+
+def scratch_leaks():
+    """What the session's processes put where :func:`dask_scratch` says they must not."""
+    if not _SCRATCH:
+        return []
+    leaks = []
+    stray = _SCRATCH["tmp"] / "dask-scratch-space"
+    if stray.exists():
+        leaks.append(f"{stray}: a child process kept Dask's scratch space in its temporary folder "
+                     f"({sorted(p.name for p in stray.iterdir())}); without the session's TMPDIR "
+                     f"it would have been /tmp/dask-scratch-space")
+    if "dask" in sys.modules:
+        import dask.config
+
+        where = dask.config.get("temporary-directory", None)
+        if where != str(_SCRATCH["dask"]):
+            leaks.append(f"Dask's temporary-directory in the test process is {where!r}, not {_SCRATCH['dask']}")
+    return leaks
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Fail the run if :func:`scratch_leaks` finds anything."""
+    leaks = scratch_leaks()
+    if leaks:
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        if reporter is not None:
+            reporter.ensure_newline()
+            reporter.write_sep("=", "scratch leaks (tests/conftest.py: dask_scratch)", red=True)
+        for line in leaks:
+            if reporter is not None:
+                reporter.write_line(f"SCRATCH LEAK: {line}", red=True)
+            else:
+                print(f"SCRATCH LEAK: {line}", file=sys.stderr)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
