@@ -14,10 +14,13 @@ checked path of :mod:`bclss_runtime.connectivity`, which names the fault.
 ``tests/runtime/test_compiled_fans.py`` compares both paths on valid and invalid meshes.
 
 It is used only when numba is installed (``pip install "bclss[fast]"``) and the
-environment variable ``BCLSS_COMPILED`` is not ``0``: for meshes of at least
-:data:`MIN_CORNERS` corners (below that, importing numba costs more than it saves) and,
-once the kernel is loaded in the process (:func:`loaded`), for every mesh. Without numba
-the numpy path runs, with the same results. The kernel is compiled on first use and
+environment variable ``BCLSS_COMPILED`` is not ``0``, and only for the full connectivity
+(``Mesh``, subdivision): for meshes of at least :data:`MIN_CORNERS` corners (below that,
+importing numba costs more than it saves) and, once the kernel is loaded in the process
+(:func:`loaded`), for every mesh. Rings only (classification, validation, reading) always
+take the numpy path, which is faster at every measured size in a fresh process and from
+1 M vertices on even with the kernel loaded (``benchmarks/bench_compiled.py``; figures at
+:data:`MIN_CORNERS`). Without numba the numpy path runs, with the same results. The kernel is compiled on first use and
 cached by numba (beside this module, or in the user's cache directory); the first call
 after installing takes a few seconds longer.
 """
@@ -30,16 +33,22 @@ from .corner_fans import MAX_CORNERS
 
 __all__ = ["MIN_CORNERS", "NOT_USED", "enabled", "loaded", "ring_fans"]
 
-MIN_CORNERS = 1 << 24
-"""Meshes with fewer corners (3 m) take the numpy path unless the kernel is already loaded.
+MIN_CORNERS = 1 << 23
+"""Full connectivities of fewer corners (3 m) take the numpy path unless the kernel is loaded.
 
-In a fresh process the first use costs about 0.46 s (importing numba and loading the cached
-kernel) and saves about 0.25 s per million vertices on the rings (measured: a 100 k-vertex hull
-0.48 s against the numpy path's 0.05 s, a 1 M-vertex hull 0.52 s against 0.45 s), so a single
-call gains only from about 2.8 M vertices (16.8 M corners) on."""
+Measured by ``benchmarks/bench_compiled.py`` (2026-12-24, 2 cores shared, load 2.3-3.4;
+sphere hulls, medians of 5 fresh processes, CPU ms): the first full build in a fresh
+process, numpy path against kernel (importing numba and loading the cached kernel
+included), 73 / 473 at 100 k vertices, 195 / 607 at 300 k, 842-1276 / 1110-1227 at 1 M
+(two runs: even), 2408 / 1608 at 2 M, 3961 / 2715 at 3 M; with the kernel loaded it is
+faster at every size (61 / 26 at 100 k, 620 / 514 at 1 M, 2802 / 2150 at 3 M). So a single
+call gains from between 1 M and 2 M vertices (6 M - 12 M corners) on: 2^23 corners, about
+1.4 M vertices. Rings only the numpy path wins in a fresh process at every size (835 / 1511
+at 3 M vertices, 18 M corners) and with the kernel loaded from 1 M vertices on (170 / 193
+at 1 M, 666 / 783 at 3 M), so :func:`ring_fans` leaves them to it."""
 
 NOT_USED = "not used"
-"""What :func:`ring_fans` returns when the kernel does not apply (no numba, small mesh)."""
+"""What :func:`ring_fans` returns when the kernel does not apply (no numba, rings only, small mesh)."""
 
 _KERNEL = []  # the compiled function, once made; [None] if numba is missing
 
@@ -54,7 +63,7 @@ def enabled():
 def loaded():
     """Has the kernel been compiled (or loaded from numba's cache) in this process already?
 
-    Then meshes of any size use it: what :data:`MIN_CORNERS` avoids, importing numba and
+    Then full connectivities of any size use it: what :data:`MIN_CORNERS` avoids, importing numba and
     loading the kernel, is paid.
     """
     return bool(_KERNEL) and _KERNEL[0] is not None and bool(_KERNEL[0].signatures)
@@ -80,7 +89,7 @@ def ring_fans(F, n, force=False, full=False):
         Faces, indices in ``[0, n)``, no repeated index within a face.
     n : int
     force : bool
-        Use the kernel whatever the mesh size (tests).
+        Use the kernel whatever the mesh size, rings only too (tests).
     full : bool
         Also the edge arrays of the full connectivity.
 
@@ -92,10 +101,12 @@ def ring_fans(F, n, force=False, full=False):
         ``face_edges``, ``edge_halfedges``, ``ring_edges``, ``start`` and
         ``boundary_half``: equal to
         :func:`~bclss_runtime.corner_fans.fan_connectivity`'s; None where that
-        declines the mesh; :data:`NOT_USED` when the kernel does not apply.
+        declines the mesh; :data:`NOT_USED` when the kernel does not apply (no numba,
+        switched off, rings only, or fewer than :data:`MIN_CORNERS` corners before the
+        kernel is loaded).
     """
     m = F.shape[0]
-    if not force and 3 * m < MIN_CORNERS and not loaded():
+    if not force and (not full or (3 * m < MIN_CORNERS and not loaded())):
         return NOT_USED
     if not enabled():
         return NOT_USED

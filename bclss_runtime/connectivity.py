@@ -208,8 +208,8 @@ def build(F, n, rings_only=False):
     Notes
     -----
     A valid mesh takes the fast path (:mod:`bclss_runtime.corner_fans`: each vertex's
-    fan from its own corners, no sort of the half-edges; on a large mesh the same in
-    compiled code when numba is installed, :mod:`bclss_runtime.compiled_fans`).
+    fan from its own corners, no sort of the half-edges; the full connectivity of a large
+    mesh the same in compiled code when numba is installed, :mod:`bclss_runtime.compiled_fans`).
     Anything it does not accept goes to :func:`checked_build`, which gives the same result on a valid mesh and
     otherwise raises the MeshError naming the offending edge or vertex.
     """

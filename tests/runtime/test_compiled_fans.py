@@ -44,10 +44,14 @@ def test_without_numba_the_numpy_path_runs(monkeypatch):
         assert np.array_equal(getattr(topo, name), ref[name])
 
 
-def test_small_meshes_and_the_switch_take_the_numpy_path(monkeypatch):
+def test_small_meshes_rings_and_the_switch_take_the_numpy_path(monkeypatch):
     V, F = coerce_mesh(*icosphere(2))
     monkeypatch.setattr(compiled_fans, "loaded", lambda: False)  # a fresh process
-    assert compiled_fans.ring_fans(F, V.shape[0]) is compiled_fans.NOT_USED  # below MIN_CORNERS
+    assert compiled_fans.ring_fans(F, V.shape[0], full=True) is compiled_fans.NOT_USED  # below MIN_CORNERS
+    V, F = coerce_mesh(*icosphere(6))
+    assert 3 * F.shape[0] >= compiled_fans.MIN_CORNERS
+    monkeypatch.setattr(compiled_fans, "loaded", lambda: True)
+    assert compiled_fans.ring_fans(F, V.shape[0]) is compiled_fans.NOT_USED  # rings only: never
     monkeypatch.setenv("BCLSS_COMPILED", "0")
     assert not compiled_fans.enabled()
     assert compiled_fans.ring_fans(F, V.shape[0], force=True) is compiled_fans.NOT_USED
@@ -56,15 +60,15 @@ def test_small_meshes_and_the_switch_take_the_numpy_path(monkeypatch):
 FULL_KEYS = FIELDS + ("edges", "face_edges", "edge_halfedges", "ring_edges", "start", "boundary_half")
 
 
-def test_once_loaded_the_kernel_serves_small_meshes_too():
+def test_once_loaded_the_kernel_serves_small_full_connectivities_too():
     _needs_kernel()
     V, F = coerce_mesh(*icosphere(2))
     assert 3 * F.shape[0] < compiled_fans.MIN_CORNERS
     compiled_fans.ring_fans(F, V.shape[0], force=True)  # loads (compiles) it
     assert compiled_fans.loaded()
-    got = compiled_fans.ring_fans(F, V.shape[0])
+    got = compiled_fans.ring_fans(F, V.shape[0], full=True)
     assert isinstance(got, dict)
-    assert np.array_equal(got["ring"], corner_fans.fan_connectivity(F, V.shape[0], True)["ring"])
+    assert np.array_equal(got["edges"], corner_fans.fan_connectivity(F, V.shape[0])["edges"])
 
 
 def assert_same_rings(F, n):
@@ -124,7 +128,8 @@ def test_kernel_on_holed_shuffled_spheres():
 
 
 def test_classification_is_the_same_with_and_without_the_kernel(monkeypatch):
-    """A hull large enough for the kernel: every field of the result bit for bit."""
+    """A hull large enough for the kernel, which classification (rings only) no longer uses:
+    with it forced on, every field of the result bit for bit."""
     _needs_kernel()
     from scipy.spatial import ConvexHull
 
@@ -148,6 +153,10 @@ def test_classification_is_the_same_with_and_without_the_kernel(monkeypatch):
         return out
 
     monkeypatch.setattr(compiled_fans, "ring_fans", recording)
+    assert classify(P, F, tables).vertex.size and used == [False]  # rings only: the numpy path
+    used.clear()
+    monkeypatch.setattr(compiled_fans, "ring_fans", lambda F, n, force=False, full=False:
+                        recording(F, n, True, full))
     with_kernel = classify(P, F, tables)
     monkeypatch.setenv("BCLSS_COMPILED", "0")
     without = classify(P, F, tables)
