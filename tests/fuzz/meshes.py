@@ -142,24 +142,47 @@ def flip_edges(F, rng, count):
 
     Edge (a, b) between faces (a, b, c) and (b, a, d) becomes (c, d): faces
     (a, d, c) and (d, b, c). Refused when c == d, c-d is already an edge, or a or b
-    would drop below valence 3.
+    would drop below valence 3. Each step draws one edge uniformly from the interior
+    edges, listed by their half-edge ``(a, b)``, ``a < b``, in face-and-corner order
+    (``rng.integers`` once per step, refused or not).
+
+    Numpy arrays per step; ``tests/fuzz/test_meshes.py`` checks that it makes the same
+    flips as the plain dictionary form it replaces (which rebuilt every half-edge and
+    neighbour set in Python per step).
     """
     F = np.array(F, dtype=np.int64)
+    n = int(F.max()) + 1 if F.size else 0
     for _ in range(count):
-        half = {}
-        for f, (a, b, c) in enumerate(F):
-            half[(a, b)], half[(b, c)], half[(c, a)] = (f, c), (f, a), (f, b)
-        interior = [(a, b) for (a, b) in half if a < b and (b, a) in half]
-        if not interior:
+        tail, head = F.ravel(), F[:, [1, 2, 0]].ravel()  # half-edge 3 f + k: F[f, k] -> F[f, k+1]
+        key = tail * n + head
+        order = np.argsort(key)
+        skey = key[order]
+        twin_key = head * n + tail
+        pos = np.minimum(np.searchsorted(skey, twin_key), skey.size - 1)
+        has_twin = skey[pos] == twin_key
+        interior = np.flatnonzero((tail < head) & has_twin)
+        if not interior.size:
             break
-        a, b = interior[int(rng.integers(len(interior)))]
-        f1, c = half[(a, b)]
-        f2, d = half[(b, a)]
-        nb = neighbours(F)
-        if c == d or d in nb[c] or len(nb[a]) <= 3 or len(nb[b]) <= 3:
+        h1 = int(interior[int(rng.integers(interior.size))])
+        h2 = int(order[pos[h1]])
+        f1, f2 = h1 // 3, h2 // 3
+        a, b = int(tail[h1]), int(head[h1])
+        c, d = int(F[f1, (h1 % 3 + 2) % 3]), int(F[f2, (h2 % 3 + 2) % 3])
+        if c == d or _is_edge(skey, c * n + d, d * n + c) or _valence(F, a) <= 3 or _valence(F, b) <= 3:
             continue
         F[f1], F[f2] = (a, d, c), (d, b, c)
     return F
+
+
+def _is_edge(skey, k1, k2):
+    i = np.searchsorted(skey, [k1, k2])
+    return bool(np.any((i < skey.size) & (skey[np.minimum(i, skey.size - 1)] == [k1, k2])))
+
+
+def _valence(F, v):
+    """Distinct neighbours of v."""
+    around = F[(F == v).any(axis=1)]
+    return np.unique(around[around != v]).size
 
 
 def fans_at(F, v, faces=None):
