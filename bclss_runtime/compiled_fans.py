@@ -20,9 +20,9 @@ importing numba costs more than it saves) and, once the kernel is loaded in the 
 (:func:`loaded`), for every mesh. Rings only (classification, validation, reading) always
 take the numpy path, which is faster at every measured size in a fresh process and from
 1 M vertices on even with the kernel loaded (``benchmarks/bench_compiled.py``; figures at
-:data:`MIN_CORNERS`). Without numba the numpy path runs, with the same results. The kernel is compiled on first use and
-cached by numba (beside this module, or in the user's cache directory); the first call
-after installing takes a few seconds longer.
+:data:`MIN_CORNERS`). Without numba the numpy path runs, with the same results. The
+kernel is compiled on first use and cached by numba (beside this module, or in the user's
+cache directory); the first call after installing takes a few seconds longer.
 """
 
 import os
@@ -63,8 +63,8 @@ def enabled():
 def loaded():
     """Has the kernel been compiled (or loaded from numba's cache) in this process already?
 
-    Then full connectivities of any size use it: what :data:`MIN_CORNERS` avoids, importing numba and
-    loading the kernel, is paid.
+    Then full connectivities of any size use it: what :data:`MIN_CORNERS` avoids,
+    importing numba and loading the kernel, is paid.
     """
     return bool(_KERNEL) and _KERNEL[0] is not None and bool(_KERNEL[0].signatures)
 

@@ -63,8 +63,8 @@ def dask_scratch(tmp_path_factory):
     instead of ``/tmp/dask-scratch-space``. ``TMPDIR`` sends whatever a child process
     would put in the system's temporary folder to ``scratch/tmp`` (this process keeps its
     own: :func:`tempfile.gettempdir` is cached before it is set). Neither is restored at
-    the end: restoring opened a window in which a process still starting or shutting down
-    fell back to ``/tmp``; the variables end with this process.
+    the end: restoring left a window in which a process still starting or shutting down
+    could fall back to ``/tmp``; the variables end with this process.
     :func:`pytest_sessionfinish` fails the run if Dask's scratch space turns up in
     ``scratch/tmp`` (a process that ignored the setting) or the setting changed.
     """
