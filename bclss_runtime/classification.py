@@ -20,12 +20,19 @@ The coefficients are taken where they are exact: at level 0 when the vertex's ow
 rule acts on all its spokes, else on the level-1 1-ring computed from the level-0 1-ring
 (:mod:`bclss_runtime.eigencoefficients`); ``level`` says which. The mathematics:
 docs/classification.md.
+
+``certified``: the class is a theorem. Where the tables hold proven per-cell bounds
+(``bclss-tables certify-cells``, :mod:`bclss_runtime.cell_bounds`), an elliptic or
+hyperbolic vertex is certified when every (r, theta) within its floating-point error
+bound (``r_error``, ``theta_error``, :mod:`bclss_runtime.polar_errors`) lies in the proven
+region of its theta cells.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 
+from .cell_bounds import cell_bounds
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
@@ -36,6 +43,7 @@ from .eigencoefficients import (
 from .errors import MeshError, ParameterError, TableError
 from .mesh import validated_rings
 from .parameters import check_scheme, resolve_tables
+from .polar_errors import coefficient_error_factors, polar_error_bounds
 from .rings import gather_rings, modified_vertices
 
 __all__ = [
@@ -98,6 +106,15 @@ class Classification:
         Why a vertex is unsupported, degenerate or flat ("" otherwise). Python strings
         (object dtype), not a fixed-width unicode array: that would cost ~200 bytes a
         row on meshes where nearly every vertex is listed.
+    certified : (k,) bool
+        The class (elliptic or hyperbolic) is proven: r and theta, widened by their error
+        bounds, lie in the proven region of the tables' cell certificates (module
+        docstring). False for every other class, for valences without proven cells and
+        for tables without them.
+    r_error, theta_error : (k,) float64
+        Bounds on |r - r*| and on the angle between theta and theta*, r*, theta* the exact
+        chart coordinates of the input ring (:func:`bclss_runtime.polar_errors.polar_error_bounds`);
+        computed where the tables hold cell bounds for the valence, NaN elsewhere.
     """
 
     vertex: np.ndarray
@@ -114,6 +131,9 @@ class Classification:
     margin: np.ndarray
     decided_by: np.ndarray
     note: np.ndarray
+    certified: np.ndarray
+    r_error: np.ndarray
+    theta_error: np.ndarray
 
     def __len__(self):
         return int(self.vertex.size)
@@ -301,9 +321,13 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     decided = np.zeros(k, np.int8)
     note = np.full(k, "", dtype=object)
     note[lbnd] = "boundary vertex"
+    certified = np.zeros(k, bool)
+    r_error = np.full(k, np.nan)
+    theta_error = np.full(k, np.nan)
     done = np.zeros(k, bool)
     out = dict(level=level, exact=exact_all, d=d, normal=normal, h=h, r=r, theta=theta,
-               code=code, margin=margin, decided=decided, note=note)
+               code=code, margin=margin, decided=decided, note=note, certified=certified,
+               r_error=r_error, theta_error=theta_error)
     modified = np.zeros(val.size, bool) if scheme == "loop" else modified_vertices(topo)
     interior34 = ~lbnd & (lval < 5)
     for v in np.unique(lval[interior34]):
@@ -318,11 +342,13 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
             continue
         W = np.asarray(tables.get(n, scheme, "W"), dtype=np.float64)
         bounds = tables.chart_bounds(n, scheme) if has_chart(tables, n, scheme) else None
+        cells = cell_bounds(tables, n, scheme) if bounds is not None else None
         wscale = np.linalg.norm(W[3:6], 2)
+        proven = None if cells is None else (cells, coefficient_error_factors(W, n))
         for start in range(0, sel.size, _CHUNK):
             rows = sel[start:start + _CHUNK]
             _classify_rows(rows, listed[rows], n, V, topo, modified, W, wscale, bounds, scheme,
-                           out)
+                           out, proven)
         done[sel] = True
     if not done.all():
         rest = ~done
@@ -346,16 +372,20 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         margin=margin,
         decided_by=decided,
         note=note,
+        certified=certified,
+        r_error=r_error,
+        theta_error=theta_error,
     )
 
 
-def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme, out):
+def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme, out, proven=None):
     """Classify the valence-n vertices ``verts`` (rows ``rows`` of the result) in ``out``.
 
     The rings are gathered ring-major (:mod:`bclss_runtime.eigencoefficients`); a vertex
     with a spoke to another BCLSS-modified vertex is classified on its level-1 ring.
     ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
-    (first_step_rings, ring_coefficients, oriented_normal_components) give.
+    (first_step_rings, ring_coefficients, oriented_normal_components) give. ``proven``:
+    (CellBounds, error factors) of the valence, or None (nothing to certify against).
     """
     closed = np.empty((n + 1, verts.size), dtype=np.int64)  # ring-major [v, p_1..p_n]
     closed[0] = verts
@@ -364,6 +394,7 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
     exact = ~loop_spokes.any(axis=0)
     X = np.take(V, closed, axis=0)  # (n+1, G, 3): X[i, g] = p_i of vertex g
     del closed
+    size = None if proven is None else np.abs(X).max(axis=(0, 2))  # R of polar_error_bounds
     ne = np.flatnonzero(~exact)
     if 2 * ne.size > exact.size:  # most rings: transform all, restore the exact ones
         ex = np.flatnonzero(exact)
@@ -403,6 +434,13 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
     out["code"][rows] = cg
     out["margin"][rows] = mg
     out["decided"][rows] = dec
+    if proven is not None and bounds is not None:
+        cells, kappa = proven
+        r_err, th_err, flipped = polar_error_bounds(dg, hg, rg, size, ~exact, kappa)
+        ell, hyp = cells.certify(rg, thg, r_err, th_err, flipped)
+        out["certified"][rows] = ok & (((cg == ELLIPTIC) & ell) | ((cg == HYPERBOLIC) & hyp))
+        out["r_error"][rows] = r_err
+        out["theta_error"][rows] = th_err
 
 
 def _checked_subset(vertices, n_vertices):

@@ -29,7 +29,7 @@ from .parameters import (
 __all__ = ["add_correction_commands", "add_correction_options", "classification_rows"]
 
 _FIELDS = ("vertex", "valence", "boundary", "level", "exact_at_level0", "d", "normal", "h", "r", "theta",
-           "code", "margin", "decided_by", "note")
+           "code", "margin", "decided_by", "note", "certified", "r_error", "theta_error")
 
 
 def _num(x):
@@ -40,7 +40,9 @@ def _num(x):
 def classification_rows(cls):
     """List of dicts (one per listed vertex) with every field of a Classification, JSON-ready.
 
-    Angles in radians; ``class`` and ``decided_by`` as names; ``near_boundary`` added.
+    Angles in radians; ``class`` and ``decided_by`` as names; ``near_boundary`` added;
+    ``certified`` (the class is proven, docs/certified_bounds.md) with the error bounds
+    ``r_error``, ``theta_error`` (None where the tables hold no cell bounds for the valence).
     """
     from .classification import CLASS_NAMES, DECIDED_BY
 
@@ -55,6 +57,8 @@ def classification_rows(cls):
             "exact_at_level0": bool(cls.exact_at_level0[i]),
             "h": [_num(x) for x in cls.h[i]], "normal": [_num(x) for x in cls.normal[i]],
             "d": [[_num(x) for x in row] for row in cls.d[i]], "note": str(cls.note[i]),
+            "certified": bool(cls.certified[i]), "r_error": _num(cls.r_error[i]),
+            "theta_error": _num(cls.theta_error[i]),
         })
     return out
 
@@ -87,14 +91,16 @@ def _cmd_classify(args):
     counts = cls.counts()
     if args.json:
         print(json.dumps({"mesh": os.fspath(args.mesh), "scheme": args.scheme, "counts": counts,
-                          "near_boundary": int(cls.near_boundary.sum()),
+                          "near_boundary": int(cls.near_boundary.sum()), "certified": int(cls.certified.sum()),
+                          "without_cell_bounds": _uncertifiable(cls),
                           "vertices": classification_rows(cls)}, indent=1))
         return 0
     print(f"# {args.mesh}: {len(cls)} non-regular vertices ({args.scheme}). Columns: vertex id (0-based), "
           "valence n, class, r = rho/(rho + h3) in [0, 1], theta = atan2(h5, h4) in degrees, margin = distance "
           "in r to the deciding chart boundary, lvl = level of the 1-ring used (0 input, 1 after one BCLSS "
-          f"step), * = within {_near():g} of a boundary (decided within the tables' accuracy)")
-    print(f"{'vertex':>7} {'n':>3} {'class':<12} {'r':>8} {'theta':>8} {'margin':>9} lvl note")
+          f"step), * = within {_near():g} of a boundary (decided within the tables' accuracy), cert = the class "
+          "is proven (yes) or not (-): (r, theta) with its rounding-error bound lies in the proven cell bounds")
+    print(f"{'vertex':>7} {'n':>3} {'class':<12} {'r':>8} {'theta':>8} {'margin':>9} lvl cert note")
     near = cls.near_boundary
     for i in range(len(cls)):
         def g(x, w=8, deg=False):
@@ -102,11 +108,21 @@ def _cmd_classify(args):
             return f"{'-':>{w}}" if not np.isfinite(x) else f"{np.degrees(x) if deg else x:{w}.4f}"
 
         mark = "*" if near[i] else " "
+        cert = "yes" if cls.certified[i] else "-"
         print(f"{int(cls.vertex[i]):>7} {int(cls.valence[i]):>3} {CLASS_NAMES[cls.code[i]]:<12} {g(cls.r[i])} "
-              f"{g(cls.theta[i], deg=True)} {g(cls.margin[i], 9)}{mark}{int(cls.level[i]):>3} {cls.note[i]}")
+              f"{g(cls.theta[i], deg=True)} {g(cls.margin[i], 9)}{mark}{int(cls.level[i]):>3} {cert:>4} {cls.note[i]}")
+    decided = int(np.isin(cls.code, (0, 2)).sum())  # hyperbolic, elliptic
+    missing = _uncertifiable(cls)
     print("summary: " + ", ".join(f"{k} {v}" for k, v in counts.items())
-          + f"; near a boundary {int(near.sum())}")
+          + f"; near a boundary {int(near.sum())}; certified {int(cls.certified.sum())} of {decided} elliptic or "
+          f"hyperbolic" + (f" (no proven cell bounds for n = {', '.join(map(str, missing))})" if missing else ""))
     return 0
+
+
+def _uncertifiable(cls):
+    """Valences of elliptic / hyperbolic vertices for which the tables hold no proven cell bounds."""
+    decided = np.isin(cls.code, (0, 2))
+    return sorted({int(n) for n in cls.valence[decided & np.isnan(cls.r_error)]})
 
 
 def _near():

@@ -221,6 +221,15 @@ class Tables:
         (:func:`bclss_runtime.chart_bounds.has_chart`); reads no group."""
         return [n for n in self.valences(scheme) if has_chart(self, n, scheme)]
 
+    def has_dataset(self, path):
+        """True when the file lists the dataset at full ``path`` (reads no group)."""
+        try:
+            group = group_of(path)
+        except ValueError:
+            return False
+        entry = self._groups.get(group)
+        return entry is not None and path[len(group) + 1:] in entry[1]
+
     def has_charts(self, scheme="bclss"):
         """True when the file carries chart data for some valence of ``scheme``
         (a ``bclss-tables generate --no-charts`` file has none); reads no group."""

@@ -233,6 +233,40 @@ def _certificate_specs(datasets):
     return specs
 
 
+_CELL_ITEMS = {
+    "cell_bounds": {"grid": _Spec("i8", (), lo=1), "lo": _Spec("f8", ("C",), **_UNIT),
+                    "hi": _Spec("f8", ("C",), **_UNIT)},
+    "cell_certificates": {"lo_T": _Spec("f8", ("C",), lo=0.0), "hi_S": _Spec("f8", ("C",), lo=0.0),
+                          "lo_scale": _Spec("f8", (), lo=0.0), "hi_scale": _Spec("f8", (), lo=0.0),
+                          "lo_tree": _Spec("u1", ("K",), hi=4), "hi_tree": _Spec("u1", ("K",), hi=4)},
+}
+
+
+def _cell_specs(kind, datasets):
+    """Specs of the cell groups (generator.cell_certificates): valence_NN/<scheme>/<item>.
+
+    Sizes are per valence (``C`` ring cells, each tree its own length K)."""
+    specs = {}
+    for name in datasets:
+        parts = name.split("/")
+        if (len(parts) == 3 and parts[0].startswith(_VALENCE) and parts[0][len(_VALENCE):].isdigit()
+                and parts[1] in ("bclss", "loop") and parts[2] in _CELL_ITEMS[kind]):
+            spec = _CELL_ITEMS[kind][parts[2]]
+            size = f"{name}.size" if parts[2].endswith("_tree") else f"{parts[0]}/{parts[1]}.C"
+            specs[name] = spec._replace(shape=(size,) * len(spec.shape))
+    return specs
+
+
+def _check_cell_bounds(datasets, fail):
+    """lo <= hi in every cell (r_lo <= r_hi: no (r, theta) is both elliptic and hyperbolic)."""
+    for name in datasets:
+        if name.endswith("/lo") and name[:-2] + "hi" in datasets:
+            lo, hi = np.asarray(datasets[name]), np.asarray(datasets[name[:-2] + "hi"])
+            if lo.shape == hi.shape and np.any(lo > hi):
+                fail(name, f"exceeds {name[:-2]}hi in cell {int(np.argmax(lo > hi))}; a lower bound of r_lo "
+                           "cannot exceed an upper bound of r_hi")
+
+
 def check_group(source, group, datasets):
     """Check the datasets of one group against the schema.
 
@@ -266,6 +300,8 @@ def check_group(source, group, datasets):
         where = f" for n = {n}"
     elif kind == "certificates":
         specs = _certificate_specs(datasets)
+    elif kind in _CELL_ITEMS:
+        specs = _cell_specs(kind, datasets)
     elif kind in _OTHER_SPECS:
         specs = _OTHER_SPECS[kind]
     else:
@@ -297,6 +333,8 @@ def check_group(source, group, datasets):
         _check_values(a, spec, lambda what, name=name: fail(name, what))
     _check_sets(datasets, fail)
     _check_evaluation(datasets, fail)
+    if kind == "cell_bounds":
+        _check_cell_bounds(datasets, fail)
     for prefix in ("A", "Abar"):
         if f"{prefix}/indptr" in datasets:
             _check_csr(prefix, datasets, fail)

@@ -236,11 +236,12 @@ def verify_certificates(tables, log=print):
     return checked
 
 
-def rewrite_with(path, new, command):
-    """Rewrite the table file at ``path`` with the certificates group replaced by ``new``.
+def rewrite_with(path, new, command, groups=(GROUP,)):
+    """Rewrite the table file at ``path`` with the digest ``groups`` replaced by ``new``.
 
     Every other dataset keeps its data and attributes; the root attribute ``command``
-    becomes the file's old command followed by ``command``; the write is atomic
+    becomes the file's old command, without an earlier run of the same ``bclss-tables``
+    subcommand, followed by ``command``; the write is atomic
     (:func:`generator.table_writer.write_tables`).
     """
     import h5py
@@ -252,6 +253,7 @@ def rewrite_with(path, new, command):
     datasets, extra = {}, {}
     skip = {"format", "format_version", "generator_version", "library_versions", "command", "created",
             "content_digest", "schema"}
+    prefixes = tuple(g + "/" for g in groups)
     with h5py.File(path, "r") as f:
         old_command = str(f.attrs.get("command", ""))
         for k, v in f.attrs.items():
@@ -259,10 +261,16 @@ def rewrite_with(path, new, command):
                 extra[k] = v
 
         def visit(name, obj):
-            if isinstance(obj, h5py.Dataset) and name != CONTENTS and not name.startswith(GROUP + "/"):
+            if isinstance(obj, h5py.Dataset) and name != CONTENTS and not name.startswith(prefixes):
                 datasets[name] = (obj[()], dict(obj.attrs))
 
         f.visititems(visit)
     datasets.update(new)
-    base = old_command.split(" && bclss-tables certify")[0]
-    return write_tables(path, datasets, f"{base} && {command}" if base else command, extra_attrs=extra)
+    steps = [c for c in old_command.split(" && ") if c and _subcommand(c) != _subcommand(command)]
+    return write_tables(path, datasets, " && ".join(steps + [command]), extra_attrs=extra)
+
+
+def _subcommand(command):
+    """``certify`` of ``bclss-tables certify --valence 5``; the first word if there is no second."""
+    words = command.split()
+    return words[1] if len(words) > 1 else (words[0] if words else "")

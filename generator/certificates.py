@@ -120,8 +120,10 @@ def _tile(L, I, rl, ri, r):
             stack.append((idx[half == h], lv2, ix2))
 
 
-def check_leaves(poly, leaves, kind, T=0.0, sign=1, batch=4096):
+def check_leaves(poly, leaves, kind, T=0.0, sign=1, batch=4096, t_scale=None):
     """Re-prove every leaf box; raise at the first one that fails.
+
+    ``T``, ``t_scale``: as :func:`generator.certify.test_boxes` (a t-range per theta cell).
 
     Raises
     ------
@@ -135,7 +137,7 @@ def check_leaves(poly, leaves, kind, T=0.0, sign=1, batch=4096):
         if kind == "jacobian":
             proven, refuted, _ = test_jacobian(poly, bx, sign)
         else:
-            proven, refuted, _ = test_boxes(poly, bx, kind, T)
+            proven, refuted, _ = test_boxes(poly, bx, kind, T, t_scale)
         bad = np.flatnonzero(~proven)
         if bad.size:
             k = int(bad[0])

@@ -40,7 +40,7 @@ from .curvature_enclosure import (box_forms, e_forms, jacobian_lower, quadratic_
 from .enclosures import ARB_PREC, evaluate_point_arb, patch_polynomials
 from .interval_arrays import point
 
-__all__ = ["ROOTS", "Boxes", "root_boxes", "test_boxes", "test_jacobian", "prove", "ProofResult",
+__all__ = ["ROOTS", "Boxes", "root_boxes", "test_boxes", "cell_ranges", "test_jacobian", "prove", "ProofResult",
            "d_at_arb", "witness", "certify_bound", "BoundCertificate"]
 
 ROOTS = 12
@@ -84,7 +84,7 @@ def _t_ends(T, L, i):
     return T * (i * w), T * ((i + 1) * w)  # the same float for the same dyadic point
 
 
-def test_boxes(poly, boxes, kind, T):
+def test_boxes(poly, boxes, kind, T, t_scale=None):
     """Try to prove the claim of ``kind`` on each box.
 
     Parameters
@@ -94,12 +94,19 @@ def test_boxes(poly, boxes, kind, T):
     kind : {"min", "max"}
         "min": D(alpha + t beta) > 0 on the box, t in T [i, i+1]/2^L; "max":
         -D(beta + s alpha) > 0, s likewise.
-    T : float
+    T : float, or (G,) array
+        The t-range. An array gives each theta cell 2 pi [m, m + 1] / G its own range
+        (negative: no claim there). The t-boxes are then dyadic parts of [0, t_scale]
+        (default: max T), and a box claims the part up to the largest range of the cells
+        its theta range meets (vacuous above it), which implies each cell's claim.
+    t_scale : float, optional
+        See ``T``.
 
     Returns
     -------
     proven, refuted : (N,) bool
-        Refuted: the box's centre violates the claim at its t-end (rigorously).
+        Refuted: the box's centre violates the claim at its t-end (rigorously; with an
+        array T, only boxes within one cell are refuted, the others are split in theta).
     split : (N,) int64
         Suggested bisection dimension for unproven boxes.
     """
@@ -111,7 +118,15 @@ def test_boxes(poly, boxes, kind, T):
     sign = -1.0 if swap else 1.0
     if swap:
         A, B, C = -C, -B, -A
-    t1, t2 = _t_ends(T, boxes.L[:, 3], boxes.i[:, 3])
+    if np.ndim(T):
+        Tb, single = cell_ranges(T, boxes.L[:, 2], boxes.i[:, 2])
+        scale = max(float(np.max(T)), 0.0) if t_scale is None else float(t_scale)
+        t1, t2 = _t_ends(scale, boxes.L[:, 3], boxes.i[:, 3])
+        vacuous = t1 >= Tb
+        t2 = np.where(vacuous, t1, np.minimum(t2, Tb))
+    else:
+        Tb, single, vacuous = T, np.ones(len(boxes), bool), np.zeros(len(boxes), bool)
+        t1, t2 = _t_ends(T, boxes.L[:, 3], boxes.i[:, 3])
     p1, p2 = point(t1), point(t2)
     # natural: q(t) = A_lo + 2 B_lo t + C_lo t^2 <= h(t) for t >= 0
     natural = _quadratic_positive(point(A.lo), point(B.lo), point(C.lo), p1, p2)
@@ -128,15 +143,43 @@ def test_boxes(poly, boxes, kind, T):
     free = _quadratic_positive(fa, fb, fc, p1, p2)
     m1, terms1 = taylor_lower(f, t1, sign, swap)
     m2, terms2 = taylor_lower(f, t2, sign, swap)
-    proven = free | natural | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0))
-    refuted = _centre_negative(f, t2, sign, swap)
+    proven = free | natural | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0)) | vacuous
+    centre_bad = _centre_negative(f, t2, sign, swap) & ~vacuous
+    refuted = centre_bad & single
     split = split_dimension(f, np.where(inc[:, None], terms1, terms2))
     lx = boxes.L[:, :3].sum(axis=1) / 3.0
     nonmono = ~(dec | inc | cav)
-    if T > 0:  # a t-range of one point is never split
-        split = np.where(nonmono & (boxes.L[:, 3] < lx), 3, split)
+    # a t-range of one point is never split
+    split = np.where(nonmono & (boxes.L[:, 3] < lx) & (Tb > 0), 3, split)
     split = np.where(boxes.L[:, 2] < 2, 2, split)  # theta into quarters first
+    split = np.where(centre_bad & ~single, 2, split)  # several cells, the centre fails the largest range
     return proven, refuted, split
+
+
+def cell_ranges(T, L, i):
+    """Per theta box 2 pi [i, i+1] / 2^L: the largest T of the cells 2 pi [m, m+1] / G it meets.
+
+    Returns
+    -------
+    ranges : (N,) float64
+    single : (N,) bool
+        The box lies in one cell.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    G = T.size
+    L, i = np.asarray(L, np.int64), np.asarray(i, np.int64)
+    a = (i * G) >> L  # first cell: floor(i G / 2^L)
+    b = ((i + 1) * G - 1) >> L  # last: ceil((i + 1) G / 2^L) - 1
+    table = [T]  # table[k][m] = max T[m .. m + 2^k - 1]
+    while (1 << len(table)) <= G:
+        prev, h = table[-1], 1 << (len(table) - 1)
+        table.append(np.maximum(prev[:-h], prev[h:]))
+    k = np.floor(np.log2(b - a + 1)).astype(np.int64)
+    out = np.empty(len(a))
+    for kk in np.unique(k).tolist():
+        sel = k == kk
+        out[sel] = np.maximum(table[kk][a[sel]], table[kk][b[sel] - (1 << kk) + 1])
+    return out, a == b
 
 
 def _quadratic_positive(qa, qb, qc, p1, p2):
@@ -196,8 +239,10 @@ class ProofResult:
     failed_box: tuple = field(default=None)
 
 
-def prove(poly, kind, T=0.0, max_depth=90, batch=4096, max_boxes=2_000_000, sign=1, log=None):
+def prove(poly, kind, T=0.0, max_depth=90, batch=4096, max_boxes=2_000_000, sign=1, log=None, t_scale=None):
     """Branch and bound for one claim (kind "min", "max" or "jacobian").
+
+    ``T`` and ``t_scale``: :func:`test_boxes` (a float, or a t-range per theta cell).
 
     Returns
     -------
@@ -232,7 +277,7 @@ def prove(poly, kind, T=0.0, max_depth=90, batch=4096, max_boxes=2_000_000, sign
         if kind == "jacobian":
             proven, refuted, split = test_jacobian(poly, bx, sign)
         else:
-            proven, refuted, split = test_boxes(poly, bx, kind, T)
+            proven, refuted, split = test_boxes(poly, bx, kind, T, t_scale)
         depth = max(depth, int(bx.L.sum(axis=1).max()))
         if refuted.any():
             k = int(np.flatnonzero(refuted)[0])

@@ -156,23 +156,56 @@ def _cmd_certify(args):
     return 0
 
 
+def _cmd_certify_cells(args):
+    from bclss_runtime.cell_bounds import BOUNDS_GROUP, PROOFS_GROUP
+    from bclss_runtime.table_file import load_tables
+
+    from .cell_certificates import certify_cell_datasets
+    from .certificate_tables import rewrite_with
+
+    valences = [n for n in parse_valences(args.valence, minimum=5) if n != 6]
+    if not valences:
+        raise UsageError("--valence: n = 6 is regular and has no shape chart")
+    out = check_output(args.tables, (".h5", ".hdf5")) if args.tables else default_output()
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    tables = load_tables(out)  # refuses a damaged file before any work
+    missing = [n for n in valences if n not in tables.chart_valences("bclss")]
+    if missing:
+        raise UsageError(f"--valence: {out} has no BCLSS chart for n = {_ranges(missing)}")
+    t0, c0 = time.perf_counter(), time.process_time()
+    datasets = certify_cell_datasets(valences, tables.path, workers=args.workers, log=print)
+    command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
+    try:
+        digest = rewrite_with(out, datasets, command, groups=(BOUNDS_GROUP, PROOFS_GROUP))
+    except (OSError, RuntimeError) as exc:
+        return _write_failed(out, exc)
+    print(f"wrote {len(datasets)} cell-certificate datasets to {out} ({time.perf_counter() - t0:.1f} s wall, "
+          f"{time.process_time() - c0:.1f} s CPU in this process, digest {digest[:16]})")
+    return 0
+
+
 def _cmd_verify_certificates(args):
     from bclss_runtime.table_file import load_tables
 
+    from .cell_certificates import verify_cell_certificates
     from .certificate_tables import verify_certificates
     from .certificates import CertificateError
 
     tables = load_tables(args.tables)
     t0 = time.process_time()
+    log = (lambda s: None) if args.quiet else print
     try:
-        count = verify_certificates(tables, log=(lambda s: None) if args.quiet else print)
+        count = verify_certificates(tables, log=log)
+        cells = verify_cell_certificates(tables, log=log)
     except CertificateError as exc:
         print(f"bclss-tables: certificate REJECTED: {exc}", file=sys.stderr)
         return 1
-    if count == 0:
+    if count == 0 and cells == 0:
         print(f"bclss-tables: {tables.path} holds no certificates (run bclss-tables certify)", file=sys.stderr)
         return 1
-    print(f"{count} certified claims verified in {tables.path} ({time.process_time() - t0:.1f} s CPU)")
+    also = f"; {cells} cell bounds verified too" if cells else ""
+    print(f"{count} certified claims verified in {tables.path} ({time.process_time() - t0:.1f} s CPU{also})")
     return 0
 
 
@@ -315,6 +348,13 @@ def build_parser():
                    help="also enclose Loop's r_min / r_max (default: Loop gets regularity and structure only)")
     k.add_argument("--tables", default=None, help="table file to add them to (default tables/bclss_tables.h5)")
     k.set_defaults(func=_cmd_certify)
+    kc = sub.add_parser("certify-cells", help="prove per-cell chart boundaries (lower bounds of r_lo, upper "
+                                              "bounds of r_hi per theta cell); store them in the table file")
+    kc.add_argument("--valence", default="5,7-24",
+                    help="BCLSS valences (default 5,7-24: where r_lo or r_hi is not trivial)")
+    kc.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    kc.add_argument("--tables", default=None, help="table file to add them to (default tables/bclss_tables.h5)")
+    kc.set_defaults(func=_cmd_certify_cells)
     vc = sub.add_parser("verify-certificates", help="re-prove every stored certificate (no search)")
     vc.add_argument("--tables", default=None, help="table file (default: embedded)")
     vc.add_argument("--quiet", action="store_true", help="summary line only")
