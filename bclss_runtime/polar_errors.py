@@ -47,7 +47,7 @@ U = 2.0**-53
 """Unit roundoff of float64."""
 B_ENTRY_ERROR = 2.0**-48
 """Bound on |B - B*| per entry of the float first-step operator (the weights come from
-cos in float64; measured at most 4.4e-16 = 2^-51 over n = 5..64, tested)."""
+cos in float64; measured at most 1.6e-16 over n = 5..64 against 40-digit weights, tested)."""
 _SAFETY = 1.0 + 2.0**-20
 
 

@@ -45,14 +45,17 @@ from .enclosures import ARB_PREC, patch_polynomials
 __all__ = ["DELTAS", "BOXES_PER_PROOF", "MAX_RETRIES", "sampled_extremes", "proven_bound", "certify_cells",
            "cell_datasets", "verify_cell_certificates"]
 
-DELTAS = (1e-5, 1e-4, 1e-3)
-"""Margins below the sampled r_lo (above the sampled r_hi) tried in turn per cell. The
-sampled boundaries lie within 3.3e-6 of a finer sampling (tables/SCHEMA.md); 1e-5 is the
-first margin above that."""
-BOXES_PER_PROOF = 2_000_000
-"""Box budget of one attempt (all cells of one valence and kind)."""
-MAX_RETRIES = 12
-"""Attempts after the first, each widening the margin of the cells where the last failed."""
+DELTAS = (1e-4, 1e-3, 1e-2)
+"""Margins below the sampled r_lo (above the sampled r_hi) tried in turn per ring cell. The
+sampled boundaries lie within 3.3e-6 of a finer sampling (tables/SCHEMA.md), so the
+margin must exceed that; 1e-4 costs a quarter of the boxes 1e-5 needs (n = 8: 208k
+instead of 797k) and gives up 0.03 % of the proven area. It is also twice the runtime's
+NEAR_BOUNDARY, so no certified vertex is flagged near a boundary."""
+BOXES_PER_PROOF = 600_000
+"""Box budget of one attempt (all cells of one valence and kind; n = 8 needs 250 000)."""
+MAX_RETRIES = 6
+"""Attempts after the first, each widening the margin of the cells where the last failed
+(and of their neighbours)."""
 SAMPLE_OFFSETS = (0.25, 0.5, 0.75)
 """Fractions of a grid step where the boundaries are sampled inside each cell."""
 
@@ -117,10 +120,10 @@ def _certify_kind(poly, kind, n, samp, grid, deltas, log):
     """Prove one kind over the whole circle, every cell with its own range.
 
     One proof (:func:`generator.certify.prove` with a range per cell) over the 12 root
-    boxes. When it fails at a box, the ring cells of the cells that box meets widen their
-    margin to the next of ``deltas`` (or claim nothing: after the last margin, or when the
-    box lies at t = 0, where the margin cannot matter) and the proof is redone, at most
-    :data:`MAX_RETRIES` times; then nothing is claimed.
+    boxes. When it fails at a box, the ring cells of the cells that box meets (and their
+    neighbours) widen their margin to the next of ``deltas``, or claim nothing (after the
+    last margin, or when the box is stuck below half their ranges, where no margin helps),
+    and the proof is redone, at most :data:`MAX_RETRIES` times; then nothing is claimed.
 
     Returns
     -------
@@ -154,7 +157,10 @@ def _certify_kind(poly, kind, n, samp, grid, deltas, log):
             return T_ring[cell_of], res.tree, res.leaves, used, scale, attempts
         _, Lb, ib = res.failed_box
         hit = np.unique(cell_of[_box_cells(Lb[2], ib[2], grid)])
-        at_zero = ib[3] == 0 and res.failure.startswith("undecided")
+        # stuck far below the ranges (t < half of them): no margin helps, claim nothing there
+        claimed = T_ring[hit][T_ring[hit] > 0]
+        at_zero = res.failure.startswith("undecided") and scale * (ib[3] + 1) / 2.0 ** Lb[3] < 0.5 * claimed.min()
+        hit = np.unique(np.clip(np.concatenate([hit - 1, hit, hit + 1]), 0, len(cells) - 1))
         if log is not None:
             log(f"n = {n} {kind}: attempt {attempts} failed ({res.failure}); ring cells {hit.tolist()[:8]}"
                 f"{'...' if hit.size > 8 else ''} {'claim nothing' if at_zero else 'widen their margin'}")

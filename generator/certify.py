@@ -143,7 +143,12 @@ def test_boxes(poly, boxes, kind, T, t_scale=None):
     free = _quadratic_positive(fa, fb, fc, p1, p2)
     m1, terms1 = taylor_lower(f, t1, sign, swap)
     m2, terms2 = taylor_lower(f, t2, sign, swap)
-    proven = free | natural | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0)) | vacuous
+    # both ends positive and h - (its chord) = -C (t - t1)(t2 - t) >= -C+ (t2 - t1)^2 / 4 in between
+    dt = np.nextafter(t2 - t1, np.inf)  # t1, t2 are exact; their difference rounded up
+    bend = np.nextafter(np.maximum(C.hi, 0.0) * np.nextafter(dt * dt, np.inf), np.inf) * 0.25
+    chord = np.nextafter(np.minimum(m1, m2) - bend, -np.inf) > 0
+    proven = (free | natural | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0)) | chord
+              | vacuous)
     centre_bad = _centre_negative(f, t2, sign, swap) & ~vacuous
     refuted = centre_bad & single
     split = split_dimension(f, np.where(inc[:, None], terms1, terms2))
