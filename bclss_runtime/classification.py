@@ -394,7 +394,7 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
     exact = ~loop_spokes.any(axis=0)
     X = np.take(V, closed, axis=0)  # (n+1, G, 3): X[i, g] = p_i of vertex g
     del closed
-    size = None if proven is None else np.abs(X).max(axis=(0, 2))  # R of polar_error_bounds
+    size = None if proven is None else np.maximum(X.max(axis=(0, 2)), -X.min(axis=(0, 2)))  # R = max |p_jc|
     ne = np.flatnonzero(~exact)
     if 2 * ne.size > exact.size:  # most rings: transform all, restore the exact ones
         ex = np.flatnonzero(exact)

@@ -51,9 +51,12 @@ sampled boundaries lie within 3.3e-6 of a finer sampling (tables/SCHEMA.md), so 
 margin must exceed that; 1e-4 costs a quarter of the boxes 1e-5 needs (n = 8: 208k
 instead of 797k) and gives up 0.03 % of the proven area. It is also twice the runtime's
 NEAR_BOUNDARY, so no certified vertex is flagged near a boundary."""
-BOXES_PER_PROOF = 600_000
-"""Box budget of one attempt (all cells of one valence and kind; n = 8 needs 250 000)."""
-MAX_RETRIES = 6
+BOXES_PER_PROOF = 2_000_000
+"""Box budget of one attempt (all cells of one valence and kind). The largest proofs are
+structural, not margin-bound: n = 16, upper bounds, 469 000 leaves at margin 1e-4 (it does
+not close within 600 000 tested boxes, at margin 1e-3 neither); r >= r_max + 1e-4 for every
+theta alone takes 297 000 leaves, at 1e-3 296 000."""
+MAX_RETRIES = 4
 """Attempts after the first, each widening the margin of the cells where the last failed
 (and of their neighbours)."""
 SAMPLE_OFFSETS = (0.25, 0.5, 0.75)
@@ -261,16 +264,19 @@ def certify_cell_datasets(valences, path, scheme="bclss", workers=1, log=print):
         if kinds:
             jobs.append((n, scheme, str(path), kinds))
     datasets = {}
+
+    def collect(results):
+        for n, res, line in results:  # in order, each as soon as it is done
+            datasets.update(cell_datasets(n, scheme, _complete(res)))
+            log(line)
+
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers) as ex:
-            results = list(ex.map(_job, jobs))
+            collect(ex.map(_job, jobs))
     else:
-        results = map(_job, jobs)
-    for n, res, line in results:
-        datasets.update(cell_datasets(n, scheme, _complete(res)))
-        log(line)
+        collect(map(_job, jobs))
     return datasets
 
 
@@ -280,12 +286,20 @@ def _complete(res):
     for kind, trivial in (("min", 0.0), ("max", 1.0)):
         if kind not in res:
             res[kind] = dict(bound=np.full(C, trivial), range=np.zeros(C), tree=np.zeros(0, np.uint8),
-                             delta=np.full(C, np.nan), leaves=0, cpu=0.0, sampled=None)
+                             delta=np.full(C, np.nan), leaves=0, cpu=0.0, sampled=None, scale=1.0, attempts=0)
     return res
 
 
-def verify_cell_certificates(tables, log=print):
+def verify_cell_certificates(tables, log=print, workers=1):
     """Re-prove every stored cell certificate (no search) and check the bounds.
+
+    Parameters
+    ----------
+    tables : Tables
+    log : callable
+        Receives one line per valence.
+    workers : int
+        Processes (> 1: a pool over the valences, each worker opening ``tables.path``).
 
     Returns
     -------
@@ -299,53 +313,71 @@ def verify_cell_certificates(tables, log=print):
     """
     names = [k for k in tables.dataset_names() if k.startswith(BOUNDS_GROUP + "/")]
     keys = sorted({tuple(k[len(BOUNDS_GROUP) + 1:].split("/")[:2]) for k in names})
-    checked = 0
-    for vkey, scheme in keys:
-        n = int(vkey.split("_")[1])
-        pb, pc = f"{BOUNDS_GROUP}/{vkey}/{scheme}", f"{PROOFS_GROUP}/{vkey}/{scheme}"
-        where = f"n = {n} {scheme} cells"
-        t0 = time.process_time()
-        G = int(tables.dataset(f"{pb}/grid"))
-        cells, cell_of = ring_cells(n, G)
-        theta = np.asarray(tables.get(n, scheme, "theta"))
-        if theta.size != G:
-            raise CertificateError(f"{where}: {G} cells, but the chart's theta grid has {theta.size} angles")
-        poly = patch_polynomials(n, scheme)
-        counts = []
-        for kind, name, rname, sname in (("min", "lo", "lo_T", "r_lo"), ("max", "hi", "hi_S", "r_hi")):
-            bound = np.asarray(tables.dataset(f"{pb}/{name}"), np.float64)
-            for item in (rname, f"{name}_scale", f"{name}_tree"):
-                if not tables.has_dataset(f"{pc}/{item}"):
-                    raise CertificateError(f"{where}: {pb}/{name} has no proof ({pc}/{item} is missing)")
-            rng = np.asarray(tables.dataset(f"{pc}/{rname}"), np.float64)
-            scale = float(tables.dataset(f"{pc}/{name}_scale"))
-            tree = tables.dataset(f"{pc}/{name}_tree")
-            claims = bound > 0 if kind == "min" else bound < 1
-            if rng.shape != bound.shape:
-                raise CertificateError(f"{where}: {rname} has {rng.size} entries, {name} {bound.size}")
-            for c in np.flatnonzero(claims):
-                if not rng[c] > 0:
-                    raise CertificateError(f"{where}: {name}[{c}] = {bound[c]!r} claims a bound without a range")
-                proven = proven_bound(kind, rng[c])
-                if (kind == "min" and bound[c] > proven) or (kind == "max" and bound[c] < proven):
-                    raise CertificateError(f"{where}: {name}[{c}] = {bound[c]!r} is not what its range "
-                                           f"{rname} = {rng[c]!r} proves ({proven!r})")
-            if (rng > 0).any():
-                if not scale >= rng.max():
-                    raise CertificateError(f"{where}: {name}_scale = {scale!r} is below the largest range")
-                ranges = np.where(rng > 0, rng, -1.0)[cell_of]
-                check_leaves(poly, decode(tree, root_boxes()), kind, ranges, t_scale=scale)
-            elif np.asarray(tree).size:
-                raise CertificateError(f"{where}: {name}_tree has {np.asarray(tree).size} bytes but no range")
-            samp = np.asarray(tables.get(n, scheme, sname), np.float64)
-            ends = np.concatenate([samp[cells], samp[(cells + 1) % G]], axis=1)
-            bad = (bound > ends.min(axis=1)) if kind == "min" else (bound < ends.max(axis=1))
-            if bad.any():
-                c = int(np.flatnonzero(bad)[0])
-                raise CertificateError(f"{where}: the table's sampled {sname} contradicts the proven {name}[{c}] = "
-                                       f"{bound[c]!r} (a sample of the cell lies {'below' if kind == 'min' else 'above'})")
-            counts.append(int(claims.sum()))
-            checked += int(claims.sum())
-        log(f"{where}: {counts[0]} lower and {counts[1]} upper bounds of {len(cells)} cells verified "
+    if workers > 1 and keys:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as ex:
+            results = list(ex.map(_verify_job, [(str(tables.path), k) for k in keys]))
+    else:
+        results = [_verify_valence(tables, *k) for k in keys]
+    for _, line in results:
+        log(line)
+    return sum(c for c, _ in results)
+
+
+def _verify_job(job):
+    from bclss_runtime.table_file import load_tables
+
+    path, key = job
+    return _verify_valence(load_tables(path), *key)
+
+
+def _verify_valence(tables, vkey, scheme):
+    """(cells checked, summary line) of one valence; CertificateError at the first failure."""
+    n = int(vkey.split("_")[1])
+    pb, pc = f"{BOUNDS_GROUP}/{vkey}/{scheme}", f"{PROOFS_GROUP}/{vkey}/{scheme}"
+    where = f"n = {n} {scheme} cells"
+    t0 = time.process_time()
+    G = int(tables.dataset(f"{pb}/grid"))
+    cells, cell_of = ring_cells(n, G)
+    theta = np.asarray(tables.get(n, scheme, "theta"))
+    if theta.size != G:
+        raise CertificateError(f"{where}: {G} cells, but the chart's theta grid has {theta.size} angles")
+    poly = patch_polynomials(n, scheme)
+    counts = []
+    for kind, name, rname, sname in (("min", "lo", "lo_T", "r_lo"), ("max", "hi", "hi_S", "r_hi")):
+        bound = np.asarray(tables.dataset(f"{pb}/{name}"), np.float64)
+        for item in (rname, f"{name}_scale", f"{name}_tree"):
+            if not tables.has_dataset(f"{pc}/{item}"):
+                raise CertificateError(f"{where}: {pb}/{name} has no proof ({pc}/{item} is missing)")
+        rng = np.asarray(tables.dataset(f"{pc}/{rname}"), np.float64)
+        scale = float(tables.dataset(f"{pc}/{name}_scale"))
+        tree = tables.dataset(f"{pc}/{name}_tree")
+        claims = bound > 0 if kind == "min" else bound < 1
+        if rng.shape != bound.shape:
+            raise CertificateError(f"{where}: {rname} has {rng.size} entries, {name} {bound.size}")
+        for c in np.flatnonzero(claims):
+            if not rng[c] > 0:
+                raise CertificateError(f"{where}: {name}[{c}] = {bound[c]!r} claims a bound without a range")
+            proven = proven_bound(kind, rng[c])
+            if (kind == "min" and bound[c] > proven) or (kind == "max" and bound[c] < proven):
+                raise CertificateError(f"{where}: {name}[{c}] = {bound[c]!r} is not what its range "
+                                       f"{rname} = {rng[c]!r} proves ({proven!r})")
+        if (rng > 0).any():
+            if not scale >= rng.max():
+                raise CertificateError(f"{where}: {name}_scale = {scale!r} is below the largest range")
+            ranges = np.where(rng > 0, rng, -1.0)[cell_of]
+            check_leaves(poly, decode(tree, root_boxes()), kind, ranges, t_scale=scale)
+        elif np.asarray(tree).size:
+            raise CertificateError(f"{where}: {name}_tree has {np.asarray(tree).size} bytes but no range")
+        samp = np.asarray(tables.get(n, scheme, sname), np.float64)
+        ends = np.concatenate([samp[cells], samp[(cells + 1) % G]], axis=1)
+        bad = (bound > ends.min(axis=1)) if kind == "min" else (bound < ends.max(axis=1))
+        if bad.any():
+            c = int(np.flatnonzero(bad)[0])
+            raise CertificateError(f"{where}: the table's sampled {sname} contradicts the proven {name}[{c}] = "
+                                   f"{bound[c]!r} (a sample of the cell lies {'below' if kind == 'min' else 'above'})")
+        counts.append(int(claims.sum()))
+    line = (f"{where}: {counts[0]} lower and {counts[1]} upper bounds of {len(cells)} cells verified "
             f"({time.process_time() - t0:.1f} s)")
-    return checked
+    return sum(counts), line

@@ -192,12 +192,14 @@ def _cmd_verify_certificates(args):
     from .certificate_tables import verify_certificates
     from .certificates import CertificateError
 
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     tables = load_tables(args.tables)
-    t0 = time.process_time()
+    t0, w0 = time.process_time(), time.perf_counter()
     log = (lambda s: None) if args.quiet else print
     try:
         count = verify_certificates(tables, log=log)
-        cells = verify_cell_certificates(tables, log=log)
+        cells = verify_cell_certificates(tables, log=log, workers=args.workers)
     except CertificateError as exc:
         print(f"bclss-tables: certificate REJECTED: {exc}", file=sys.stderr)
         return 1
@@ -205,7 +207,8 @@ def _cmd_verify_certificates(args):
         print(f"bclss-tables: {tables.path} holds no certificates (run bclss-tables certify)", file=sys.stderr)
         return 1
     also = f"; {cells} cell bounds verified too" if cells else ""
-    print(f"{count} certified claims verified in {tables.path} ({time.process_time() - t0:.1f} s CPU{also})")
+    print(f"{count} certified claims verified in {tables.path} ({time.perf_counter() - w0:.1f} s wall, "
+          f"{time.process_time() - t0:.1f} s CPU in this process{also})")
     return 0
 
 
@@ -358,6 +361,8 @@ def build_parser():
     vc = sub.add_parser("verify-certificates", help="re-prove every stored certificate (no search)")
     vc.add_argument("--tables", default=None, help="table file (default: embedded)")
     vc.add_argument("--quiet", action="store_true", help="summary line only")
+    vc.add_argument("--workers", type=int, default=1,
+                    help="processes for the cell certificates, one valence each (default 1)")
     vc.set_defaults(func=_cmd_verify_certificates)
     c = sub.add_parser("chart", help="draw shape charts (polar: radius r, angle theta)")
     c.add_argument("--valence", required=True,

@@ -41,6 +41,11 @@ def test_certify_cells_proves_every_cell_and_keeps_the_rest(cell_file, shipped_t
     assert {g: d for g, d in new.items() if not g.startswith(("bclss/cell_"))} == old  # nothing else changed
     assert t.attrs["command"].endswith(f"&& bclss-tables certify-cells --valence 5 --workers 2 --tables {cell_file}")
     assert verify_cell_certificates(t, log=lambda s: None) == 288
+    capsys.readouterr()
+    assert main(["verify-certificates", "--workers", "2", "--tables", str(cell_file)]) == 0
+    out = capsys.readouterr().out
+    assert "n = 5 bclss cells: 144 lower and 144 upper bounds of 144 cells verified" in out
+    assert "; 288 cell bounds verified too)" in out.splitlines()[-1]
 
 
 def _digests(path):
@@ -163,3 +168,5 @@ def test_certify_cells_refuses_bad_arguments(shipped_tables, tmp_path, capsys):
     assert "--workers must be >= 1" in capsys.readouterr().err
     assert main(["certify-cells", "--valence", "5", "--tables", str(tmp_path / "missing.h5")]) == 2
     assert "missing.h5" in capsys.readouterr().err
+    assert main(["verify-certificates", "--workers", "0", "--tables", str(path)]) == 2
+    assert "--workers must be >= 1" in capsys.readouterr().err

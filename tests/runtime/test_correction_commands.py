@@ -28,6 +28,9 @@ def test_classify_json_equals_the_library(capsys):
     np.testing.assert_array_equal(np.array([r["d"] for r in rows], dtype=float)[ok], cls.d[ok])
     assert [r["near_boundary"] for r in rows] == cls.near_boundary.tolist()
     assert out["near_boundary"] == int(cls.near_boundary.sum())
+    assert [r["certified"] for r in rows] == cls.certified.tolist() and out["certified"] == int(cls.certified.sum())
+    err = np.array([np.nan if r["r_error"] is None else r["r_error"] for r in rows])
+    np.testing.assert_array_equal(err, cls.r_error)  # None where the tables hold no cell bounds
 
 
 def test_classify_table_has_header_units_and_summary(capsys):
@@ -40,10 +43,14 @@ def test_classify_table_has_header_units_and_summary(capsys):
     first = body[0].split()
     assert int(first[0]) == cls.vertex[0] and first[2] == CLASS_NAMES[cls.code[0]]
     assert float(first[4]) == pytest.approx(np.degrees(cls.theta[0]), abs=5e-5)  # printed to 4 decimals
-    assert lines[-1] == ("summary: " + ", ".join(f"{k} {v}" for k, v in cls.counts().items())
-                         + f"; near a boundary {int(cls.near_boundary.sum())}")
+    decided = int(np.isin(cls.code, (0, 2)).sum())  # hyperbolic, elliptic
+    assert lines[-1].startswith("summary: " + ", ".join(f"{k} {v}" for k, v in cls.counts().items())
+                                + f"; near a boundary {int(cls.near_boundary.sum())}"
+                                + f"; certified {int(cls.certified.sum())} of {decided} elliptic or hyperbolic")
     marked = [ln for ln in body if ln.split()[5].endswith("*")]
     assert len(marked) == int(cls.near_boundary.sum())
+    certified = [ln for ln in body if ln.split()[7] == "yes"]  # the cert column
+    assert len(certified) == int(cls.certified.sum())
 
 
 @pytest.mark.parametrize("method,level", [("symmetric", 1), ("optimize", 2)])
