@@ -32,14 +32,15 @@ or r - r_err > hi of every such cell (hyperbolic). Hybrid vertices are never cer
 import threading
 import weakref
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from math import gcd
 
 import numpy as np
 
 from .errors import TableError
 
-__all__ = ["BOUNDS_GROUP", "PROOFS_GROUP", "ring_cells", "CellBounds", "cell_bounds", "has_cell_bounds"]
+__all__ = ["BOUNDS_GROUP", "PROOFS_GROUP", "ring_cells", "CellBounds", "certify_rows", "cell_bounds",
+           "has_cell_bounds"]
 
 BOUNDS_GROUP = "bclss/cell_bounds"
 """Digest group of the proven per-cell bounds: ``valence_NN/<scheme>/{grid, lo, hi}``."""
@@ -102,12 +103,16 @@ class CellBounds:
     lo, hi : (C,) float64 arrays
         Per ring cell: D > 0 for r in [0, lo] (where lo > 0), D < 0 for r in [hi, 1]
         (where hi < 1), for every theta of the cell and every point of the ring.
+    factors : (2, 2) float64 array or None
+        The valence's coefficient error factors
+        (:func:`bclss_runtime.polar_errors.coefficient_error_factors`), when read from tables.
     """
 
     n: int
     grid: int
     lo: np.ndarray
     hi: np.ndarray
+    factors: object = None
 
     def cells_at(self, theta):
         """Ring cell of each angle (radians, any real; NaN gives cell 0)."""
@@ -129,20 +134,50 @@ class CellBounds:
         lo, hi : (k,) float64 arrays
         """
         G = self.grid
-        _, cell_of = ring_cells(self.n, G)
         theta = np.asarray(theta, np.float64)
         err = np.asarray(theta_err, np.float64)
+        lo_full, hi_full = self._full
+        x = theta * (G / _TWO_PI)
+        k = np.floor(x)
+        f = x - k
+        w = err * (G / _TWO_PI) + _BORDER
+        near = ~(np.isfinite(x) & (err < np.pi)) | (f < w) | (f > 1.0 - w)  # the interval may leave the cell
+        kk = np.where(near, 0.0, k).astype(np.int64) % G
+        lo, hi = lo_full[kk], hi_full[kk]
+        if near.any():
+            i = np.flatnonzero(near)
+            lo[i], hi[i] = self._across(theta[i], err[i])
+        return lo, hi
+
+    @cached_property
+    def _full(self):
+        """lo and hi on the G full-circle cells."""
+        _, cell_of = ring_cells(self.n, self.grid)
+        return self.lo[cell_of], self.hi[cell_of]
+
+    def _across(self, theta, err):
+        """:meth:`extremes` where the interval may meet two cells or more."""
+        G = self.grid
+        lo_full, hi_full = self._full
         x0 = (theta - err) * (G / _TWO_PI) - _BORDER
         x1 = (theta + err) * (G / _TWO_PI) + _BORDER
         bad = ~(np.isfinite(x0) & np.isfinite(x1) & (err < np.pi))
-        k0 = np.floor(np.where(bad, 0.0, x0)).astype(np.int64)
-        k1 = np.floor(np.where(bad, 0.0, x1)).astype(np.int64)
-        c0, c1 = cell_of[k0 % G], cell_of[k1 % G]
-        lo = np.minimum(self.lo[c0], self.lo[c1])
-        hi = np.maximum(self.hi[c0], self.hi[c1])
-        wide = bad | (k1 - k0 > 1)  # more than two cells: every cell (rare, conservative)
+        f0, f1 = np.floor(np.where(bad, 0.0, x0)), np.floor(np.where(bad, 0.0, x1))
+        k0, k1 = f0.astype(np.int64) % G, f1.astype(np.int64) % G
+        lo = np.minimum(lo_full[k0], lo_full[k1])
+        hi = np.maximum(hi_full[k0], hi_full[k1])
+        wide = bad | (f1 - f0 > 1)  # more than two cells: every cell (rare, conservative)
         lo[wide] = self.lo.min()
         hi[wide] = self.hi.max()
+        return lo, hi
+
+    def _lookup(self, theta, theta_err, flipped=None):
+        """:meth:`extremes`, and where ``flipped`` also over the cells of theta + pi."""
+        lo, hi = self.extremes(theta, theta_err)
+        if flipped is not None and np.any(flipped):
+            lo2, hi2 = self.extremes(np.asarray(theta) + np.pi, theta_err)
+            lo = np.where(flipped, np.minimum(lo, lo2), lo)
+            hi = np.where(flipped, np.maximum(hi, hi2), hi)
         return lo, hi
 
     def certify(self, r, theta, r_err, theta_err, flipped=None):
@@ -164,11 +199,7 @@ class CellBounds:
         """
         r = np.asarray(r, np.float64)
         r_err = np.asarray(r_err, np.float64)
-        lo, hi = self.extremes(theta, theta_err)
-        if flipped is not None and np.any(flipped):
-            lo2, hi2 = self.extremes(np.asarray(theta) + np.pi, theta_err)
-            lo = np.where(flipped, np.minimum(lo, lo2), lo)
-            hi = np.where(flipped, np.maximum(hi, hi2), hi)
+        lo, hi = self._lookup(theta, theta_err, flipped)
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(r) & np.isfinite(r_err)
             elliptic = ok & (r + r_err < lo)
@@ -188,6 +219,42 @@ class CellBounds:
         with np.errstate(invalid="ignore", divide="ignore"):
             return (float(self.lo[cell_of].sum() / lo_s.sum()),
                     float((1.0 - self.hi[cell_of]).sum() / hi_s.sum()))
+
+
+def certify_rows(bounds, which, r, theta, r_err, theta_err, flipped):
+    """:meth:`CellBounds.certify` of rows of several valences at once.
+
+    Parameters
+    ----------
+    bounds : sequence of CellBounds
+    which : (k,) int array
+        Per row, the index of its valence's bounds in ``bounds``.
+    r, theta, r_err, theta_err : (k,) float64 arrays
+    flipped : (k,) bool array
+
+    Returns
+    -------
+    elliptic, hyperbolic : (k,) bool arrays
+    """
+    which = np.asarray(which, np.int64)
+    grids = np.array([b.grid for b in bounds], np.float64)
+    starts = np.concatenate([[0], np.cumsum(grids[:-1])]).astype(np.int64)
+    lo_all = np.concatenate([b._full[0] for b in bounds])
+    hi_all = np.concatenate([b._full[1] for b in bounds])
+    G = grids[which]
+    x = theta * (G / _TWO_PI)
+    k = np.floor(x)
+    f = x - k
+    w = theta_err * (G / _TWO_PI) + _BORDER
+    near = ~(np.isfinite(x) & (theta_err < np.pi)) | (f < w) | (f > 1.0 - w) | flipped
+    kk = np.where(near, 0.0, k).astype(np.int64) % G.astype(np.int64) + starts[which]
+    lo, hi = lo_all[kk], hi_all[kk]
+    for j in np.unique(which[near]).tolist():  # rows that may meet two cells or more: per valence
+        i = np.flatnonzero(near & (which == j))
+        lo[i], hi[i] = bounds[j]._lookup(theta[i], theta_err[i], flipped[i])
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(r) & np.isfinite(r_err)
+        return ok & (r + r_err < lo), ok & (r - r_err > hi)
 
 
 def has_cell_bounds(tables, n, scheme="bclss"):
@@ -234,4 +301,6 @@ def _read(tables, n, scheme):
         raise TableError(f"{tables.path}: {p}/grid: {exc}") from None
     if lo.shape != (len(cells),) or hi.shape != lo.shape:
         raise TableError(f"{tables.path}: {p}: lo and hi must have {len(cells)} entries (one per ring cell)")
-    return CellBounds(n, grid, lo, hi)
+    from .polar_errors import coefficient_error_factors
+
+    return CellBounds(n, grid, lo, hi, coefficient_error_factors(tables.get(n, scheme, "W"), n))

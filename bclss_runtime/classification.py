@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cell_bounds import cell_bounds
+from .cell_bounds import cell_bounds, certify_rows
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
@@ -43,7 +43,7 @@ from .eigencoefficients import (
 from .errors import MeshError, ParameterError, TableError
 from .mesh import validated_rings
 from .parameters import check_scheme, resolve_tables
-from .polar_errors import coefficient_error_factors, polar_error_bounds
+from .polar_errors import polar_error_bounds
 from .rings import gather_rings, modified_vertices
 
 __all__ = [
@@ -334,6 +334,7 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
     inner = ~lbnd & (lval >= 5) & (lval != 6)
+    proven = {}  # valence -> CellBounds
     for n in np.unique(lval[inner]):
         n = int(n)
         sel = np.flatnonzero(inner & (lval == n))  # rows of the valence-n vertices
@@ -344,12 +345,15 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         bounds = tables.chart_bounds(n, scheme) if has_chart(tables, n, scheme) else None
         cells = cell_bounds(tables, n, scheme) if bounds is not None else None
         wscale = np.linalg.norm(W[3:6], 2)
-        proven = None if cells is None else (cells, coefficient_error_factors(W, n))
+        if cells is not None:
+            proven[n] = cells
         for start in range(0, sel.size, _CHUNK):
             rows = sel[start:start + _CHUNK]
             _classify_rows(rows, listed[rows], n, V, topo, modified, W, wscale, bounds, scheme,
-                           out, proven)
+                           out)
         done[sel] = True
+    if proven:
+        _certify(V, out, lval, proven)
     if not done.all():
         rest = ~done
         d[rest] = np.nan
@@ -378,14 +382,13 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     )
 
 
-def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme, out, proven=None):
+def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme, out):
     """Classify the valence-n vertices ``verts`` (rows ``rows`` of the result) in ``out``.
 
     The rings are gathered ring-major (:mod:`bclss_runtime.eigencoefficients`); a vertex
     with a spoke to another BCLSS-modified vertex is classified on its level-1 ring.
     ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
-    (first_step_rings, ring_coefficients, oriented_normal_components) give. ``proven``:
-    (CellBounds, error factors) of the valence, or None (nothing to certify against).
+    (first_step_rings, ring_coefficients, oriented_normal_components) give.
     """
     closed = np.empty((n + 1, verts.size), dtype=np.int64)  # ring-major [v, p_1..p_n]
     closed[0] = verts
@@ -394,7 +397,6 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
     exact = ~loop_spokes.any(axis=0)
     X = np.take(V, closed, axis=0)  # (n+1, G, 3): X[i, g] = p_i of vertex g
     del closed
-    size = None if proven is None else np.maximum(X.max(axis=(0, 2)), -X.min(axis=(0, 2)))  # R = max |p_jc|
     ne = np.flatnonzero(~exact)
     if 2 * ne.size > exact.size:  # most rings: transform all, restore the exact ones
         ex = np.flatnonzero(exact)
@@ -434,13 +436,36 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
     out["code"][rows] = cg
     out["margin"][rows] = mg
     out["decided"][rows] = dec
-    if proven is not None and bounds is not None:
-        cells, kappa = proven
-        r_err, th_err, flipped = polar_error_bounds(dg, hg, rg, size, ~exact, kappa)
-        ell, hyp = cells.certify(rg, thg, r_err, th_err, flipped)
-        out["certified"][rows] = ok & (((cg == ELLIPTIC) & ell) | ((cg == HYPERBOLIC) & hyp))
-        out["r_error"][rows] = r_err
-        out["theta_error"][rows] = th_err
+
+
+_CERT_CHUNK = _CHUNK  # rows per error-bound batch: bounds the copies of d and the temporaries
+
+
+def _certify(V, out, lval, proven):
+    """``certified``, ``r_error``, ``theta_error`` of the rows of the valences in ``proven``.
+
+    One batch of :func:`bclss_runtime.polar_errors.polar_error_bounds` over all those rows
+    (a per-row error factor) and of :func:`bclss_runtime.cell_bounds.certify_rows`. R, the
+    bound on every coordinate of a ring, is the mesh's largest coordinate: one number per
+    call, looser where rings lie much nearer the origin than the mesh's extent.
+    """
+    rows = np.flatnonzero(np.isin(lval, list(proven)) & np.isfinite(out["r"]))
+    if not rows.size:
+        return
+    R = np.float64(max(V.max(), -V.min()))  # no |V| temporary
+    ns = sorted(proven)
+    bounds = [proven[n] for n in ns]
+    factors = np.stack([b.factors for b in bounds])  # (valences, 2, 2)
+    which = np.searchsorted(ns, lval[rows])
+    for a in range(0, rows.size, _CERT_CHUNK):
+        sub, k = rows[a:a + _CERT_CHUNK], which[a:a + _CERT_CHUNK]
+        r, theta, code = out["r"][sub], out["theta"][sub], out["code"][sub]
+        r_err, th_err, flipped = polar_error_bounds(out["d"][sub], out["h"][sub], r, R, out["level"][sub] == 1,
+                                                    factors[k])
+        out["r_error"][sub] = r_err
+        out["theta_error"][sub] = th_err
+        ell, hyp = certify_rows(bounds, k, r, theta, r_err, th_err, flipped)
+        out["certified"][sub] = ((code == ELLIPTIC) & ell) | ((code == HYPERBOLIC) & hyp)
 
 
 def _checked_subset(vertices, n_vertices):

@@ -13,7 +13,7 @@ angle between theta and theta* by a forward analysis with the standard model
 with or without fused multiply-add), |fl(sum) - sum| <= gamma_k sum |terms|,
 gamma_k = k u / (1 - k u):
 
-1. d: per component |d_i - d*_i| <= kappa_i R, R = max |p_jc| over the closed 1-ring
+1. d: per component |d_i - d*_i| <= kappa_i R, R >= max |p_jc| over the closed 1-ring
    (level 0: kappa_i = (gamma_K + u (1 + u)) |W_i|_1, K = n + 1; level 1:
    kappa_i = |W_i|_1 ((gamma_K + u (1 + u)) (1 + gamma_K) M + (1 + u) (gamma_K M + K b)),
    M the largest row sum of |B|, b = B_ENTRY_ERROR); E_i = sqrt(3) kappa_i R bounds the
@@ -23,7 +23,7 @@ gamma_k = k u / (1 - k u):
 3. the unit normal: |c/|c| - c*/|c*|| <= 2 |c - c*| / |c|, and the normalisation adds
    4 u (a relative 3.5 u per component): eta = 2 |c - c*| / |c| + 4 u;
 4. h_i = <d_i, nu>: |h_i - h*_i| <= E_i + (|d_i| + E_i) eta + 3.01 u |d_i|;
-5. rho = |(h4, h5)| within hypot(dh4, dh5) + 2 u rho; r = rho / (rho + h3) is increasing in
+5. rho = |(h4, h5)| within hypot(dh4, dh5) + 3 u rho; r = rho / (rho + h3) is increasing in
    rho and decreasing in h3, so r* lies between its values at the corners of the h box;
    theta* lies within arcsin(drho / rho) of theta (plus the rounding of atan2 and of the
    reduction mod 2 pi, 10 u pi). Where drho >= rho any angle is possible (error pi).
@@ -49,6 +49,9 @@ B_ENTRY_ERROR = 2.0**-48
 """Bound on |B - B*| per entry of the float first-step operator (the weights come from
 cos in float64; measured at most 1.6e-16 over n = 5..64 against 40-digit weights, tested)."""
 _SAFETY = 1.0 + 2.0**-20
+_SAFE = (2.0**-200, 2.0**200)
+"""Ring sizes R for which the bounds are computed unscaled: |d| is at most a few hundred R
+(|W|_1 R), so no product of two coefficients or errors leaves the normal range."""
 
 
 def _gamma(k):
@@ -63,8 +66,20 @@ def _first_step_norm(n):
     return float(max(np.abs(Bb).sum(axis=1).max(), np.abs(Bl).sum(axis=1).max()))
 
 
+def _inverse_power_of_two(x):
+    """2^-e with x 2^-e in [0.5, 1) (1 for 0, inf, NaN), exactly, from the exponent bits."""
+    _, e = np.frexp(np.where(np.isfinite(x) & (x > 0), x, 1.0))
+    bits = (1023 - e.astype(np.int64)) << 52
+    out = np.clip(bits, 1 << 52, 2046 << 52).view(np.float64)
+    far = (e > 1022) | (e < -1021)  # outside the normal range of the result
+    if far.any():
+        out[far] = np.ldexp(1.0, -e[far])
+    return out
+
+
 def coefficient_error_factors(W, n):
-    """kappa (2, 6): per level (0, 1) and row of W, the bound |d_i - d*_i| <= kappa_i R per component.
+    """kappa (2, 2): per level (0, 1) the bounds |d_i - d*_i| <= kappa R per component, for
+    i = 1, 2 (column 0) and i = 3, 4, 5 (column 1): the largest of those rows.
 
     Parameters
     ----------
@@ -75,11 +90,12 @@ def coefficient_error_factors(W, n):
 
     Returns
     -------
-    kappa : (2, 6) float64 array
+    kappa : (2, 2) float64 array
     """
     K = n + 1
     g = _gamma(K)
     w1 = np.abs(np.asarray(W, np.float64)).sum(axis=1)
+    w1 = np.array([w1[1:3].max(), w1[3:6].max()])
     M = _first_step_norm(n)
     level0 = (g + U * (1 + U)) * w1
     level1 = w1 * ((g + U * (1 + U)) * (1 + g) * M + (1 + U) * (g * M + K * B_ENTRY_ERROR))
@@ -97,12 +113,12 @@ def polar_error_bounds(d, h, r, size, level, kappa):
         Oriented normal components as computed (h3 >= 0).
     r : (G,) float64 array
         r as computed.
-    size : (G,) float64 array
-        R = max |p_jc| over each input closed 1-ring (level 0, before any step).
-    level : (G,) bool or int array
-        1 where the level-1 ring was used.
-    kappa : (2, 6) float64 array
-        :func:`coefficient_error_factors`.
+    size : (G,) float64 array, or a float
+        R, a bound on every |p_jc| of each input closed 1-ring (level 0, before any step).
+    level : (G,) bool array
+        True where the level-1 ring was used.
+    kappa : (2, 2) or (G, 2, 2) float64 array
+        :func:`coefficient_error_factors` (of one valence, or per vertex).
 
     Returns
     -------
@@ -110,28 +126,48 @@ def polar_error_bounds(d, h, r, size, level, kappa):
         inf / pi where nothing is known (degenerate data).
     flipped : (G,) bool array
         The orientation is undecided (h3 within its error bound of 0).
+
+    Notes
+    -----
+    Vectorised per vertex with the error of d1, d2 (and of d3, d4, d5) taken as the largest
+    of their rows, and one bound for h3, h4, h5: a few times looser than per-row bounds,
+    and cheaper. Where some R lies outside [2^-200, 2^200] everything is computed on the
+    data scaled by the power of two that brings R into [0.5, 1) (exact), so no product
+    overflows or underflows.
     """
-    size = np.asarray(size, np.float64)
-    _, e = np.frexp(np.where(np.isfinite(size) & (size > 0), size, 1.0))
-    ds = np.ldexp(np.asarray(d, np.float64)[:, 1:6], -e[:, None, None])  # exact: R in [0.5, 1)
-    hs = np.ldexp(np.asarray(h, np.float64), -e[:, None])
-    E = np.sqrt(3.0) * kappa[np.asarray(level, np.int64)][:, 1:6] * np.ldexp(size, -e)[:, None]  # (G, 5)
-    dn = np.sqrt(np.einsum("gic,gic->gi", ds, ds))
-    c = np.cross(ds[:, 0], ds[:, 1])
-    cn = np.sqrt(np.einsum("gc,gc->g", c, c))
-    dc = E[:, 0] * dn[:, 1] + E[:, 1] * dn[:, 0] + E[:, 0] * E[:, 1] + 3 * U * dn[:, 0] * dn[:, 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        eta = np.where(2 * dc < cn, 2 * dc / cn + 4 * U, np.inf)
-        dh = (E[:, 2:] + (dn[:, 2:] + E[:, 2:]) * eta[:, None] + 3.01 * U * dn[:, 2:]) * _SAFETY
-        h3, rho = hs[:, 0], np.hypot(hs[:, 1], hs[:, 2])
-        drho = (np.hypot(dh[:, 1], dh[:, 2]) + 2 * U * rho) * _SAFETY
-        flipped = ~(h3 > dh[:, 0])
-        rho_lo, rho_hi = np.maximum(rho - drho, 0.0), rho + drho
-        h3_lo, h3_hi = np.maximum(h3 - dh[:, 0], 0.0), h3 + dh[:, 0]
-        r_lo = rho_lo / (rho_lo + h3_hi)
-        r_hi = np.where(flipped, 1.0, rho_hi / (rho_hi + h3_lo))
-        r_err = (np.maximum(r - r_lo, r_hi - r) + 4 * U) * _SAFETY
-        theta_err = np.where(drho < rho, np.arcsin(np.minimum(drho / rho, 1.0)) * _SAFETY + 10 * U * np.pi, np.pi)
+    with np.errstate(all="ignore"):  # a non-finite intermediate ends as r_err = inf
+        return _bounds(np.asarray(d, np.float64), np.asarray(h, np.float64), np.asarray(r, np.float64),
+                       np.asarray(size, np.float64), np.asarray(level, bool), kappa)
+
+
+def _bounds(d, h, r, size, lev, kappa):
+    """polar_error_bounds on float64 arrays (numpy warnings off)."""
+    if size.size and (size >= _SAFE[0]).all() and (size <= _SAFE[1]).all():
+        a, b, q, hs, Rs = d[:, 1], d[:, 2], d[:, 3:6], h, size  # no product below can overflow or underflow
+    else:  # scale by the power of two that brings R into [0.5, 1) (exact)
+        size = np.broadcast_to(size, (d.shape[0],))
+        s = _inverse_power_of_two(size)
+        a, b, q, hs, Rs = d[:, 1] * s[:, None], d[:, 2] * s[:, None], d[:, 3:6] * s[:, None, None], h * s[:, None], size * s
+    n1 = np.sqrt(np.einsum("gc,gc->g", a, a))
+    n2 = np.sqrt(np.einsum("gc,gc->g", b, b))
+    n345 = np.sqrt(np.einsum("gic,gic->gi", q, q).max(axis=1))
+    a0, a1, a2, b0, b1, b2 = a[:, 0], a[:, 1], a[:, 2], b[:, 0], b[:, 1], b[:, 2]
+    cn = np.sqrt((a1 * b2 - a2 * b1) ** 2 + (a2 * b0 - a0 * b2) ** 2 + (a0 * b1 - a1 * b0) ** 2)  # |d1 x d2|
+    E12 = np.where(lev, kappa[..., 1, 0], kappa[..., 0, 0]) * (np.sqrt(3.0) * Rs)
+    E345 = np.where(lev, kappa[..., 1, 1], kappa[..., 0, 1]) * (np.sqrt(3.0) * Rs)
+    dc = E12 * (n1 + n2) + E12 * E12 + 3 * U * n1 * n2
+    eta = np.where(2 * dc < cn, 2 * dc / cn + 4 * U, np.inf)
+    dh = (E345 + (n345 + E345) * eta + 3.01 * U * n345) * _SAFETY  # h3, h4, h5 alike
+    h3, h4, h5 = hs[:, 0], hs[:, 1], hs[:, 2]
+    rho = np.sqrt(h4 * h4 + h5 * h5)  # within 3u of |(h4, h5)|
+    drho = (np.sqrt(2.0) * dh + 3 * U * rho) * _SAFETY
+    flipped = ~(h3 > dh)
+    rho_lo, rho_hi = np.maximum(rho - drho, 0.0), rho + drho
+    h3_lo, h3_hi = np.maximum(h3 - dh, 0.0), h3 + dh
+    r_lo = rho_lo / (rho_lo + h3_hi)
+    r_hi = np.where(flipped, 1.0, rho_hi / (rho_hi + h3_lo))
+    r_err = (np.maximum(r - r_lo, r_hi - r) + 4 * U) * _SAFETY
+    theta_err = np.where(drho < rho, np.arcsin(np.minimum(drho / rho, 1.0)) * _SAFETY + 10 * U * np.pi, np.pi)
     bad = ~np.isfinite(r_err) | ~np.isfinite(eta)
     r_err[bad] = np.inf
     theta_err[bad | ~np.isfinite(theta_err)] = np.pi

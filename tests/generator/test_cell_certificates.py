@@ -38,7 +38,11 @@ def test_certify_cells_proves_every_cell_and_keeps_the_rest(cell_file, shipped_t
     lo, hi = (np.asarray(t.dataset(f"{P_B}/{k}")) for k in ("lo", "hi"))
     assert (lo > 0).all() and (hi < 1).all() and lo.size == 144  # every ring cell of n = 5 closed
     old, new = _digests(shipped_tables.path), _digests(cell_file)
-    assert {g: d for g, d in new.items() if not g.startswith(("bclss/cell_"))} == old  # nothing else changed
+    other = lambda digests: {g: d for g, d in digests.items() if not g.startswith("bclss/cell_")}  # noqa: E731
+    assert other(new) == other(old) and len(other(old)) >= 125  # nothing else changed
+    assert sorted(set(new) - set(other(new))) == [BOUNDS_GROUP, PROOFS_GROUP]
+    with h5py.File(cell_file, "r") as f:
+        assert list(f[BOUNDS_GROUP]) == ["valence_05"]  # the groups are replaced, not merged
     assert t.attrs["command"].endswith(f"&& bclss-tables certify-cells --valence 5 --workers 2 --tables {cell_file}")
     assert verify_cell_certificates(t, log=lambda s: None) == 288
     capsys.readouterr()

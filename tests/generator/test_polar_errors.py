@@ -61,7 +61,9 @@ def exact_polar(P, loop_spokes, level):
 
 
 def measured_over_bound(V, F, tables):
-    """Per classified vertex: |r - r*| / r_err and angle(theta, theta*) / theta_err."""
+    """Per classified vertex: |r - r*| / r_err and angle(theta, theta*) / theta_err, with the
+    bounds of each ring's own R, and with the classification's reported r_error, theta_error
+    (R = the mesh's largest coordinate)."""
     cls = br.classify(V, F, tables=tables)
     _, topo = validated_rings(V, F)
     modified = modified_vertices(topo)
@@ -82,7 +84,8 @@ def measured_over_bound(V, F, tables):
             if flipped[k]:  # the exact point may be the opposite angle
                 dth = min(dth, abs((mpmath.mpf(float(cls.theta[g])) + mpmath.pi - th + mpmath.pi)
                                    % (2 * mpmath.pi) - mpmath.pi))
-            out.append((float(dr) / r_err[k], float(dth) / th_err[k], r_err[k]))
+            out.append((float(dr) / r_err[k], float(dth) / th_err[k], float(dr) / cls.r_error[g],
+                        float(dth) / cls.theta_error[g]))
     return np.array(out)
 
 
@@ -99,11 +102,14 @@ def _meshes():
 def test_the_error_bounds_contain_the_exact_coordinates(name, V, F, shipped_tables):
     got = measured_over_bound(V, F, shipped_tables)
     assert len(got) > 200
-    # measured: |r - r*| is at most 0.0019 (bunny), 0.0021 (far away), 0.024 (duck) of r_err,
-    # the angle at most 0.0011 / 0.0011 / 0.017 of theta_err; r_err itself 7e-12 (median,
-    # bunny) and 2e-7 (far away)
+    # measured (per-ring R): |r - r*| is at most 0.0015 (bunny), 0.0015 (far away), 0.012 (duck)
+    # of r_err, the angle at most 0.0004 / 0.00045 / 0.0056 of theta_err
     assert got[:, 0].max() <= 1 and got[:, 1].max() <= 1, name
     assert got[:, 0].max() > 1e-4, name  # and not vacuous: within four orders of the truth
+    # the classification's own bounds, where the tables hold cell bounds (not the duck's n = 28, 29);
+    # measured 0.00092 / 0.0015 / 0.0093 of r_error, 0.00028 / 0.00045 / 0.0032 of theta_error
+    shown = np.isfinite(got[:, 2])
+    assert shown.sum() > 200 and got[shown, 2].max() <= 1 and got[shown, 3].max() <= 1, name
 
 
 def test_first_step_weights_are_within_the_stated_entry_error():

@@ -156,9 +156,17 @@ def test_an_undecided_orientation_needs_both_angles():
 
 
 def test_without_cell_bounds_nothing_is_certified(bunny, tables):
-    c = classify(*bunny, tables=tables)
+    """The same tables without the two cell groups: the same classes, nothing certified."""
+    keep = [k for k in tables.dataset_names() if k.startswith("bclss/valence_") and "/bclss/" in k]
+    bare = Tables.from_datasets({k: np.array(tables.dataset(k)) for k in keep}, path="bare.h5")
+    assert not has_cell_bounds(bare, 5) and cell_bounds(bare, 5) is None
+    c = classify(*bunny, tables=bare)
     assert not c.certified.any() and np.isnan(c.r_error).all() and np.isnan(c.theta_error).all()
-    assert not has_cell_bounds(tables, 5) or cell_bounds(tables, 5) is not None
+    full = classify(*bunny, tables=tables)
+    np.testing.assert_array_equal(c.code, full.code)
+    np.testing.assert_array_equal(c.r, full.r)
+    if has_cell_bounds(tables, 5):  # the shipped file (bclss-tables certify-cells)
+        assert full.certified.sum() > 200  # measured: all 243 elliptic and hyperbolic vertices
 
 
 def test_certified_vertices_are_elliptic_or_hyperbolic_and_inside_the_bounds(bunny):

@@ -120,7 +120,9 @@ def test_shipped_digests_follow_the_schema(shipped_tables):
         assert index[g]["datasets"] == sorted(k[len(g) + 1:] for k in mine)
     assert shipped_tables.dataset_names() == sorted(stored)
     # valences 3..64, two schemes, the box-spline basis, and the certificates when certified
-    assert len(index) == 2 * 62 + 1 + ("bclss/certificates" in index)
+    # (bclss-tables certify; certify-cells adds the two cell groups)
+    assert len(index) == 2 * 62 + 1 + ("bclss/certificates" in index) + 2 * ("bclss/cell_bounds" in index)
+    assert ("bclss/cell_bounds" in index) == ("bclss/cell_certificates" in index)
 
 
 def test_shipped_valences_and_charts(shipped_tables):
@@ -166,7 +168,8 @@ def test_read_all_reads_every_group(shipped_copy, reads):
     t = load_tables(shipped_copy)
     data = t.read_all()
     certified = "bclss/certificates" in t.groups()  # bclss-tables certify adds one group
-    assert sorted(data) == t.dataset_names() and len(reads) == len(t.groups()) == 125 + certified
+    cells = 2 * ("bclss/cell_bounds" in t.groups())  # certify-cells two
+    assert sorted(data) == t.dataset_names() and len(reads) == len(t.groups()) == 125 + certified + cells
     with h5py.File(shipped_copy, "r") as f:
         assert np.array_equal(data["bclss/valence_40/loop/A/indices"], f["bclss/valence_40/loop/A/indices"][()])
         assert dict(f[G7 + "/W"].attrs)["rows"] == t.attributes(G7 + "/W")["rows"]
