@@ -28,11 +28,13 @@ bound (``r_error``, ``theta_error``, :mod:`bclss_runtime.polar_errors`) lies in 
 region of its theta cells.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from .cell_bounds import cell_bounds, certify_rows
+from .cell_bounds import cell_bounds
+from .certification import certify_classes
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
@@ -43,7 +45,6 @@ from .eigencoefficients import (
 from .errors import MeshError, ParameterError, TableError
 from .mesh import validated_rings
 from .parameters import check_scheme, resolve_tables
-from .polar_errors import polar_error_bounds
 from .rings import gather_rings, modified_vertices
 
 __all__ = [
@@ -110,7 +111,9 @@ class Classification:
         The class (elliptic or hyperbolic) is proven: r and theta, widened by their error
         bounds, lie in the proven region of the tables' cell certificates (module
         docstring). False for every other class, for valences without proven cells and
-        for tables without them.
+        for tables without them. Computed on first access
+        (:func:`bclss_runtime.certification.certify_classes`), like ``r_error`` and
+        ``theta_error``.
     r_error, theta_error : (k,) float64
         Bounds on |r - r*| and on the angle between theta and theta*, r*, theta* the exact
         chart coordinates of the input ring (:func:`bclss_runtime.polar_errors.polar_error_bounds`);
@@ -131,12 +134,47 @@ class Classification:
     margin: np.ndarray
     decided_by: np.ndarray
     note: np.ndarray
-    certified: np.ndarray
-    r_error: np.ndarray
-    theta_error: np.ndarray
+    _proof: object = field(default=None, repr=False)  # (valence -> CellBounds, R), for certified
+
+    @cached_property
+    def _certification(self):
+        return certify_classes(self.valence, self.level, self.d, self.h, self.r, self.theta, self.code,
+                               self._proof)
+
+    @property
+    def certified(self):
+        """(k,) bool: the class is proven (see the class docstring)."""
+        return self._certification[0]
+
+    @property
+    def r_error(self):
+        """(k,) float64: bound on |r - r*| (NaN where the valence has no proven cells)."""
+        return self._certification[1]
+
+    @property
+    def theta_error(self):
+        """(k,) float64: bound on the angle between theta and theta* (NaN likewise)."""
+        return self._certification[2]
 
     def __len__(self):
         return int(self.vertex.size)
+
+    def updated(self, rows, part):
+        """This classification with the rows ``rows`` replaced by ``part``'s (same vertices).
+
+        ``part`` classifies the vertices ``self.vertex[rows]`` again (of a changed mesh
+        whose other listed rings are unchanged); the cell bounds of both serve
+        ``certified``, with the larger coordinate bound R.
+        """
+        fields = {}
+        for name in self.__dataclass_fields__:
+            if name != "_proof":
+                fields[name] = getattr(self, name).copy()
+                fields[name][rows] = getattr(part, name)
+        proofs = [p for p in (self._proof, part._proof) if p is not None]
+        if proofs:
+            fields["_proof"] = ({k: v for p in proofs for k, v in p[0].items()}, max(p[1] for p in proofs))
+        return Classification(**fields)
 
     @property
     def names(self):
@@ -321,20 +359,16 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     decided = np.zeros(k, np.int8)
     note = np.full(k, "", dtype=object)
     note[lbnd] = "boundary vertex"
-    certified = np.zeros(k, bool)
-    r_error = np.full(k, np.nan)
-    theta_error = np.full(k, np.nan)
     done = np.zeros(k, bool)
     out = dict(level=level, exact=exact_all, d=d, normal=normal, h=h, r=r, theta=theta,
-               code=code, margin=margin, decided=decided, note=note, certified=certified,
-               r_error=r_error, theta_error=theta_error)
+               code=code, margin=margin, decided=decided, note=note)
     modified = np.zeros(val.size, bool) if scheme == "loop" else modified_vertices(topo)
     interior34 = ~lbnd & (lval < 5)
     for v in np.unique(lval[interior34]):
         note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
     inner = ~lbnd & (lval >= 5) & (lval != 6)
-    proven = {}  # valence -> CellBounds
+    proven = {}  # valence -> CellBounds, for Classification.certified
     for n in np.unique(lval[inner]):
         n = int(n)
         sel = np.flatnonzero(inner & (lval == n))  # rows of the valence-n vertices
@@ -352,8 +386,9 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
             _classify_rows(rows, listed[rows], n, V, topo, modified, W, wscale, bounds, scheme,
                            out)
         done[sel] = True
-    if proven:
-        _certify(V, out, lval, proven)
+    # R bounds every coordinate of every ring: the mesh's largest (one number per call; looser
+    # where rings lie much nearer the origin than the mesh's extent); no |V| temporary
+    proof = (proven, np.float64(max(V.max(), -V.min()))) if proven else None
     if not done.all():
         rest = ~done
         d[rest] = np.nan
@@ -376,9 +411,7 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         margin=margin,
         decided_by=decided,
         note=note,
-        certified=certified,
-        r_error=r_error,
-        theta_error=theta_error,
+        _proof=proof,
     )
 
 
@@ -436,36 +469,6 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
     out["code"][rows] = cg
     out["margin"][rows] = mg
     out["decided"][rows] = dec
-
-
-_CERT_CHUNK = _CHUNK  # rows per error-bound batch: bounds the copies of d and the temporaries
-
-
-def _certify(V, out, lval, proven):
-    """``certified``, ``r_error``, ``theta_error`` of the rows of the valences in ``proven``.
-
-    One batch of :func:`bclss_runtime.polar_errors.polar_error_bounds` over all those rows
-    (a per-row error factor) and of :func:`bclss_runtime.cell_bounds.certify_rows`. R, the
-    bound on every coordinate of a ring, is the mesh's largest coordinate: one number per
-    call, looser where rings lie much nearer the origin than the mesh's extent.
-    """
-    rows = np.flatnonzero(np.isin(lval, list(proven)) & np.isfinite(out["r"]))
-    if not rows.size:
-        return
-    R = np.float64(max(V.max(), -V.min()))  # no |V| temporary
-    ns = sorted(proven)
-    bounds = [proven[n] for n in ns]
-    factors = np.stack([b.factors for b in bounds])  # (valences, 2, 2)
-    which = np.searchsorted(ns, lval[rows])
-    for a in range(0, rows.size, _CERT_CHUNK):
-        sub, k = rows[a:a + _CERT_CHUNK], which[a:a + _CERT_CHUNK]
-        r, theta, code = out["r"][sub], out["theta"][sub], out["code"][sub]
-        r_err, th_err, flipped = polar_error_bounds(out["d"][sub], out["h"][sub], r, R, out["level"][sub] == 1,
-                                                    factors[k])
-        out["r_error"][sub] = r_err
-        out["theta_error"][sub] = th_err
-        ell, hyp = certify_rows(bounds, k, r, theta, r_err, th_err, flipped)
-        out["certified"][sub] = ((code == ELLIPTIC) & ell) | ((code == HYPERBOLIC) & hyp)
 
 
 def _checked_subset(vertices, n_vertices):

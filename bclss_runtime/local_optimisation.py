@@ -490,11 +490,6 @@ def _reclassified(before, Vout, topo, tables, moved):
         affected[rows] = hit[closed].any(axis=1)
     rows = np.flatnonzero(affected)
     part = classify_topology(Vout, topo, tables, vertices=before.vertex[rows])
-    fields = {}
-    for name in before.__dataclass_fields__:
-        arr = getattr(before, name).copy()
-        arr[rows] = getattr(part, name)
-        fields[name] = arr
-    return Classification(**fields)
+    return before.updated(rows, part)
 
 

@@ -194,3 +194,18 @@ def test_bad_cell_groups_are_refused():
         cell_bounds(t, N)
     with pytest.raises(TableError, match="lo holds -0.1"):
         _tables(np.full(len(cells), -0.1), np.full(len(cells), 0.5))  # outside [0, 1]
+
+
+def test_a_corrected_mesh_keeps_its_certificates(bunny, tables):
+    """correct_optimize re-classifies only the moved rings (Classification.updated): its
+    certified flags equal a fresh classification of the mesh it returns."""
+    from bclss_runtime.correction import correct_mesh
+
+    if not has_cell_bounds(tables, 5):
+        pytest.skip("the tables hold no cell bounds (bclss-tables certify-cells)")
+    res = correct_mesh(*bunny, method="optimize", tables=tables)
+    fresh = classify(res.V, res.F, tables=tables)
+    rows = fresh.of(res.after.vertex)
+    np.testing.assert_array_equal(res.after.code, fresh.code[rows])
+    np.testing.assert_array_equal(res.after.certified, fresh.certified[rows])
+    assert res.after.certified.sum() > res.before.certified.sum()  # the corrected vertices are proven now
