@@ -43,7 +43,7 @@ from .certify import prove, root_boxes
 from .enclosures import ARB_PREC, patch_polynomials
 
 __all__ = ["DELTAS", "BOXES_PER_PROOF", "MAX_RETRIES", "sampled_extremes", "proven_bound", "certify_cells",
-           "cell_datasets", "verify_cell_certificates"]
+           "cell_datasets", "certify_cell_datasets", "verify_cell_certificates"]
 
 DELTAS = (1e-4, 1e-3, 1e-2)
 """Margins below the sampled r_lo (above the sampled r_hi) tried in turn per ring cell. The

@@ -21,7 +21,9 @@ roots are the 12 patches times the four quarters of the circle. A box is proven 
 - natural: the lower bounds of A, B, C over the box give a quadratic positive on the
   box's t-interval;
 - monotone or concave in t (from the natural enclosures of B + t C and C) and the mean
-  value form of h at the deciding t-end(s) positive.
+  value form of h at the deciding t-end(s) positive;
+- chord: the forms at both t-ends positive and their minimum above C+ (t2 - t1)^2 / 4
+  (h minus its chord is C (t - t1)(t - t2) >= -C+ (t2 - t1)^2 / 4 on the box's t-range).
 
 Otherwise it is bisected (the dimension with the largest mean-value error term, or t
 when h is not monotone on the box). A box whose centre violates the claim refutes it.

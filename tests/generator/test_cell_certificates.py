@@ -174,3 +174,32 @@ def test_certify_cells_refuses_bad_arguments(shipped_tables, tmp_path, capsys):
     assert "missing.h5" in capsys.readouterr().err
     assert main(["verify-certificates", "--workers", "0", "--tables", str(path)]) == 2
     assert "--workers must be >= 1" in capsys.readouterr().err
+
+
+def test_shipped_cell_bounds_lie_inside_the_sampled_boundaries(shipped_tables):
+    """The shipped bounds (bclss-tables certify-cells) against the shipped sampled boundaries
+    at every grid angle: lo below r_lo, hi above r_hi, by the margin 1e-4 or more."""
+    if not shipped_tables.has_dataset(f"{P_B}/lo"):
+        pytest.skip("the shipped table file holds no cell certificates (bclss-tables certify-cells)")
+    for n in [5, *range(7, 25)]:
+        cb = cell_bounds(shipped_tables, n)
+        _, cell_of = ring_cells(n, cb.grid)
+        r_lo, r_hi = (np.asarray(shipped_tables.get(n, "bclss", k)) for k in ("r_lo", "r_hi"))
+        assert (cb.lo > 0).all() and (r_lo - cb.lo[cell_of]).min() >= 0.99e-4, n  # measured >= 1.0e-4
+        if n <= 18:
+            assert (cb.hi < 1).all() and (cb.hi[cell_of] - r_hi).min() >= 0.99e-4, n
+        else:  # r_hi = 1: nothing claimed
+            assert (cb.hi == 1).all(), n
+
+
+@pytest.mark.exhaustive
+def test_shipped_cell_certificates_verify(shipped_tables):
+    """Every shipped cell bound re-proven (about 5 minutes CPU; the reduced-size twin is the
+    n = 5 run above)."""
+    from tests.conftest import FULL
+
+    if not FULL:
+        pytest.skip("full size only (BCLSS_EXHAUSTIVE=full)")
+    if not shipped_tables.has_dataset(f"{P_B}/lo"):
+        pytest.skip("the shipped table file holds no cell certificates")
+    assert verify_cell_certificates(shipped_tables, log=lambda s: None, workers=2) == 2808
