@@ -13,7 +13,7 @@ import numpy as np
 from .cell_bounds import certify_rows
 from .polar_errors import polar_error_bounds
 
-__all__ = ["certify_classes"]
+__all__ = ["certify_classes", "merged_proof"]
 
 _CHUNK = 8192  # rows per batch: bounds the copies and temporaries
 _ELLIPTIC, _HYPERBOLIC = 2, 0  # classification.ELLIPTIC, HYPERBOLIC
@@ -33,8 +33,9 @@ def certify_classes(valence, level, d, h, r, theta, code, proof):
         Classification codes.
     proof : tuple or None
         (dict valence -> :class:`~bclss_runtime.cell_bounds.CellBounds`, R) with R a bound
-        on every coordinate of every ring (the mesh's largest |coordinate|); None: the
-        tables hold no cell bounds for any listed valence.
+        on every coordinate of every ring: the mesh's largest |coordinate| (one number per
+        call, looser where rings lie much nearer the origin than the mesh's extent); None:
+        the tables hold no cell bounds for any listed valence.
 
     Returns
     -------
@@ -66,3 +67,12 @@ def certify_classes(valence, level, d, h, r, theta, code, proof):
         r_error[sub] = r_err
         theta_error[sub] = th_err
     return certified, r_error, theta_error
+
+
+def merged_proof(a, b):
+    """The ``proof`` of a classification whose rows come from two (``a``, ``b``; either None):
+    the cell bounds of both and the larger R, which bounds the rings of both."""
+    proofs = [p for p in (a, b) if p is not None]
+    if not proofs:
+        return None
+    return {k: v for p in proofs for k, v in p[0].items()}, max(p[1] for p in proofs)

@@ -20,12 +20,8 @@ The coefficients are taken where they are exact: at level 0 when the vertex's ow
 rule acts on all its spokes, else on the level-1 1-ring computed from the level-0 1-ring
 (:mod:`bclss_runtime.eigencoefficients`); ``level`` says which. The mathematics:
 docs/classification.md.
-
-``certified``: the class is a theorem. Where the tables hold proven per-cell bounds
-(``bclss-tables certify-cells``, :mod:`bclss_runtime.cell_bounds`), an elliptic or
-hyperbolic vertex is certified when every (r, theta) within its floating-point error
-bound (``r_error``, ``theta_error``, :mod:`bclss_runtime.polar_errors`) lies in the proven
-region of its theta cells.
+``certified`` (:mod:`bclss_runtime.certification`): the class is a theorem of the tables'
+proven cell bounds, the vertex's rounding errors accounted for.
 """
 
 from dataclasses import dataclass, field
@@ -34,10 +30,11 @@ from functools import cached_property
 import numpy as np
 
 from .cell_bounds import cell_bounds
-from .certification import certify_classes
+from .certification import certify_classes, merged_proof
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
+    put_rows,
     ring_major_first_step,
     ring_major_matmul,
     ring_major_normal_components,
@@ -108,16 +105,12 @@ class Classification:
         (object dtype), not a fixed-width unicode array: that would cost ~200 bytes a
         row on meshes where nearly every vertex is listed.
     certified : (k,) bool
-        The class (elliptic or hyperbolic) is proven: r and theta, widened by their error
-        bounds, lie in the proven region of the tables' cell certificates (module
-        docstring). False for every other class, for valences without proven cells and
-        for tables without them. Computed on first access
-        (:func:`bclss_runtime.certification.certify_classes`), like ``r_error`` and
-        ``theta_error``.
+        The class (elliptic or hyperbolic) is proven: (r, theta) with its error bounds lies
+        in the proven region of the tables' cell bounds (False otherwise, and without them).
     r_error, theta_error : (k,) float64
-        Bounds on |r - r*| and on the angle between theta and theta*, r*, theta* the exact
-        chart coordinates of the input ring (:func:`bclss_runtime.polar_errors.polar_error_bounds`);
-        computed where the tables hold cell bounds for the valence, NaN elsewhere.
+        Bounds on |r - r*| and the angle between theta and theta* (the exact coordinates of
+        the input ring); NaN where the valence has no proven cells. The three are computed
+        on first access (:func:`bclss_runtime.certification.certify_classes`).
     """
 
     vertex: np.ndarray
@@ -141,40 +134,20 @@ class Classification:
         return certify_classes(self.valence, self.level, self.d, self.h, self.r, self.theta, self.code,
                                self._proof)
 
-    @property
-    def certified(self):
-        """(k,) bool: the class is proven (see the class docstring)."""
-        return self._certification[0]
-
-    @property
-    def r_error(self):
-        """(k,) float64: bound on |r - r*| (NaN where the valence has no proven cells)."""
-        return self._certification[1]
-
-    @property
-    def theta_error(self):
-        """(k,) float64: bound on the angle between theta and theta* (NaN likewise)."""
-        return self._certification[2]
+    certified = property(lambda self: self._certification[0], doc="(k,) bool (class docstring)")
+    r_error = property(lambda self: self._certification[1], doc="(k,) float64 (class docstring)")
+    theta_error = property(lambda self: self._certification[2], doc="(k,) float64 (class docstring)")
 
     def __len__(self):
         return int(self.vertex.size)
 
     def updated(self, rows, part):
-        """This classification with the rows ``rows`` replaced by ``part``'s (same vertices).
-
-        ``part`` classifies the vertices ``self.vertex[rows]`` again (of a changed mesh
-        whose other listed rings are unchanged); the cell bounds of both serve
-        ``certified``, with the larger coordinate bound R.
-        """
-        fields = {}
-        for name in self.__dataclass_fields__:
-            if name != "_proof":
-                fields[name] = getattr(self, name).copy()
-                fields[name][rows] = getattr(part, name)
-        proofs = [p for p in (self._proof, part._proof) if p is not None]
-        if proofs:
-            fields["_proof"] = ({k: v for p in proofs for k, v in p[0].items()}, max(p[1] for p in proofs))
-        return Classification(**fields)
+        """This classification with rows ``rows`` replaced by ``part``'s (the vertices
+        ``self.vertex[rows]`` classified again, on a mesh whose other rings are unchanged)."""
+        fields = {k: getattr(self, k).copy() for k in self.__dataclass_fields__ if k != "_proof"}
+        for k, a in fields.items():
+            a[rows] = getattr(part, k)
+        return Classification(**fields, _proof=merged_proof(self._proof, part._proof))
 
     @property
     def names(self):
@@ -285,8 +258,10 @@ def classify(V, F=None, tables=None, scheme="bclss", require_charts=True):
     Notes
     -----
     docs/classification.md (d = W p, normal, h, r, theta, exactness) and section 5 (chart).
-    Per valence, in chunks of vertices: the rings gathered ring-major and multiplied
-    block by block (bit-identical to one product per ring; :mod:`bclss_runtime.eigencoefficients`).
+    Per valence, in chunks of vertices: the rings taken ring-major (from plain arrays on
+    the numpy path straight from the fan walk, :class:`~bclss_runtime.corner_fans.FanRings`)
+    and multiplied block by block (bit-identical to one product per ring;
+    :mod:`bclss_runtime.eigencoefficients`).
 
     Examples
     --------
@@ -364,14 +339,12 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
                code=code, margin=margin, decided=decided, note=note)
     modified = np.zeros(val.size, bool) if scheme == "loop" else modified_vertices(topo)
     interior34 = ~lbnd & (lval < 5)
-    for v in np.unique(lval[interior34]):
+    for v in np.flatnonzero(np.bincount(lval[interior34])).tolist():
         note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
     inner = ~lbnd & (lval >= 5) & (lval != 6)
     proven = {}  # valence -> CellBounds, for Classification.certified
-    for n in np.unique(lval[inner]):
-        n = int(n)
-        sel = np.flatnonzero(inner & (lval == n))  # rows of the valence-n vertices
+    for n, sel in _rows_by_valence(np.where(inner, lval, 0)):
         if n not in have:
             note[sel] = f"valence {n} not in the tables"
             continue
@@ -381,19 +354,17 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         wscale = np.linalg.norm(W[3:6], 2)
         if cells is not None:
             proven[n] = cells
-        for start in range(0, sel.size, _CHUNK):
-            rows = sel[start:start + _CHUNK]
-            _classify_rows(rows, listed[rows], n, V, topo, modified, W, wscale, bounds, scheme,
-                           out)
+        start = 0
+        for verts, ring in _interior_rings(topo, n, listed[sel], vertices is None):
+            rows = sel[start:start + verts.size]
+            start += verts.size
+            _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, out)
         done[sel] = True
-    # R bounds every coordinate of every ring: the mesh's largest (one number per call; looser
-    # where rings lie much nearer the origin than the mesh's extent); no |V| temporary
-    proof = (proven, np.float64(max(V.max(), -V.min()))) if proven else None
+    proof = (proven, np.float64(max(V.max(), -V.min()))) if proven else None  # R: certification
     if not done.all():
-        rest = ~done
-        d[rest] = np.nan
-        normal[rest] = np.nan
-        h[rest] = np.nan
+        rest = np.flatnonzero(~done)
+        for a, w in ((d, 18), (normal, 3), (h, 3)):
+            put_rows(a, rest, _NAN_ROWS[:w], w)
         r[rest] = np.nan
         theta[rest] = np.nan
     return Classification(
@@ -415,17 +386,48 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
     )
 
 
-def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme, out):
-    """Classify the valence-n vertices ``verts`` (rows ``rows`` of the result) in ``out``.
+_NAN_ROWS = np.full(18, np.nan)
 
-    The rings are gathered ring-major (:mod:`bclss_runtime.eigencoefficients`); a vertex
-    with a spoke to another BCLSS-modified vertex is classified on its level-1 ring.
-    ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
+
+def _rows_by_valence(key):
+    """(n, rows) for every n > 0 in ``key``: the rows with that key, ascending (one stable
+    radix sort of the keys instead of a pass per valence)."""
+    count = np.bincount(key)
+    if count.size <= 1:
+        return
+    order = np.argsort(key.astype(np.uint8) if count.size <= 256 else key, kind="stable")
+    ends = np.cumsum(count).tolist()
+    for n in np.flatnonzero(count[1:]).tolist():
+        yield n + 1, order[ends[n]:ends[n + 1]]
+
+
+def _interior_rings(topo, n, verts, all_listed):
+    """(verts, ring) pieces of at most _CHUNK vertices, ``ring`` (n, G) ring-major.
+
+    From a :class:`~bclss_runtime.corner_fans.FanRings` (plain arrays on the numpy path) the
+    rings come straight from the walked fans, the same vertices in the same order when all
+    listed vertices are classified; otherwise they are gathered from the CSR rings.
+    """
+    if all_listed and hasattr(topo, "interior_rings"):
+        yield from topo.interior_rings(n, _CHUNK)
+        return
+    for start in range(0, verts.size, _CHUNK):
+        piece = verts[start:start + _CHUNK]
+        yield piece, gather_rings(topo, piece, n, ring_major=True)
+
+
+def _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, out):
+    """Classify the vertices ``verts`` (rows ``rows`` of the result) in ``out``.
+
+    ``ring`` (n, G) holds their rings ring-major (:mod:`bclss_runtime.eigencoefficients`);
+    a vertex with a spoke to another BCLSS-modified vertex is classified on its level-1
+    ring. ``wscale`` is ``|W[3:6]|_2``. Every value equals what the per-ring functions
     (first_step_rings, ring_coefficients, oriented_normal_components) give.
     """
+    n = ring.shape[0]
     closed = np.empty((n + 1, verts.size), dtype=np.int64)  # ring-major [v, p_1..p_n]
     closed[0] = verts
-    closed[1:] = gather_rings(topo, verts, n, ring_major=True)
+    closed[1:] = ring
     loop_spokes = np.take(modified, closed[1:])  # (n, G)
     exact = ~loop_spokes.any(axis=0)
     X = np.take(V, closed, axis=0)  # (n+1, G, 3): X[i, g] = p_i of vertex g
@@ -461,9 +463,9 @@ def _classify_rows(rows, verts, n, V, topo, modified, W, wscale, bounds, scheme,
     out["note"][rows[flat]] = "flat: h = 0"
     out["level"][rows] = ~exact
     out["exact"][rows] = exact
-    out["d"][rows] = dg
-    out["normal"][rows] = nrm
-    out["h"][rows] = hg
+    put_rows(out["d"], rows, np.ascontiguousarray(dg), 18)
+    put_rows(out["normal"], rows, np.ascontiguousarray(nrm), 3)
+    put_rows(out["h"], rows, np.ascontiguousarray(hg), 3)
     out["r"][rows] = rg
     out["theta"][rows] = thg
     out["code"][rows] = cg

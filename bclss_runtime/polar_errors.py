@@ -33,8 +33,11 @@ gamma_k = k u / (1 - k u):
 
 Every bound is multiplied by 1 + 2^-20 for the rounding of its own computation (relative
 errors of a few u) and all second-order terms are kept, so the bounds are rigorous, not
-estimates; they are typically 1e-15 .. 1e-13 on real meshes and are tested against
-mpmath recomputations (tests/runtime/test_polar_errors.py).
+estimates. On the bunny (coordinates up to 1.02) r_err is 3e-12 .. 2.5e-10 (median
+1.3e-11) with each ring's own R, and 6e-12 .. 3e-10 (median 1.7e-11) with the one R per
+mesh (its largest coordinate) that the classification uses; the actual errors are three
+orders smaller. They are tested against 40-digit mpmath recomputations
+(tests/generator/test_polar_errors.py).
 """
 
 from functools import lru_cache

@@ -48,14 +48,14 @@ __all__ = ["DELTAS", "BOXES_PER_PROOF", "MAX_RETRIES", "sampled_extremes", "prov
 DELTAS = (1e-4, 1e-3, 1e-2)
 """Margins below the sampled r_lo (above the sampled r_hi) tried in turn per ring cell. The
 sampled boundaries lie within 3.3e-6 of a finer sampling (tables/SCHEMA.md), so the
-margin must exceed that; 1e-4 costs a quarter of the boxes 1e-5 needs (n = 8: 208k
-instead of 797k) and gives up 0.03 % of the proven area. It is also twice the runtime's
+margin must exceed that; 1e-4 cost a quarter of the boxes 1e-5 needed (n = 8, with the
+box tests of the morning of 2026-12-24: 208k instead of 797k) and gives up 0.03 % of the
+proven area. It is also twice the runtime's
 NEAR_BOUNDARY, so no certified vertex is flagged near a boundary."""
 BOXES_PER_PROOF = 2_000_000
-"""Box budget of one attempt (all cells of one valence and kind). The largest proofs are
-structural, not margin-bound: n = 16, upper bounds, 469 000 leaves at margin 1e-4 (it does
-not close within 600 000 tested boxes, at margin 1e-3 neither); r >= r_max + 1e-4 for every
-theta alone takes 297 000 leaves, at 1e-3 296 000."""
+"""Box budget of one attempt (all cells of one valence and kind). The largest proof of the
+shipped file has 157 000 leaves (n = 21, lower bounds); with the box tests of the morning of
+2026-12-24 n = 16's upper bounds needed 469 000 and did not close within 600 000 tested boxes."""
 MAX_RETRIES = 4
 """Attempts after the first, each widening the margin of the cells where the last failed
 (and of their neighbours)."""

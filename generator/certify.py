@@ -21,9 +21,7 @@ roots are the 12 patches times the four quarters of the circle. A box is proven 
 - natural: the lower bounds of A, B, C over the box give a quadratic positive on the
   box's t-interval;
 - monotone or concave in t (from the natural enclosures of B + t C and C) and the mean
-  value form of h at the deciding t-end(s) positive;
-- chord: the forms at both t-ends positive and their minimum above C+ (t2 - t1)^2 / 4
-  (h minus its chord is C (t - t1)(t - t2) >= -C+ (t2 - t1)^2 / 4 on the box's t-range).
+  value form of h at the deciding t-end(s) positive.
 
 Otherwise it is bisected (the dimension with the largest mean-value error term, or t
 when h is not monotone on the box). A box whose centre violates the claim refutes it.
@@ -37,8 +35,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from flint import arb, ctx
 
-from .curvature_enclosure import (box_forms, e_forms, jacobian_lower, quadratic_parts, split_dimension,
-                                  taylor_lower, theta_free_parts)
+from .curvature_enclosure import (box_forms, definite_lower, e_forms, flag_forms, jacobian_lower, quadratic_parts,
+                                  split_dimension, taylor2_square, taylor_lower, taylor_lower_t, theta_free_parts)
 from .enclosures import ARB_PREC, evaluate_point_arb, patch_polynomials
 from .interval_arrays import point
 
@@ -112,6 +110,8 @@ def test_boxes(poly, boxes, kind, T, t_scale=None):
     split : (N,) int64
         Suggested bisection dimension for unproven boxes.
     """
+    if np.ndim(T) == 0 and T == 0:
+        return _test_flag_boxes(poly, boxes, kind)
     f = box_forms(poly, boxes.tri, boxes.L[:, 0], boxes.i[:, 0], boxes.L[:, 1], boxes.i[:, 1],
                   boxes.L[:, 2], boxes.i[:, 2])
     f.alpha_v = [x.v for x in f.alpha]
@@ -145,19 +145,24 @@ def test_boxes(poly, boxes, kind, T, t_scale=None):
     free = _quadratic_positive(fa, fb, fc, p1, p2)
     m1, terms1 = taylor_lower(f, t1, sign, swap)
     m2, terms2 = taylor_lower(f, t2, sign, swap)
-    # both ends positive and h - (its chord) = -C (t - t1)(t2 - t) >= -C+ (t2 - t1)^2 / 4 in between
-    dt = np.nextafter(t2 - t1, np.inf)  # t1, t2 are exact; their difference rounded up
-    bend = np.nextafter(np.maximum(C.hi, 0.0) * np.nextafter(dt * dt, np.inf), np.inf) * 0.25
-    chord = np.nextafter(np.minimum(m1, m2) - bend, -np.inf) > 0
-    proven = (free | natural | (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0)) | chord
-              | vacuous)
+    # any box: h(t) = h(t_k) + 2 (t - t_k) h'(t_k)/2 + C (t - t_k)^2 from either t-end
+    wt = _t_width(t1, t2)
+    e1 = _t_remainder(wt, -d1.lo, C.lo)
+    e2 = _t_remainder(wt, d2.hi, C.lo)
+    tend = (np.nextafter(m1 - e1, -np.inf) > 0) | (np.nextafter(m2 - e2, -np.inf) > 0)
+    # second-order Taylor form in (s, tau, theta, t) about the box centre
+    tc = 0.5 * t1 + 0.5 * t2
+    ht = np.nextafter(np.maximum(tc - t1, t2 - tc), np.inf)
+    mc, termsc = taylor_lower_t(f, tc, ht, sign, swap)
+    mono = (dec & (m2 > 0)) | (inc & (m1 > 0)) | (cav & (m1 > 0) & (m2 > 0))
+    proven = free | natural | tend | mono | (mc > 0) | vacuous
     centre_bad = _centre_negative(f, t2, sign, swap) & ~vacuous
     refuted = centre_bad & single
-    split = split_dimension(f, np.where(inc[:, None], terms1, terms2))
-    lx = boxes.L[:, :3].sum(axis=1) / 3.0
-    nonmono = ~(dec | inc | cav)
-    # a t-range of one point is never split
-    split = np.where(nonmono & (boxes.L[:, 3] < lx) & (Tb > 0), 3, split)
+    # split by the largest error term: of the deciding end where h is monotone, else of the centre form
+    end_terms = np.where(inc[:, None], terms1, terms2)
+    monotone = dec | inc
+    split = np.argmax(np.where(monotone[:, None], end_terms, termsc[:, :3]), axis=1)
+    split = np.where(~monotone & (np.argmax(termsc, axis=1) == 3), 3, split)
     split = np.where(boxes.L[:, 2] < 2, 2, split)  # theta into quarters first
     split = np.where(centre_bad & ~single, 2, split)  # several cells, the centre fails the largest range
     return proven, refuted, split
@@ -187,6 +192,46 @@ def cell_ranges(T, L, i):
         sel = k == kk
         out[sel] = np.maximum(table[kk][a[sel]], table[kk][b[sel] - (1 << kk) + 1])
     return out, a == b
+
+
+def _test_flag_boxes(poly, boxes, kind):
+    """:func:`test_boxes` at t = 0: D(psi3) > 0 ("min") or D(beta) < 0 for every theta ("max").
+
+    Neither depends on the box's theta: "min" has no theta, and "max" holds for every theta
+    iff -M is positive definite (:func:`generator.curvature_enclosure.definite_lower`), so
+    boxes are split in (s, tau) only.
+    """
+    modes = (2,) if kind == "min" else (3, 4)
+    f = flag_forms(poly, boxes.tri, boxes.L[:, 0], boxes.i[:, 0], boxes.L[:, 1], boxes.i[:, 1], modes)
+    if kind == "min":
+        a, ac = f.alpha, f.alpha_c
+        lower, terms = taylor2_square(a[0] * a[2] - a[1] * a[1], ac[0] * ac[2] - ac[1] * ac[1], f)
+        natural = quadratic_parts([x.v for x in a], [x.v for x in a])[0].lo > 0
+        proven = natural | (lower > 0)
+        refuted = (ac[0].v * ac[2].v - ac[1].v.square()).hi < 0
+    else:
+        m11, mdet, t11, terms, c11, cdet = definite_lower(f)
+        proven = (m11 > 0) & (mdet > 0)
+        refuted = (c11 < 0) | (cdet < 0)
+        terms = np.where((m11 > 0)[:, None], terms, t11)
+    split = np.argmax(terms[:, :2], axis=1)
+    return proven, refuted, split
+
+
+def _t_width(t1, t2):
+    """An upper bound of t2 - t1 (floats)."""
+    return np.nextafter(t2 - t1, np.inf)
+
+
+def _t_remainder(w, slope_down, curv_lo):
+    """Upper bound of 2 w max(slope_down, 0) + w^2 max(-curv_lo, 0): how far h can fall over a t-step w.
+
+    From h(t) = h(t_k) + 2 (t - t_k) (B + C t_k) + C (t - t_k)^2 with |t - t_k| <= w.
+    """
+    up = lambda x: np.nextafter(x, np.inf)  # noqa: E731
+    lin = up(up(2.0 * w) * np.maximum(slope_down, 0.0))
+    quad = up(up(w * w) * np.maximum(-curv_lo, 0.0))
+    return up(lin + quad)
 
 
 def _quadratic_positive(qa, qb, qc, p1, p2):
@@ -246,6 +291,18 @@ class ProofResult:
     failed_box: tuple = field(default=None)
 
 
+def one_blas_thread():
+    """Context: BLAS on one thread.
+
+    The box tests multiply matrices of a few hundred rows by 15 columns (one per patch);
+    OpenBLAS's threads cost more than they save there (a box test took 2.5x the CPU time
+    with them on the shared 2-core machine: 246 ms against 100 ms per 4096 boxes).
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(1, user_api="blas")
+
+
 def prove(poly, kind, T=0.0, max_depth=90, batch=4096, max_boxes=2_000_000, sign=1, log=None, t_scale=None):
     """Branch and bound for one claim (kind "min", "max" or "jacobian").
 
@@ -255,6 +312,11 @@ def prove(poly, kind, T=0.0, max_depth=90, batch=4096, max_boxes=2_000_000, sign
     -------
     ProofResult
     """
+    with one_blas_thread():
+        return _prove(poly, kind, T, max_depth, batch, max_boxes, sign, log, t_scale)
+
+
+def _prove(poly, kind, T, max_depth, batch, max_boxes, sign, log, t_scale=None):
     t0 = time.process_time()
     if kind == "jacobian":
         roots = Boxes(np.arange(12), np.zeros((12, DIMS), np.int64), np.zeros((12, DIMS), np.int64))

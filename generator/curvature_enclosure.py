@@ -16,20 +16,25 @@ D(c) = (1 - r)^2 D(alpha + t beta), t = r / (1 - r), and also r^2 D(beta + s alp
 s = (1 - r) / r. So for a fixed point and angle h(t) = A + 2 B t + C t^2 with
 A = D(alpha), C = D(beta), B the mixed term.
 
-Two enclosures per box (all in :class:`generator.interval_arrays.Intervals` or, for the
+Enclosures per box (all in :class:`generator.interval_arrays.Intervals` or, for the
 same code on single points, arb balls):
 
 - natural: A, B, C over the box by plain interval evaluation (first-order tight);
-- mean value form of h at a fixed t over (s, tau, theta): h(centre) plus the box's
-  gradient enclosure times the half-widths (second-order tight: what makes boxes of
-  width 1e-4 enough for margins of 1e-8 near an extreme).
+- second-order Taylor forms in the box's own (s, tau, theta) (:func:`taylor_lower`), also
+  with t (:func:`taylor_lower_t`): h at the centre, its exact gradient there times the
+  half-widths, and the box's Hessian enclosure times their products (what makes boxes of
+  width 1e-4 enough for margins of 1e-8 near an extreme); working in (s, tau) rather than
+  over a (u, v) rectangle keeps them inside the patch;
+- at r = 1 for every theta at once: -M positive definite (:func:`definite_lower`).
 """
 
 import numpy as np
 from flint import arb, fmpq
 
+from .duals import _HK, Dual, Dual2, _add, _mul, _sub, _square  # noqa: F401 (Dual, Dual2 re-exported)
 from .enclosures import DERIV_INDEX, MONOMIALS
 from .interval_arrays import Intervals, point
+from .taylor_forms import _mag, _taylor2, _up, definite_lower, taylor2_square, taylor_lower, taylor_lower_t  # noqa: F401
 
 __all__ = [
     "Dual",
@@ -41,107 +46,18 @@ __all__ = [
     "box_geometry",
     "BoxForms",
     "box_forms",
+    "flag_forms",
     "taylor_lower",
+    "taylor_lower_t",
+    "taylor2_square",
+    "square_frame",
+    "definite_lower",
     "split_dimension",
     "Dual2",
     "jacobian_lower",
 ]
 
 _MONO = [tuple(int(e) for e in m) for m in MONOMIALS]
-
-
-class Dual:
-    """A value with partial derivatives (forward mode), over Intervals or arb.
-
-    ``d`` is a tuple of partials (None = exactly zero).
-    """
-
-    __slots__ = ("v", "d")
-
-    def __init__(self, v, d):
-        self.v = v
-        self.d = tuple(d)
-
-    def __add__(self, o):
-        if not isinstance(o, Dual):
-            return Dual(self.v + o, self.d)
-        return Dual(self.v + o.v, tuple(_add(a, b) for a, b in zip(self.d, o.d)))
-
-    def __sub__(self, o):
-        if not isinstance(o, Dual):
-            return Dual(self.v - o, self.d)
-        return Dual(self.v - o.v, tuple(_sub(a, b) for a, b in zip(self.d, o.d)))
-
-    def __neg__(self):
-        return Dual(-self.v, tuple(None if a is None else -a for a in self.d))
-
-    def __mul__(self, o):
-        if not isinstance(o, Dual):
-            return Dual(self.v * o, tuple(None if a is None else a * o for a in self.d))
-        return Dual(self.v * o.v, tuple(_add(None if a is None else a * o.v, None if b is None else self.v * b)
-                                        for a, b in zip(self.d, o.d)))
-
-    __rmul__ = __mul__
-
-    def square(self):
-        v2 = self.v * 2
-        return Dual(_square(self.v), tuple(None if a is None else a * v2 for a in self.d))
-
-
-class Dual2:
-    """A value with gradient and Hessian in (u, v, theta), over Intervals.
-
-    ``g``: 3 partials, ``H``: dict (j, k), j <= k, of second partials (None = zero).
-    """
-
-    __slots__ = ("v", "g", "H")
-
-    def __init__(self, v, g, H):
-        self.v, self.g, self.H = v, tuple(g), dict(H)
-
-    def __add__(self, o):
-        return Dual2(self.v + o.v, tuple(_add(a, b) for a, b in zip(self.g, o.g)),
-                     {k: _add(self.H.get(k), o.H.get(k)) for k in _HK})
-
-    def __sub__(self, o):
-        return Dual2(self.v - o.v, tuple(_sub(a, b) for a, b in zip(self.g, o.g)),
-                     {k: _sub(self.H.get(k), o.H.get(k)) for k in _HK})
-
-    def __mul__(self, o):
-        if not isinstance(o, Dual2):  # a constant (float or Intervals)
-            return Dual2(self.v * o, tuple(_mul(a, o) for a in self.g), {k: _mul(h, o) for k, h in self.H.items()})
-        g = tuple(_add(_mul(a, o.v), _mul(b, self.v)) for a, b in zip(self.g, o.g))
-        H = {}
-        for j, k in _HK:
-            h = _add(_mul(self.H.get((j, k)), o.v), _mul(o.H.get((j, k)), self.v))
-            h = _add(h, _mul(self.g[j], o.g[k]))
-            h = _add(h, _mul(self.g[k], o.g[j]))
-            H[(j, k)] = h
-        return Dual2(self.v * o.v, g, H)
-
-    __rmul__ = __mul__
-
-    def square(self):
-        return self * self
-
-
-_HK = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-
-
-def _mul(a, b):
-    return None if a is None or b is None else a * b
-
-
-def _add(a, b):
-    return b if a is None else a if b is None else a + b
-
-
-def _sub(a, b):
-    return (None if b is None else -b) if a is None else a if b is None else a - b
-
-
-def _square(x):
-    return x.square() if isinstance(x, (Intervals, Dual)) else x * x
 
 
 def _split_coeffs(coeffs, nd):
@@ -324,10 +240,22 @@ def box_geometry(Ls, i_s, Lt, i_t):
     return Intervals(s1, s1 + ws), v, point(sc), vc, hs, hv, hs * (t1 + wt) >= (1.0 - sc) * ht
 
 
+def square_frame(Ls, i_s, Lt, i_t):
+    """The boxes in the collapsed square itself: (S, Tau, sc, tc, hs, ht).
+
+    S, Tau : Intervals (N,) the box's s- and tau-ranges; sc, tc : (N,) float64 its centre;
+    hs, ht : (N,) float64 its half-widths (all exact: dyadic).
+    """
+    ws, wt = 2.0 ** -np.asarray(Ls, np.float64), 2.0 ** -np.asarray(Lt, np.float64)
+    s1, t1 = i_s * ws, i_t * wt
+    return Intervals(s1, s1 + ws), Intervals(t1, t1 + wt), s1 + ws / 2, t1 + wt / 2, ws / 2, wt / 2
+
+
 class BoxForms:
     """alpha_a, beta_a over the Taylor boxes (Dual2 in u, v, theta) and at the centres (Dual)."""
 
-    __slots__ = ("alpha", "beta", "alpha_c", "beta_c", "hu", "hv", "hth", "J", "Jc", "E4", "E5", "alpha_v", "v_by_s")
+    __slots__ = ("alpha", "beta", "alpha_c", "beta_c", "hu", "hv", "hth", "J", "Jc", "E4", "E5", "alpha_v", "v_by_s",
+                 "E45", "E45c", "sq")
 
     def __init__(self, **kw):
         for k, v in kw.items():
@@ -376,65 +304,44 @@ def box_forms(poly, tri, Ls, i_s, Lt, i_t, Lth, i_th):
     beta_c = [Cd * a + Sd * b for a, b in zip(E4c, E5c)]
     hth = np.nextafter(np.pi, np.inf) * 2.0 ** -np.asarray(Lth, np.float64)
     return BoxForms(alpha=E3, beta=beta, alpha_c=E3c, beta_c=beta_c, hu=hu, hv=hv, hth=hth, J=J, Jc=Jc,
-                    E4=[x.v for x in E4], E5=[x.v for x in E5], alpha_v=[x.v for x in E3], v_by_s=v_by_s)
+                    E4=[x.v for x in E4], E5=[x.v for x in E5], alpha_v=[x.v for x in E3], v_by_s=v_by_s,
+                    E45=(E4, E5), E45c=(E4c, E5c), sq=square_frame(Ls, i_s, Lt, i_t))
 
 
-def _up(x):
-    return np.nextafter(x, np.inf)
-
-
-def _mag(x, n):
-    return np.zeros(n) if x is None else x.magnitude()
-
-
-def taylor_lower(f, t, sign=1.0, swap=False):
-    """Lower bound of sign * D(alpha + t beta) over each box (second-order Taylor form at fixed t).
-
-    h(x) >= h(c) - sum_k |g_k(c)| w_k - 1/2 sum_jk |H_jk(box)| w_j w_k, with the exact
-    gradient g at the centre c and the Hessian H enclosed over the Taylor box,
-    w = (hu, hv, htheta).
+def flag_forms(poly, tri, Ls, i_s, Lt, i_t, modes):
+    """The e-forms of some modes only, over boxes in (s, tau) (the claims at r = 0 or r = 1).
 
     Parameters
     ----------
-    f : BoxForms
-    t : (N,) float64
-        The fixed t of each box (exact floats).
-    sign : float
-        +1 (prove D > 0) or -1 (prove D < 0).
-    swap : bool
-        Use D(beta + t alpha) instead (the r_max side: t plays s = (1 - r)/r).
+    modes : tuple of int
+        (2,) for psi3 (``alpha``, ``alpha_c``) or (3, 4) for psi4, psi5 (``E45``, ``E45c``).
 
     Returns
     -------
-    lower : (N,) float64
-    terms : (N, 3) float64
-        Each dimension's share of the error, to choose the split.
+    BoxForms
+        With those fields, the half-widths ``hu``, ``hv`` (``hth`` = 0) and ``v_by_s``.
     """
-    a, b = (f.beta, f.alpha) if swap else (f.alpha, f.beta)
-    ac, bc = (f.beta_c, f.alpha_c) if swap else (f.alpha_c, f.beta_c)
-    tp = point(t)
-    z = [x + y * tp for x, y in zip(a, b)]
-    h = (z[0] * z[2] - z[1] * z[1]) * sign
-    zc = [x + y * tp for x, y in zip(ac, bc)]
-    hc = (zc[0] * zc[2] - zc[1] * zc[1]) * sign
-    n = len(t)
-    w = (f.hu, f.hv, f.hth)
-    terms = np.zeros((n, 3))
-    for k in range(3):
-        terms[:, k] = _up(_mag(hc.d[k], n) * w[k])
-    for j, k in _HK:
-        e = _up(_up(0.5 * _mag(h.H.get((j, k)), n)) * _up(w[j] * w[k]))
-        if j == k:
-            terms[:, k] = _up(terms[:, k] + e)
-        else:  # H_jk and H_kj: half to each dimension
-            terms[:, j] = _up(terms[:, j] + e)
-            terms[:, k] = _up(terms[:, k] + e)
-    err = _up(_up(terms[:, 0] + terms[:, 1]) + terms[:, 2])
-    return np.nextafter(hc.v.lo - err, -np.inf), terms
+    u, v, uc, vc, hu, hv, v_by_s = box_geometry(Ls, i_s, Lt, i_t)
+    vals = mode_derivatives(poly.coeffs, tri, u, v, 4)
+    valc = mode_derivatives(poly.coeffs, tri, uc, vc, 3)
+    P = {i: _dual2_mode(vals, i) for i in (0, 1) + tuple(modes)}
+    Pc = {i: _dual_mode(valc, i) for i in (0, 1) + tuple(modes)}
+    E = [e_forms(P[0], P[1], P[i])[0] for i in modes]
+    Ec = [e_forms(Pc[0], Pc[1], Pc[i])[0] for i in modes]
+    f = BoxForms(hu=hu, hv=hv, hth=np.zeros(len(hu)), v_by_s=v_by_s, sq=square_frame(Ls, i_s, Lt, i_t))
+    if tuple(modes) == (2,):
+        f.alpha, f.alpha_c = E[0], Ec[0]
+    else:
+        f.E45, f.E45c = tuple(E), tuple(Ec)
+    return f
 
 
 def split_dimension(f, terms):
-    """Box dimension (0 s, 1 tau, 2 theta) to bisect, from error terms in (u, v[, theta])."""
+    """Box dimension (0 s, 1 tau, 2 theta) to bisect, from error terms in (u, v[, theta]).
+
+    (The Taylor forms of :func:`taylor_lower` give their terms in (s, tau, theta) already:
+    their largest is the dimension to split.)
+    """
     k = np.argmax(terms, axis=1)
     return np.where((k == 1) & f.v_by_s, 0, k)
 
