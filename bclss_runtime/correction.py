@@ -95,7 +95,11 @@ def relative_limit_move(result, V0):
 
 
 def report(result, V0):
-    """JSON-ready dict of a correction result (the CLI's ``--json``)."""
+    """JSON-ready dict of a correction result (the CLI's ``--json``).
+
+    ``certified_after``: how many corrected vertices have a proven class afterwards
+    (:attr:`bclss_runtime.classification.Classification.certified` of ``result.after``).
+    """
     out = {
         "method": result.method,
         "level": int(result.level),
@@ -115,4 +119,7 @@ def report(result, V0):
         near = result.before.near_boundary
     cls = result.classification if result.method == "symmetric" else result.before
     out["near_boundary"] = [int(v) for v in cls.vertex[near]]
+    after = result.after
+    fixed = np.isin(after.vertex, result.vertex)
+    out["certified_after"] = int(after.certified[fixed].sum())  # corrected vertices with a proven class
     return out

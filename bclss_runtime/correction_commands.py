@@ -167,7 +167,7 @@ def _cmd_correct(args):
         print(json.dumps(rep, indent=1))
     else:
         print(f"{args.output}: {rep['vertices']} vertices, {rep['faces']} faces (level {rep['level']}); "
-              f"{res.summary()}")
+              f"{res.summary()}; {rep['certified_after']} of {len(rep['corrected'])} corrected certified after")
         for u in rep["uncorrectable"]:
             print(f"  uncorrectable vertex {u['vertex']}: {u['reason']}")
         if rep["near_boundary"]:

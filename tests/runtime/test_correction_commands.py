@@ -62,6 +62,8 @@ def test_correct_writes_a_mesh_without_hybrid_vertices(tmp_path, capsys, method,
     assert F.shape[0] == 4**level * 902 and rep["level"] == level and rep["faces"] == F.shape[0]
     after = classify(V, F)  # independent re-classification of the written mesh
     assert int((after.code == HYBRID).sum()) == 0
+    fixed = np.isin(after.vertex, rep["corrected"])
+    assert rep["certified_after"] == int(after.certified[fixed].sum()) > 0  # bunny: all of them
     assert sorted(rep["corrected"]) == sorted(classify(*bundled_mesh()).vertex[
         classify(*bundled_mesh()).code == HYBRID].tolist())
     assert rep["uncorrectable"] == []
