@@ -20,12 +20,17 @@ The coefficients are taken where they are exact: at level 0 when the vertex's ow
 rule acts on all its spokes, else on the level-1 1-ring computed from the level-0 1-ring
 (:mod:`bclss_runtime.eigencoefficients`); ``level`` says which. The mathematics:
 docs/classification.md.
+``certified`` (:mod:`bclss_runtime.certification`): the class is a theorem of the tables'
+proven cell bounds, the vertex's rounding errors accounted for.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
+from .cell_bounds import cell_bounds
+from .certification import certify_classes, merged_proof
 from .chart_bounds import has_chart
 from .eigencoefficients import (
     polar_coordinates,
@@ -99,6 +104,13 @@ class Classification:
         Why a vertex is unsupported, degenerate or flat ("" otherwise). Python strings
         (object dtype), not a fixed-width unicode array: that would cost ~200 bytes a
         row on meshes where nearly every vertex is listed.
+    certified : (k,) bool
+        The class (elliptic or hyperbolic) is proven: (r, theta) with its error bounds lies
+        in the proven region of the tables' cell bounds (False otherwise, and without them).
+    r_error, theta_error : (k,) float64
+        Bounds on |r - r*| and the angle between theta and theta* (the exact coordinates of
+        the input ring); NaN where the valence has no proven cells. The three are computed
+        on first access (:func:`bclss_runtime.certification.certify_classes`).
     """
 
     vertex: np.ndarray
@@ -115,9 +127,27 @@ class Classification:
     margin: np.ndarray
     decided_by: np.ndarray
     note: np.ndarray
+    _proof: object = field(default=None, repr=False)  # (valence -> CellBounds, R), for certified
+
+    @cached_property
+    def _certification(self):
+        return certify_classes(self.valence, self.level, self.d, self.h, self.r, self.theta, self.code,
+                               self._proof)
+
+    certified = property(lambda self: self._certification[0], doc="(k,) bool (class docstring)")
+    r_error = property(lambda self: self._certification[1], doc="(k,) float64 (class docstring)")
+    theta_error = property(lambda self: self._certification[2], doc="(k,) float64 (class docstring)")
 
     def __len__(self):
         return int(self.vertex.size)
+
+    def updated(self, rows, part):
+        """This classification with rows ``rows`` replaced by ``part``'s (the vertices
+        ``self.vertex[rows]`` classified again, on a mesh whose other rings are unchanged)."""
+        fields = {k: getattr(self, k).copy() for k in self.__dataclass_fields__ if k != "_proof"}
+        for k, a in fields.items():
+            a[rows] = getattr(part, k)
+        return Classification(**fields, _proof=merged_proof(self._proof, part._proof))
 
     @property
     def names(self):
@@ -313,19 +343,24 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         note[interior34 & (lval == v)] = f"valence {v}: no index-2 modes"
     have = set(tables.valences(scheme))
     inner = ~lbnd & (lval >= 5) & (lval != 6)
+    proven = {}  # valence -> CellBounds, for Classification.certified
     for n, sel in _rows_by_valence(np.where(inner, lval, 0)):
         if n not in have:
             note[sel] = f"valence {n} not in the tables"
             continue
         W = np.asarray(tables.get(n, scheme, "W"), dtype=np.float64)
         bounds = tables.chart_bounds(n, scheme) if has_chart(tables, n, scheme) else None
+        cells = cell_bounds(tables, n, scheme) if bounds is not None else None
         wscale = np.linalg.norm(W[3:6], 2)
+        if cells is not None:
+            proven[n] = cells
         start = 0
         for verts, ring in _interior_rings(topo, n, listed[sel], vertices is None):
             rows = sel[start:start + verts.size]
             start += verts.size
             _classify_rows(rows, verts, ring, V, modified, W, wscale, bounds, scheme, out)
         done[sel] = True
+    proof = (proven, np.float64(max(V.max(), -V.min()))) if proven else None  # R: certification
     if not done.all():
         rest = np.flatnonzero(~done)
         for a, w in ((d, 18), (normal, 3), (h, 3)):
@@ -347,6 +382,7 @@ def classify_topology(V, topo, tables, scheme="bclss", vertices=None):
         margin=margin,
         decided_by=decided,
         note=note,
+        _proof=proof,
     )
 
 

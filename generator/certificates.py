@@ -120,8 +120,10 @@ def _tile(L, I, rl, ri, r):
             stack.append((idx[half == h], lv2, ix2))
 
 
-def check_leaves(poly, leaves, kind, T=0.0, sign=1, batch=4096):
+def check_leaves(poly, leaves, kind, T=0.0, sign=1, batch=4096, t_scale=None):
     """Re-prove every leaf box; raise at the first one that fails.
+
+    ``T``, ``t_scale``: as :func:`generator.certify.test_boxes` (a t-range per theta cell).
 
     Raises
     ------
@@ -131,10 +133,10 @@ def check_leaves(poly, leaves, kind, T=0.0, sign=1, batch=4096):
     from .certify import one_blas_thread
 
     with one_blas_thread():
-        _check_leaves(poly, leaves, kind, T, sign, batch)
+        _check_leaves(poly, leaves, kind, T, sign, batch, t_scale)
 
 
-def _check_leaves(poly, leaves, kind, T, sign, batch):
+def _check_leaves(poly, leaves, kind, T, sign, batch, t_scale=None):
     from .certify import test_boxes, test_jacobian
 
     for a in range(0, len(leaves), batch):
@@ -142,7 +144,7 @@ def _check_leaves(poly, leaves, kind, T, sign, batch):
         if kind == "jacobian":
             proven, refuted, _ = test_jacobian(poly, bx, sign)
         else:
-            proven, refuted, _ = test_boxes(poly, bx, kind, T)
+            proven, refuted, _ = test_boxes(poly, bx, kind, T, t_scale)
         bad = np.flatnonzero(~proven)
         if bad.size:
             k = int(bad[0])

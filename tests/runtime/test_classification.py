@@ -382,7 +382,8 @@ def test_rings_from_the_walked_fans_classify_as_the_csr_rings(bunny, tables, sch
         assert fans is not None
         got = classify_topology(V, fans, tables, scheme)
         ref = classify_topology(V, connectivity.checked_build(F, V.shape[0], rings_only=True), tables, scheme)
-        for name in ref.__dataclass_fields__:
+        names = [k for k in ref.__dataclass_fields__ if k != "_proof"] + ["certified", "r_error", "theta_error"]
+        for name in names:
             a, b = getattr(got, name), getattr(ref, name)
             assert a.dtype == b.dtype and a.shape == b.shape, name
             if a.dtype == object:
