@@ -31,7 +31,8 @@ import numpy as np
 
 from .errors import ParameterError
 from .evaluation_levels import Levels as _Levels
-from .evaluation_kernels import CHUNK_POINTS, OFFSET, PERM, Workspace, evaluate_pieces, n_outputs, unit_piece
+from .evaluation_kernels import (CHUNK_POINTS, OFFSET, PERM, Workspace, evaluate_pieces, framed_pieces, n_outputs,
+                                 unit_piece)
 from .evaluation_patches import (BOUNDARY, EIGEN, MAX_DEPTH, REFINE, REGULAR, box_spline_coefficients, eigen_mono,
                                  eigen_patch, ev_frame, face_coefficients, face_frames, face_nets, regular_nets,
                                  distinct_values, spline_ring_pieces)
@@ -214,12 +215,14 @@ def evaluate(V, F, face, u, v, derivatives=2, scheme="bclss", tables=None, max_f
         at = np.flatnonzero(depth == dep) if dep or depth.any() else np.arange(face.size)
         _level_pieces(levels, tables, derivatives, dep, at, f[at], s, t, J, piece, tab, vertex)
     pieces = np.concatenate(tab) if tab else unit_piece(1)  # (all at vertices)
+    framed = framed_pieces(pieces)  # chunks of regular pieces only skip the eigen frame (same results)
     out = np.empty((n_outputs(derivatives), face.size))  # component-major rows (see evaluate_pieces)
     ws = None
     for a, b in _chunks(face.size):
         if ws is None or ws.P != b - a:
             ws = Workspace(b - a, derivatives)
-        evaluate_pieces(ws, pieces, piece[a:b], s[a:b], t[a:b], J[:, a:b] if derivatives else None, out[:, a:b])
+        evaluate_pieces(ws, pieces, piece[a:b], s[a:b], t[a:b], J[:, a:b] if derivatives else None, out[:, a:b],
+                        framed)
     for rows, position, normal in vertex:
         out[:, rows] = np.nan
         out[0:3, rows] = position

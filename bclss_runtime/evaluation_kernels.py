@@ -36,6 +36,16 @@ preallocated, component-major (``(.., 3, P)``) buffers that stay in cache:
    of vectors to world coordinates, written straight into the chunk's columns of the outputs
    (the points are evaluated in the caller's order: scattering 23 output rows would cost more
    than all of the above).
+
+**Chunks in world coordinates.** A chunk whose pieces all have Q = I and all factors 1 (regular
+faces only: :func:`framed_pieces` is False for all) skips the frame: it transposes the first 48
+columns only, and its rotation ``I local`` is ``local + 0.0`` bit for bit (the contraction sums
+from +0, so a -0 becomes +0, and ``0 x`` is a zero for finite x), while the factors 1 and rho = 1
+change nothing; a chunk with a non-finite local value (0 x inf would be NaN) takes the rotation.
+The results are those of the framed route, bit for bit. Points are evaluated in the caller's
+order, so a chunk of points spread over regular and eigen pieces (random points on a mesh with
+extraordinary vertices) takes the framed route for all: sorting the points by route would need
+the 23 output rows scattered back, which costs more than the frame (docs/exact_evaluation.md).
 """
 
 import numpy as np
@@ -43,7 +53,7 @@ import numpy as np
 from .box_spline import MONOMIALS
 
 __all__ = ["CHUNK_POINTS", "SLOTS", "PERM", "PIECE_COLUMNS", "OFFSET", "FRAME", "FACTORS", "Workspace",
-           "evaluate_pieces", "n_outputs", "unit_piece"]
+           "evaluate_pieces", "framed_pieces", "n_outputs", "unit_piece"]
 
 CHUNK_POINTS = 4096
 """Points evaluated at once (the chunk's buffers, about 7 MB, stay in cache; 2048 and 4096 measured alike)."""
@@ -99,6 +109,11 @@ def unit_piece(count):
     return pieces
 
 
+def framed_pieces(pieces):
+    """(U,) bool: the pieces (U, 64) whose frame is not I or a factor not 1 (eigen pieces)."""
+    return (pieces[:, FRAME] != np.eye(3).ravel()).any(axis=1) | (pieces[:, FACTORS] != 1.0).any(axis=1)
+
+
 class Workspace:
     """Preallocated buffers for chunks of P points and derivative order ``order``."""
 
@@ -114,6 +129,16 @@ class Workspace:
         self.tmp = np.empty((12, P))
         self.nl = np.empty((3, P))  # local unit normal
         self.hj = np.empty((4, 3, P))
+        self.ones = np.ones(P)  # rho, kappa and the factors of a chunk in world coordinates
+        self._eye = None
+
+    def eye(self):
+        """(3, 3, P) identity frames (made on first use)."""
+        if self._eye is None:
+            self._eye = np.zeros((3, 3, self.P))
+            for i in range(3):
+                self._eye[i, i] = 1.0
+        return self._eye
 
 
 def _powers(W, s, t):
@@ -144,7 +169,22 @@ def _rotate(Q, local, rho, g, out):
     out *= g
 
 
-def evaluate_pieces(ws, pieces, idx, s, t, J, out):
+def _world(ws, Q, local, rho, g, out):
+    """:func:`_rotate`, or for the unit normal (``rho`` None) ``out = Q local`` (both (3, P));
+    for a chunk in world coordinates (``Q`` None: Q = I, rho = g = 1) ``local + 0.0``, the same
+    bits (module docstring), where ``local`` is finite."""
+    if Q is None:
+        if np.isfinite(np.add.reduce(local, axis=None)):  # inf or NaN also where the sum overflows: then rotate
+            np.add(local, 0.0, out=out)
+            return
+        Q = ws.eye()
+    if rho is None:
+        np.einsum("ijp,jp->ip", Q, local, out=out)
+    else:
+        _rotate(Q, local, rho, g, out)
+
+
+def evaluate_pieces(ws, pieces, idx, s, t, J, out, framed=None):
     """Evaluate the pieces ``pieces[idx]`` at (s, t) into ``out``.
 
     Parameters
@@ -163,22 +203,31 @@ def evaluate_pieces(ws, pieces, idx, s, t, J, out):
     out : (n_outputs(order), P) float64
         Written: position (3), then for order >= 1 du, dv (3 each), for order 2 duu, duv, dvv
         (3 each), then the unit normal (3), and for order 2 K and H. Each row contiguous.
+    framed : (U,) bool, optional
+        :func:`framed_pieces` of ``pieces``: a chunk none of whose pieces is framed skips the
+        frame (module docstring; same results). None: every chunk takes the frame.
     """
     P, order, B = ws.P, ws.order, out
     g = ws.gathered
     np.take(pieces, idx, axis=0, out=g, mode="clip")
+    world = framed is not None and not np.take(framed, idx, mode="clip").any()
+    cols = OFFSET.stop if world else PIECE_COLUMNS
     mono = ws.mono
     for a in range(0, P, _TRANSPOSE_BLOCK):
         b = min(a + _TRANSPOSE_BLOCK, P)
-        np.copyto(mono[:, a:b], g[a:b].T)
+        np.copyto(mono[:cols, a:b], g[a:b, :cols].T)
     coef = mono[:45].reshape(15, 3, P)
-    Q = mono[FRAME].reshape(3, 3, P)
-    g0, g1, g2, rho, kappa = mono[FACTORS]
+    if world:
+        Q, g0 = None, ws.ones
+        g1 = g2 = rho = kappa = g0
+    else:
+        Q = mono[FRAME].reshape(3, 3, P)
+        g0, g1, g2, rho, kappa = mono[FACTORS]
     W = ws.W
     _powers(W, s, t)
     vec = ws.vec
     np.einsum("mp,mcp->cp", W, coef, out=vec[0])
-    _rotate(Q, vec[:1], rho, g0, B[0:3][None])
+    _world(ws, Q, vec[:1], rho, g0, B[0:3][None])
     B[0:3] += mono[OFFSET]
     if order == 0:
         return
@@ -193,7 +242,7 @@ def evaluate_pieces(ws, pieces, idx, s, t, J, out):
     if order == 2:
         _curvatures(res, rho, kappa, nl, D2, w, B[21], B[22])
     # the world normal: Q times the local one
-    np.einsum("ijp,jp->ip", Q, nl, out=B[3 * ws.rows:3 * ws.rows + 3])
+    _world(ws, Q, nl, None, None, B[3 * ws.rows:3 * ws.rows + 3])
     xs, xt = res[1], res[2]
     if J is None:
         vec[0] = xs
@@ -205,13 +254,13 @@ def evaluate_pieces(ws, pieces, idx, s, t, J, out):
         vec[0] += np.multiply(xt, J10, out=vec[2])
         np.multiply(xs, J01, out=vec[1])
         vec[1] += np.multiply(xt, J11, out=vec[2])
-    _rotate(Q, vec[:2], rho, g1, B[3:9].reshape(2, 3, P))
+    _world(ws, Q, vec[:2], rho, g1, B[3:9].reshape(2, 3, P))
     if order == 2:
         if J is None:
             vec[:] = res[3:6]
         else:
             _hessian(res[3], res[4], res[5], J, vec, ws.hj)
-        _rotate(Q, vec, rho, g2, B[9:18].reshape(3, 3, P))
+        _world(ws, Q, vec, rho, g2, B[9:18].reshape(3, 3, P))
 
 
 def _hessian(xss, xst, xtt, J, vec, hj):
