@@ -11,8 +11,9 @@ normal and K, H from the fundamental forms by their textbook definitions, point 
 import numpy as np
 import pytest
 
-from bclss_runtime.evaluation_kernels import FACTORS, FRAME, OFFSET, SLOTS, Workspace, evaluate_pieces, n_outputs, \
-    unit_piece
+import bclss_runtime.evaluation_kernels as kernels
+from bclss_runtime.evaluation_kernels import FACTORS, FRAME, OFFSET, SLOTS, Workspace, evaluate_pieces, framed_pieces, \
+    n_outputs, unit_piece
 
 
 def _reference(piece, s, t, J):
@@ -79,7 +80,8 @@ def test_kernel_is_the_polynomial_calculus(with_J, framed):
         J = None
     ws = Workspace(P, 2)
     out = np.empty((n_outputs(2), P))
-    evaluate_pieces(ws, pieces, idx, s, t, J, out)
+    assert framed_pieces(pieces).all() == framed and framed_pieces(pieces).any() == framed
+    evaluate_pieces(ws, pieces, idx, s, t, J, out, framed_pieces(pieces))  # unframed: the world-coordinate chunk
     Jr = (1.0, 0.0, 0.0, 1.0) if J is None else tuple(float(j[0]) for j in J)
     ref = np.stack([_reference(pieces[idx[p]], s[p], t[p], Jr) for p in range(P)], axis=1)
     scale = np.abs(ref).max(axis=1, keepdims=True)
@@ -104,3 +106,43 @@ def test_lower_orders_write_their_rows_only():
         np.testing.assert_array_equal(out[:rows], full[:rows])
         if order == 1:  # the normal follows the first derivatives
             np.testing.assert_array_equal(out[9:12], full[18:21])
+
+
+@pytest.mark.parametrize("order", [0, 1, 2])
+def test_world_coordinate_chunks_give_the_bits_of_the_frame(order, monkeypatch):
+    """A chunk of unframed pieces skips the rotation by Q = I: the same bits as rotating, also
+    where the local value is -0 (the rotation's sum starts at +0, so it gives +0) and where a
+    value overflows to inf (the rotation makes 0 x inf = NaN in the other coordinates: such a
+    chunk must rotate)."""
+    rng = np.random.default_rng(5 + order)
+    U, P = 6, 400
+    pieces = _graph_pieces(rng, U, False)
+    pieces[:3, 2:45:3] = 0.0  # pieces 0..2 planar: z and its (s, t) derivatives are +0
+    idx = rng.integers(0, U, P)
+    s, t = rng.random(P) / 2, rng.random(P) / 2
+    # J00, J10 < 0: the planar pieces' local z_u = (+0) J00 + (+0) J10 is -0 + -0 = -0
+    J = tuple(np.full(P, v) for v in (-4.0, 4.0, -4.0, -4.0))
+    huge = pieces.copy()
+    huge[5, 0:45:3] = 1e308  # x of piece 5 overflows: inf, and NaN in y, z after the rotation
+    rotations = []
+    original = kernels._rotate
+
+    def counted(*args):
+        rotations.append(1)
+        original(*args)
+
+    monkeypatch.setattr(kernels, "_rotate", counted)
+    for table, rotates in ((pieces, False), (huge, True)):
+        framed = framed_pieces(table)
+        assert not framed.any()
+        got, want = np.empty((2, n_outputs(order), P))
+        rotations.clear()
+        with np.errstate(over="ignore", invalid="ignore"):
+            evaluate_pieces(Workspace(P, order), table, idx, s, t, J if order else None, got, framed)
+            assert bool(rotations) == rotates
+            evaluate_pieces(Workspace(P, order), table, idx, s, t, J if order else None, want)  # with the frame
+        assert got.tobytes() == want.tobytes()
+        if order and not rotates:
+            zu = want[5][idx < 3]
+            assert (zu == 0).all() and not np.signbit(zu).any()  # +0, where a plain copy would give -0
+    assert np.isnan(want).any() and np.isinf(want).any()  # the overflow reached the rotation's NaN
