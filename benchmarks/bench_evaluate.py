@@ -19,6 +19,12 @@ the isolation region only (bclss_runtime.evaluation_levels); the peer is the sam
 refining the whole mesh (what the runtime did before), same run; the outputs must be equal bit
 for bit.
 
+Regular mesh: ``--points`` random points on a torus whose vertices all have valence 6 (1,920
+faces), both schemes: ours evaluates each chunk of points in world coordinates (no eigen frame:
+all its pieces are regular; bclss_runtime.evaluation_kernels); the peer is the same evaluation
+with every chunk taking the eigen frame (what main did before), same run; the outputs must be
+equal bit for bit. (On the bunny the chunks mix regular and eigen pieces and take the frame.)
+
 Usage: ``python benchmarks/bench_evaluate.py [--points N] [--repeat 3] [--levels 5]``.
 """
 
@@ -30,12 +36,13 @@ import time
 
 import numpy as np
 
+import bclss_runtime.evaluation as evaluation
 import bclss_runtime.evaluation_levels as evaluation_levels
 from bclss_runtime import Mesh, bundled_mesh, evaluate, limit_positions, load_tables, subdivide
 from bclss_runtime.evaluation import _CHILD_J, _CHILD_SHIFT
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from tests.runtime.synthetic_meshes import flip_edges  # noqa: E402  (the mesh builder the tests use)
+from tests.runtime.synthetic_meshes import flip_edges, torus  # noqa: E402  (the mesh builders the tests use)
 
 
 _WALL = {}
@@ -122,6 +129,43 @@ def main():
     if igl is None:
         print("\npeer igl.loop: libigl not installed")
     _isolation(args.repeat, tables)
+    _regular(args.points, args.repeat, tables)
+
+
+_FIELDS = ("position", "du", "dv", "duu", "duv", "dvv", "normal", "gauss_curvature", "mean_curvature")
+
+
+def _regular(N, repeat, tables):
+    mesh = Mesh(*torus())
+    rng = np.random.default_rng(1)
+    f = rng.integers(0, mesh.n_faces, N)
+    u, v = rng.random(N), rng.random(N)
+    over = u + v > 1
+    u[over], v[over] = 1 - u[over], 1 - v[over]
+    framed = evaluation.framed_pieces
+
+    def every_chunk_framed(pieces):
+        return np.ones(pieces.shape[0], dtype=bool)
+
+    for scheme in ("bclss", "loop"):
+        run = lambda: evaluate(mesh, None, f, u, v, scheme=scheme, tables=tables)  # noqa: E731
+        run()  # warm
+        cpu, wall, res = ([], []), ([], []), [None, None]
+        for _ in range(repeat):  # interleaved: the machine's load falls on both alike
+            for k, rule in enumerate((framed, every_chunk_framed)):
+                evaluation.framed_pieces = rule
+                try:
+                    t, w = time.process_time(), time.perf_counter()
+                    res[k] = run()
+                    cpu[k].append(time.process_time() - t)
+                    wall[k].append(time.perf_counter() - w)
+                finally:
+                    evaluation.framed_pieces = framed
+        (ours_t, peer_t), (ours_w, peer_w) = ([statistics.median(x) for x in c] for c in (cpu, wall))
+        same = all(getattr(res[0], k).tobytes() == getattr(res[1], k).tobytes() for k in _FIELDS)
+        print(f"\n[regular torus, {scheme}] {N:,} points on {mesh.n_faces:,} faces (all valence 6): ours (world "
+              f"coordinates) {ours_t:.3f} s = {N / ours_t:,.0f} evaluations/s (wall {ours_w:.3f} s); peer, every "
+              f"chunk in the eigen frame: {peer_t:.3f} s (wall {peer_w:.3f} s); equal bit for bit: {same}")
 
 
 def _isolation(repeat, tables):

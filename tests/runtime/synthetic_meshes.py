@@ -75,6 +75,19 @@ def grid(nx=4, ny=3):
     return V, F.astype(np.int64)
 
 
+def torus(nu=40, nv=24, R=2.0, r=0.7):
+    """Closed torus of ``2 nu nv`` triangles, every vertex of valence 6 (every face regular):
+    the quads of the (nu, nv) angle grid split along the same diagonal."""
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a, b = 2 * np.pi * i.ravel() / nu, 2 * np.pi * j.ravel() / nv
+    V = np.stack([(R + r * np.cos(b)) * np.cos(a), (R + r * np.cos(b)) * np.sin(a), r * np.sin(b)], axis=1)
+    p, q = i.ravel(), j.ravel()
+    vid = lambda x, y: (x % nu) * nv + y % nv  # noqa: E731
+    F = np.concatenate([np.stack([vid(p, q), vid(p + 1, q), vid(p + 1, q + 1)], 1),
+                        np.stack([vid(p, q), vid(p + 1, q + 1), vid(p, q + 1)], 1)])
+    return V, F.astype(np.int64)
+
+
 def saddle_cone(n, height=1.0, wave=0.1):
     """:func:`cone` with the ring lifted by ``wave cos(2 phi)``: apex (0) and bottom (n + 1)
     get nonzero index-2 components (r > 0) instead of the pure-psi3 r = 0 of the cone."""
