@@ -52,6 +52,10 @@ B_ENTRY_ERROR = 2.0**-48
 """Bound on |B - B*| per entry of the float first-step operator (the weights come from
 cos in float64; measured at most 1.6e-16 over n = 5..64 against 40-digit weights, tested)."""
 _SAFETY = 1.0 + 2.0**-20
+_TINY = 2.0**-960
+"""Below this R the products W_ij p_j may be subnormal, whose rounding error (up to 2^-1075)
+the relative model does not cover: nothing is claimed (r_err = inf). From 2^-960 on,
+(K + 1) 2^-1075 (1 + M) is far below the 2^-20 share of kappa R that the safety factor adds."""
 _SAFE = (2.0**-200, 2.0**200)
 """Ring sizes R for which the bounds are computed unscaled: |d| is at most a few hundred R
 (|W|_1 R), so no product of two coefficients or errors leaves the normal range."""
@@ -171,7 +175,7 @@ def _bounds(d, h, r, size, lev, kappa):
     r_hi = np.where(flipped, 1.0, rho_hi / (rho_hi + h3_lo))
     r_err = (np.maximum(r - r_lo, r_hi - r) + 4 * U) * _SAFETY
     theta_err = np.where(drho < rho, np.arcsin(np.minimum(drho / rho, 1.0)) * _SAFETY + 10 * U * np.pi, np.pi)
-    bad = ~np.isfinite(r_err) | ~np.isfinite(eta)
+    bad = ~np.isfinite(r_err) | ~np.isfinite(eta) | (size < _TINY)
     r_err[bad] = np.inf
     theta_err[bad | ~np.isfinite(theta_err)] = np.pi
     return r_err, theta_err, flipped

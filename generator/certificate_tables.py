@@ -30,6 +30,7 @@ import numpy as np
 from .certificates import CertificateError, check_leaves, decode, roots_for
 from .certify import certify_bound, d_at_arb, prove
 from .enclosures import ARB_PREC, patch_polynomials
+from .table1 import outward
 
 __all__ = ["GROUP", "certify_valence", "certify_datasets", "verify_certificates", "structure_witness"]
 
@@ -123,7 +124,7 @@ def certify_valence(n, scheme, tables, bounds=True):
         out[f"{p}/{name}_witness"] = (np.array(c.witness, dtype=np.float64),
                                       {"meaning": "(patch, u, v, theta, r): D < 0" if kind == "min" else
                                        "(patch, u, v, theta, r): D > 0"})
-        notes.append(f"{name} in [{c.lower:.12f}, {c.upper:.12f}] (width {c.upper - c.lower:.1e}, "
+        notes.append(f"{name} in {outward(c.lower, c.upper)} (width {c.upper - c.lower:.1e}, "
                      f"{c.proof.leaves} boxes, depth {c.proof.depth}, {c.proof.cpu:.1f} s)")
     return out, f"n = {n:2d} {scheme}: " + "; ".join(notes) + f" [{time.process_time() - t0:.1f} s]"
 

@@ -180,8 +180,12 @@ def cell_ranges(T, L, i):
     T = np.asarray(T, dtype=np.float64)
     G = T.size
     L, i = np.asarray(L, np.int64), np.asarray(i, np.int64)
-    a = (i * G) >> L  # first cell: floor(i G / 2^L)
-    b = ((i + 1) * G - 1) >> L  # last: ceil((i + 1) G / 2^L) - 1
+    if L.size and int(L.max()) + G.bit_length() > 62:  # (i + 1) G could overflow int64: exact integers
+        a = np.array([(int(x) * G) >> int(y) for x, y in zip(i, L)], np.int64)
+        b = np.array([((int(x) + 1) * G - 1) >> int(y) for x, y in zip(i, L)], np.int64)
+    else:
+        a = (i * G) >> L  # first cell: floor(i G / 2^L)
+        b = ((i + 1) * G - 1) >> L  # last: ceil((i + 1) G / 2^L) - 1
     table = [T]  # table[k][m] = max T[m .. m + 2^k - 1]
     while (1 << len(table)) <= G:
         prev, h = table[-1], 1 << (len(table) - 1)

@@ -108,7 +108,9 @@ def _cmd_generate(args):
 
     valences = parse_valences(args.valence)
     out = check_output(args.output, (".h5", ".hdf5")) if args.output else default_output()
-    command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
+    if args.certify and (args.no_charts or args.scheduler):
+        raise UsageError("--certify needs the charts and a local run (not with --no-charts or --scheduler)")
+    command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv if a != "--certify")  # its steps follow
     t0 = time.perf_counter()
     if args.scheduler:
         from .distributed import build_datasets_distributed
@@ -126,7 +128,20 @@ def _cmd_generate(args):
         return _write_failed(out, exc)
     print(f"wrote {out} ({len(datasets)} datasets, valences {valences[0]}..{valences[-1]}, "
           f"{time.perf_counter() - t0:.1f} s, digest {digest[:16]})")
-    return 0
+    if not args.certify:
+        return 0
+    # the shipped file's other two steps, each recorded in the file's command as if run alone
+    proven = [n for n in valences if n >= 5 and n != 6]
+    if not proven:
+        return 0
+    where = ["--tables", os.fspath(args.output)] if args.output else []
+    workers = ["--workers", str(args.workers or os.cpu_count() or 1)]
+    status = main(["certify", "--valence", _ranges(proven).replace(" ", ""), "--scheme", "both", "--loop-bounds"]
+                  + workers + where)
+    cells = [n for n in proven if n <= 24]
+    if status or not cells:
+        return status
+    return main(["certify-cells", "--valence", _ranges(cells).replace(" ", "")] + workers + where)
 
 
 def _cmd_certify(args):
@@ -328,6 +343,9 @@ def build_parser():
     g.add_argument("-o", "--output", default=None, help="output file (default tables/bclss_tables.h5)")
     g.add_argument("--no-charts", action="store_true", help="eigen part only")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.add_argument("--certify", action="store_true",
+                   help="then prove and store the certificates as the shipped file has them: certify --scheme "
+                        "both --loop-bounds and certify-cells, with the same workers (about 15 minutes in all)")
     where = g.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None,
                        help="local worker processes (default: the cores)")

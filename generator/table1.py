@@ -6,7 +6,7 @@ decimals; converged values agree with it to within 0.001.
 
 from dataclasses import dataclass
 
-__all__ = ["PAPER_TABLE1", "Table1Row", "table1_from_scratch", "table1_from_tables", "format_table1"]
+__all__ = ["PAPER_TABLE1", "Table1Row", "table1_from_scratch", "table1_from_tables", "format_table1", "format_certified_table1", "outward"]
 
 PAPER_TABLE1 = {
     5: (0.403, 0.485), 7: (0.404, 0.455), 8: (0.385, 0.474), 9: (0.368, 0.492),
@@ -71,8 +71,19 @@ def format_table1(rows):
     return "\n".join(lines)
 
 
+def outward(lower, upper, digits=12):
+    """``"[lower, upper]"`` with ``digits`` decimals, rounded outwards (the printed interval
+    contains the stored one: rounding to nearest could cut off an end)."""
+    from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
+
+    q = Decimal(1).scaleb(-digits)
+    return (f"[{Decimal(float(lower)).quantize(q, rounding=ROUND_FLOOR)}, "
+            f"{Decimal(float(upper)).quantize(q, rounding=ROUND_CEILING)}]")
+
+
 def format_certified_table1(tables, valences=(5,) + tuple(range(7, 19))):
-    """Proven enclosures of r_min / r_max (bclss-tables certify) beside the paper's values.
+    """Proven enclosures of r_min / r_max (bclss-tables certify) beside the paper's values,
+    then Loop's for n = 5, 7..24 where the file holds them (``certify --loop-bounds``).
 
     Raises
     ------
@@ -94,8 +105,19 @@ def format_certified_table1(tables, valences=(5,) + tuple(range(7, 19))):
         found += 1
         pm, px = PAPER_TABLE1.get(n, (None, None))
         fmt = (lambda x: f"{x:.3f}") if pm is not None else (lambda x: "  -  ")
-        lines.append(f"  {n:2d}  [{lo1:.12f}, {hi1:.12f}]  {fmt(pm)}   [{lo2:.12f}, {hi2:.12f}]  {fmt(px)}")
+        lines.append(f"  {n:2d}  {outward(lo1, hi1)}  {fmt(pm)}   {outward(lo2, hi2)}  {fmt(px)}")
     if not found:
         raise TableError(f"{tables.path} holds no certificates: run bclss-tables certify")
+    loop = []
+    for n in (5,) + tuple(range(7, 25)):
+        p = f"bclss/certificates/valence_{n:02d}/loop"
+        try:
+            lo1, hi1 = (float(x) for x in tables.dataset(f"{p}/r_min"))
+            lo2, hi2 = (float(x) for x in tables.dataset(f"{p}/r_max"))
+        except (KeyError, TableError):
+            continue
+        loop.append(f"  {n:2d}  {outward(lo1, hi1)}          {outward(lo2, hi2)}")
+    if loop:
+        lines += ["", "  Loop, for comparison (one ring; not in the paper's table):"] + loop
     lines.append("  (enclosures proven by interval arithmetic; verify with bclss-tables verify-certificates)")
     return "\n".join(lines)

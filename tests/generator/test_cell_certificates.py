@@ -121,18 +121,20 @@ def test_a_raised_bound_is_rejected(cell_file, tmp_path):
 
 @pytest.mark.slow
 def test_a_range_beyond_the_true_boundary_is_rejected(cell_file, tmp_path):
-    """lo_T and lo of one ring cell moved 2e-3 above the sampled r_lo: consistent with each
-    other, but the boxes of the tree no longer prove the claim."""
+    """lo_T and lo of one ring cell raised by 2e-5 (still 8e-5 below the sampled r_lo, so the
+    comparison with the table cannot object): consistent with each other, but the boxes of
+    the tree no longer prove the claim, and only the re-proof of the leaves can see that."""
     t0 = load_tables(cell_file)
     samp = np.asarray(t0.get(N, "bclss", "r_lo"))
     cells, _ = ring_cells(N, 1440)
     c = 40
-    r = float(samp[cells[c]].min() + 2e-3)
+    r = float(np.asarray(t0.dataset(f"{P_B}/lo"))[c]) + 2e-5
+    assert r < samp[cells[c]].min() - 5e-5
     T = r / (1 - r)
     a = _edited(cell_file, tmp_path / "b0.h5", f"{P_C}/lo_T", lambda x: np.where(np.arange(x.size) == c, T, x))
     b = _edited(a.path, tmp_path / "b.h5", f"{P_B}/lo",
                 lambda x: np.where(np.arange(x.size) == c, min(proven_bound("min", T), 0.48), x))
-    with pytest.raises(CertificateError, match="is not proven|contradicts"):
+    with pytest.raises(CertificateError, match="is not proven"):
         verify_cell_certificates(b, log=lambda s: None)
 
 

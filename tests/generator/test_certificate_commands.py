@@ -59,3 +59,36 @@ def test_certify_schemes(shipped_tables, tmp_path, capsys, scheme):
         if scheme == "both":
             assert "r_min" not in f["bclss/certificates/valence_07/loop"]
             assert int(f["bclss/certificates/valence_07/loop/jacobian_sign"][()]) == 1
+
+
+@pytest.mark.slow
+def test_generate_certify_writes_the_shipped_kinds_of_certificate(shipped_tables, tmp_path, capsys):
+    """generate --certify: one command for a file like the shipped one (here n = 5, about 20 s):
+    its certificates and cell certificates re-prove, and they agree with the shipped ones."""
+    path = tmp_path / "g5.h5"
+    assert main(["generate", "--valence", "5", "--certify", "--workers", "2", "--quiet", "-o", str(path)]) == 0
+    capsys.readouterr()
+    with h5py.File(path, "r") as f:
+        steps = [c.split()[1] for c in str(f.attrs["command"]).split(" && ")]
+        assert steps == ["generate", "certify", "certify-cells"] and "--certify" not in f.attrs["command"]
+        groups = set(f["bclss"])
+    assert {"certificates", "cell_bounds", "cell_certificates"} <= groups
+    assert main(["verify-certificates", "--tables", str(path), "--quiet"]) == 0
+    assert "cell bounds verified" in capsys.readouterr().out
+    for scheme in ("bclss", "loop"):
+        for bound in ("r_min", "r_max"):
+            (lo, hi), value = _enclosure(path, 5, scheme, bound)  # value: sampled and polished, not searched
+            assert lo <= value <= hi and hi - lo <= 1e-8, (scheme, bound)
+            # another CPU than the shipped file's: BCLSS r_max came out 3.4e-15 above the shipped value,
+            # and its witness proves r_max >= 0.48405651321089965, 3e-15 above the shipped float
+            assert abs(value - float(shipped_tables.get(5, scheme, bound))) <= 1e-14, (scheme, bound)
+    with h5py.File(path, "r") as f, h5py.File(shipped_tables.path, "r") as g:
+        for k in ("lo", "hi"):
+            ours, theirs = (np.asarray(h[f"bclss/cell_bounds/valence_05/bclss/{k}"]) for h in (f, g))
+            assert ours.shape == theirs.shape and np.allclose(ours, theirs, rtol=0, atol=1e-12), k
+
+
+def test_generate_certify_refuses_no_charts(tmp_path, capsys):
+    assert main(["generate", "--valence", "5", "--certify", "--no-charts", "-o", str(tmp_path / "x.h5")]) == 2
+    assert "--certify needs the charts" in capsys.readouterr().err
+    assert not (tmp_path / "x.h5").exists()

@@ -127,3 +127,24 @@ def test_every_flag_of_the_shipped_table_has_its_certificate(shipped_tables):
             monotone = int(shipped_tables.get(n, scheme, "rows_monotone"))
             assert monotone == (int(shipped_tables.get(n, scheme, "psi3_elliptic"))
                                 and int(shipped_tables.get(n, scheme, "psi45_hyperbolic"))), (n, scheme)
+
+
+def test_certified_table1_shows_loop_after_the_paper_valences(shipped_tables, capsys):
+    """The shipped file holds Loop's enclosures for n = 5, 7..24 (certify --loop-bounds); table1
+    --certified prints them, and each contains the table's sampled Loop r_min / r_max."""
+    if f"bclss/certificates/valence_05/loop/r_min" not in set(shipped_tables.dataset_names()):
+        pytest.skip("the shipped table file holds no Loop enclosures")
+    assert main(["table1", "--certified", "--tables", str(shipped_tables.path)]) == 0
+    out = capsys.readouterr().out
+    rows = out.split("Loop, for comparison")[1].splitlines()[1:]
+    seen = []
+    for line in rows:
+        if not line.strip().startswith(tuple("0123456789")):
+            continue
+        n = int(line.split()[0])
+        lo1, hi1, lo2, hi2 = (float(x) for x in line.replace("[", " ").replace("]", " ").replace(",", " ").split()[1:])
+        assert lo1 <= float(shipped_tables.get(n, "loop", "r_min")) <= hi1, n
+        assert lo2 <= float(shipped_tables.get(n, "loop", "r_max")) <= hi2, n
+        assert hi1 - lo1 <= 1e-8 and hi2 - lo2 <= 1e-8, n
+        seen.append(n)
+    assert seen == [5] + list(range(7, 25))

@@ -128,3 +128,77 @@ def test_first_step_weights_are_within_the_stated_entry_error():
         worst = max(worst, max(abs(float(x - e)) for x, e in zip(Bl[0], exact_l0)))
     assert worst <= B_ENTRY_ERROR  # measured 1.6e-16; the bound is 3.6e-15
     assert worst > B_ENTRY_ERROR / 64  # and not loose by more than a factor 64 (measured 22)
+
+
+def _runtime_polar(P, level, R):
+    """(r, theta, r_err, theta_err, flipped) of one closed ring by the runtime's own steps."""
+    from bclss_runtime.eigencoefficients import (first_step_rings, oriented_normal_components, polar_coordinates,
+                                                 ring_coefficients)
+
+    n = P.shape[0] - 1
+    W = np.asarray(br.load_tables().get(n, "bclss", "W"), np.float64)
+    X = first_step_rings(P[None], np.zeros((1, n), bool)) if level else P[None]
+    d = ring_coefficients(X, W)
+    _, h, degenerate, flat = oriented_normal_components(d, X, W)
+    r, theta = polar_coordinates(h)
+    r_err, th_err, flipped = polar_error_bounds(d, h, r, R, np.array([bool(level)]),
+                                                coefficient_error_factors(W, n))
+    ok = not (degenerate[0] or flat[0]) and np.isfinite(r_err[0])
+    return (r[0], theta[0], r_err[0], th_err[0], flipped[0]) if ok else None
+
+
+def _fans(kind, count=40, seed=3):
+    """Closed rings (n+1, 3) of valences 5..12: wavy fans (psi4, psi5 content), scaled by 1e-200
+    or 1e200 (the rescaled path), or with h3 within rounding of 0 (the undecided orientation)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        n = int(rng.choice([5, 7, 8, 9, 12]))
+        phi = 2 * np.pi * np.arange(1, n + 1) / n + rng.uniform(-0.2, 0.2, n)
+        P = np.zeros((n + 1, 3))
+        P[1:, 0], P[1:, 1] = np.cos(phi), np.sin(phi)
+        P[1:, 2] = rng.uniform(0.05, 0.3) * np.cos(2 * phi + rng.uniform(0, 6.3))
+        P[0, 2] = rng.uniform(-0.3, 0.3)
+        if kind == "h3 ~ 0":  # the centre where h3 = 0 (d1, d2 do not depend on it), within rounding
+            W = np.asarray(br.load_tables().get(n, "bclss", "W"), np.float64)
+            P[0, 2] = 0.0
+            d = W[:6] @ P
+            nu = np.cross(d[1], d[2])
+            nu /= np.linalg.norm(nu)
+            P[0, 2] = -(d[3] @ nu) / (W[3, 0] * nu[2]) * (1 + rng.normal(scale=1e-15))
+        scale = {"tiny": 1e-200, "huge": 1e200}.get(kind, 1.0)
+        yield n, P * scale, np.abs(P * scale).max()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["tiny", "huge", "h3 ~ 0"])
+def test_the_error_bounds_hold_on_rescaled_and_undecided_rings(kind):
+    """The rescaled path (R outside [2^-200, 2^200]) and the flipped orientation, against 40 digits."""
+    worst, flips = [0.0, 0.0], 0
+    for n, P, R in _fans(kind):
+        for level in (0, 1):
+            got = _runtime_polar(P, level, R)
+            if got is None:
+                continue
+            r, theta, r_err, th_err, flipped = got
+            rs, ts = exact_polar(P, np.zeros(n, bool), level)
+            dr = abs(rs - mpmath.mpf(float(r)))
+            dth = abs((mpmath.mpf(float(theta)) - ts + mpmath.pi) % (2 * mpmath.pi) - mpmath.pi)
+            if flipped:  # the exact point may be the opposite angle (docs/classification.md)
+                flips += 1
+                dth = min(dth, abs((mpmath.mpf(float(theta)) + 2 * mpmath.pi - ts) % (2 * mpmath.pi) - mpmath.pi))
+            worst = [max(worst[0], float(dr) / r_err), max(worst[1], float(dth) / th_err)]
+    assert worst[0] <= 1 and worst[1] <= 1, (kind, worst)
+    assert worst[0] > 1e-6, (kind, worst)  # not vacuous
+    if kind == "h3 ~ 0":
+        assert flips > 10, flips
+
+
+def test_nothing_is_claimed_where_products_may_be_subnormal(bunny):
+    """Below R = 2^-960 the rounding model does not cover subnormal products: r_err = inf and
+    nothing is certified; at 2^-900 the bunny is certified as at scale 1."""
+    V, F = bunny
+    tiny = br.classify(V * 2.0**-1000, F)
+    assert np.isin(tiny.code, (0, 2)).sum() > 200
+    assert not tiny.certified.any() and np.isinf(tiny.r_error[np.isfinite(tiny.r)]).all()
+    small = br.classify(V * 2.0**-900, F)
+    assert small.certified.sum() == br.classify(V, F).certified.sum() > 200

@@ -1,5 +1,7 @@
 """generator.table1: Table 1 read from the tables, against the paper's printed values."""
 
+import numpy as np
+
 from bclss_runtime.table_file import load_tables
 from generator.table1 import PAPER_TABLE1, Table1Row, format_table1, table1_from_tables
 
@@ -21,3 +23,20 @@ def test_table1_from_tables_and_its_text():
     for r in rows:
         line = next(ln for ln in text.splitlines() if ln.split()[:1] == [str(r.n)])
         assert f"{r.r_min:.5f}" in line and f"{r.r_max:.5f}" in line and f"{r.r_min - r.paper_r_min:+.4f}" in line
+
+
+def test_printed_enclosures_are_rounded_outwards():
+    """outward() against exact decimal expansions: the printed interval contains the stored floats,
+    and is at most one unit of the last printed digit wider at each end."""
+    from decimal import Decimal
+
+    from generator.table1 import outward
+
+    rng = np.random.default_rng(5)
+    for lo in rng.uniform(0, 1, 500):
+        hi = lo + 4e-9
+        a, b = (Decimal(x) for x in outward(lo, hi)[1:-1].split(", "))
+        assert a <= Decimal(float(lo)) and Decimal(float(hi)) <= b
+        assert Decimal(float(lo)) - a < Decimal("1e-12") and b - Decimal(float(hi)) < Decimal("1e-12")
+    # the shipped Loop r_min of n = 7, 3.4e-13 above the printed 12 decimals when rounded to nearest
+    assert outward(0.355309276063, 0.35530928006344475) == "[0.355309276063, 0.355309280064]"
