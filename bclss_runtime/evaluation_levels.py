@@ -55,7 +55,7 @@ def isolation_region(conn, faces, rings):
     (r,) int64
     """
     F = conn.faces
-    m, n = F.shape[0], conn.n_vertices
+    n = conn.n_vertices
     near = np.zeros(n, dtype=bool)
     near[F[faces].ravel()] = True
     edges = conn.edges

@@ -156,7 +156,7 @@ def ring_modes(n, scheme):
     w = scheme_weights(n, scheme, ar)
     f = closed_forms()
     c_, C_, s_, nb_ = SYMBOLS
-    cols, lams = [], []
+    lams = []
 
     def pair(k):
         sig = w.sigma[k]

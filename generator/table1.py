@@ -94,29 +94,25 @@ def format_certified_table1(tables, valences=(5,) + tuple(range(7, 19))):
 
     lines = ["  n   r_min proven enclosure          paper   r_max proven enclosure          paper",
              "  --  ------------------------------  -----   ------------------------------  -----"]
+    def enclosures(n, scheme):
+        p = f"bclss/certificates/valence_{n:02d}/{scheme}"
+        try:
+            return tuple(outward(*(float(x) for x in tables.dataset(f"{p}/{b}"))) for b in ("r_min", "r_max"))
+        except (KeyError, TableError):
+            return None
+
     found = 0
     for n in valences:
-        p = f"bclss/certificates/valence_{n:02d}/bclss"
-        try:
-            lo1, hi1 = (float(x) for x in tables.dataset(f"{p}/r_min"))
-            lo2, hi2 = (float(x) for x in tables.dataset(f"{p}/r_max"))
-        except (KeyError, TableError):
+        if (e := enclosures(n, "bclss")) is None:
             continue
         found += 1
         pm, px = PAPER_TABLE1.get(n, (None, None))
         fmt = (lambda x: f"{x:.3f}") if pm is not None else (lambda x: "  -  ")
-        lines.append(f"  {n:2d}  {outward(lo1, hi1)}  {fmt(pm)}   {outward(lo2, hi2)}  {fmt(px)}")
+        lines.append(f"  {n:2d}  {e[0]}  {fmt(pm)}   {e[1]}  {fmt(px)}")
     if not found:
         raise TableError(f"{tables.path} holds no certificates: run bclss-tables certify")
-    loop = []
-    for n in (5,) + tuple(range(7, 25)):
-        p = f"bclss/certificates/valence_{n:02d}/loop"
-        try:
-            lo1, hi1 = (float(x) for x in tables.dataset(f"{p}/r_min"))
-            lo2, hi2 = (float(x) for x in tables.dataset(f"{p}/r_max"))
-        except (KeyError, TableError):
-            continue
-        loop.append(f"  {n:2d}  {outward(lo1, hi1)}          {outward(lo2, hi2)}")
+    loop = [f"  {n:2d}  {e[0]}          {e[1]}" for n in (5,) + tuple(range(7, 25))
+            if (e := enclosures(n, "loop")) is not None]
     if loop:
         lines += ["", "  Loop, for comparison (one ring; not in the paper's table):"] + loop
     lines.append("  (enclosures proven by interval arithmetic; verify with bclss-tables verify-certificates)")

@@ -18,6 +18,7 @@ from bclss_runtime.table_file import load_tables
 from generator.cell_certificates import proven_bound, verify_cell_certificates
 from generator.certificates import CertificateError
 from generator.cli import main
+from tests.generator.conftest import edited_copy as _edited, shipped_copy_after
 
 pytest.importorskip("flint")
 N = 5
@@ -26,10 +27,8 @@ P_B, P_C = f"{BOUNDS_GROUP}/valence_05/bclss", f"{PROOFS_GROUP}/valence_05/bclss
 
 @pytest.fixture(scope="module")
 def cell_file(tmp_path_factory, shipped_tables):
-    path = tmp_path_factory.mktemp("cells") / "t.h5"
-    shutil.copy(shipped_tables.path, path)
-    assert main(["certify-cells", "--valence", "5", "--workers", "2", "--tables", str(path)]) == 0
-    return path
+    return shipped_copy_after(tmp_path_factory.mktemp("cells"), shipped_tables,
+                              ["certify-cells", "--valence", "5", "--workers", "2"])
 
 
 @pytest.mark.slow
@@ -88,24 +87,6 @@ def test_proven_bounds_lie_below_and_above_finer_samples(cell_file):
     assert ell > 0.999 and hyp > 0.999  # measured 0.99965 and 0.99972
 
 
-def _edited(src, dst, path, change):
-    from generator.table_writer import write_tables
-
-    datasets = {}
-    with h5py.File(src, "r") as f:
-        def visit(name, obj):
-            if isinstance(obj, h5py.Dataset) and name != "contents":
-                datasets[name] = (obj[()], dict(obj.attrs))
-        f.visititems(visit)
-    if change is None:
-        del datasets[path]
-    else:
-        data, attrs = datasets[path]
-        datasets[path] = (change(data), attrs)
-    write_tables(dst, datasets, "edited copy")
-    return load_tables(dst)
-
-
 def _raised(x, c=40, by=1e-3):
     x = np.array(x)
     x[c] += by
@@ -156,7 +137,7 @@ def test_a_table_that_contradicts_a_bound_is_rejected(cell_file, tmp_path):
     lo = np.asarray(t.dataset(f"{P_B}/lo"))
     cells, _ = ring_cells(N, 1440)
     m = int(cells[7, 0])
-    bad = _edited(cell_file, tmp_path / "d.h5", f"bclss/valence_05/bclss/r_lo",
+    bad = _edited(cell_file, tmp_path / "d.h5", "bclss/valence_05/bclss/r_lo",
                   lambda x: np.where(np.arange(x.size) == m, lo[7] - 1e-6, x))
     with pytest.raises(CertificateError, match=r"sampled r_lo contradicts the proven lo\[7\]"):
         verify_cell_certificates(bad, log=lambda s: None)

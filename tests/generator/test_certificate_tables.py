@@ -1,15 +1,13 @@
 """bclss-tables certify / verify-certificates on a copy of the shipped table file."""
 
-import shutil
-
-import h5py
 import numpy as np
 import pytest
 
 from bclss_runtime.table_file import load_tables
-from generator.certificate_tables import certify_datasets, rewrite_with, verify_certificates
+from generator.certificate_tables import verify_certificates
 from generator.certificates import CertificateError
 from generator.cli import main
+from tests.generator.conftest import edited_copy as _edited, shipped_copy_after
 
 # the certify fixture: one certify run of n = 5, 22, 30 (about 15 s: n = 22's r_min enclosure is the
 # largest part) shared by the module
@@ -17,10 +15,8 @@ from generator.cli import main
 
 @pytest.fixture(scope="module")
 def certified_file(tmp_path_factory, shipped_tables):
-    path = tmp_path_factory.mktemp("cert") / "t.h5"
-    shutil.copy(shipped_tables.path, path)
-    assert main(["certify", "--valence", "5,22,30", "--scheme", "bclss", "--tables", str(path)]) == 0
-    return path
+    return shipped_copy_after(tmp_path_factory.mktemp("cert"), shipped_tables,
+                              ["certify", "--valence", "5,22,30", "--scheme", "bclss"])
 
 
 @pytest.mark.slow
@@ -34,20 +30,6 @@ def test_certify_then_verify_and_table1(certified_file, capsys):
     # the other datasets are unchanged
     a, b = load_tables(certified_file), load_tables()
     assert np.array_equal(a.get(7, "bclss", "W"), b.get(7, "bclss", "W"))
-
-
-def _edited(src, dst, path, change):
-    datasets = {}
-    with h5py.File(src, "r") as f:
-        def visit(name, obj):
-            if isinstance(obj, h5py.Dataset) and name != "contents":
-                datasets[name] = (obj[()], dict(obj.attrs))
-        f.visititems(visit)
-    data, attrs = datasets[path]
-    datasets[path] = (change(data), attrs)
-    from generator.table_writer import write_tables
-
-    write_tables(dst, datasets, "edited copy")
 
 
 @pytest.mark.slow
@@ -132,7 +114,7 @@ def test_every_flag_of_the_shipped_table_has_its_certificate(shipped_tables):
 def test_certified_table1_shows_loop_after_the_paper_valences(shipped_tables, capsys):
     """The shipped file holds Loop's enclosures for n = 5, 7..24 (certify --loop-bounds); table1
     --certified prints them, and each contains the table's sampled Loop r_min / r_max."""
-    if f"bclss/certificates/valence_05/loop/r_min" not in set(shipped_tables.dataset_names()):
+    if "bclss/certificates/valence_05/loop/r_min" not in set(shipped_tables.dataset_names()):
         pytest.skip("the shipped table file holds no Loop enclosures")
     assert main(["table1", "--certified", "--tables", str(shipped_tables.path)]) == 0
     out = capsys.readouterr().out

@@ -6,11 +6,9 @@ in sympy's cos), the exact subdivision matrix, the exact rational box-spline bas
 evaluated at rational sample points to 40 digits.
 """
 
-import mpmath
 import numpy as np
 import pytest
 import sympy as sp
-from flint import arb
 
 from generator.curvature_enclosure import box_geometry, e_forms, mode_derivatives
 from generator.eigenfunctions import refined_ring_net, ring_triangles

@@ -40,3 +40,23 @@ def test_printed_enclosures_are_rounded_outwards():
         assert Decimal(float(lo)) - a < Decimal("1e-12") and b - Decimal(float(hi)) < Decimal("1e-12")
     # the shipped Loop r_min of n = 7, 3.4e-13 above the printed 12 decimals when rounded to nearest
     assert outward(0.355309276063, 0.35530928006344475) == "[0.355309276063, 0.355309280064]"
+
+
+def test_certified_table1_rows_hold_the_tables_values_beside_the_paper():
+    """format_certified_table1 on the shipped file: one row per n = 5, 7..18, each printed
+    enclosure (rounded outwards) holding the table's sampled r_min / r_max, the paper's value
+    beside n <= 14."""
+    from generator.table1 import format_certified_table1
+
+    tables = load_tables()
+    text = format_certified_table1(tables).split("Loop, for comparison")[0]
+    rows = [ln.split() for ln in text.splitlines() if ln.strip()[:1].isdigit()]
+    assert [int(r[0]) for r in rows] == [5] + list(range(7, 19))
+    for r in rows:
+        n = int(r[0])
+        nums = " ".join(r[1:]).replace("[", " ").replace("]", " ").replace(",", " ").split()
+        lo1, hi1, paper1, lo2, hi2, paper2 = nums if n <= 14 else (nums[0], nums[1], None, nums[3], nums[4], None)
+        assert float(lo1) <= float(tables.get(n, "bclss", "r_min")) <= float(hi1), n
+        assert float(lo2) <= float(tables.get(n, "bclss", "r_max")) <= float(hi2), n
+        if n <= 14:
+            assert (float(paper1), float(paper2)) == PAPER[n]
