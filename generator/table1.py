@@ -81,9 +81,10 @@ def outward(lower, upper, digits=12):
             f"{Decimal(float(upper)).quantize(q, rounding=ROUND_CEILING)}]")
 
 
-def format_certified_table1(tables, valences=(5,) + tuple(range(7, 19))):
-    """Proven enclosures of r_min / r_max (bclss-tables certify) beside the paper's values,
-    then Loop's for n = 5, 7..24 where the file holds them (``certify --loop-bounds``).
+def format_certified_table1(tables, valences=(5,) + tuple(range(7, 25))):
+    """Proven enclosures of r_min / r_max (bclss-tables certify) beside the paper's values
+    (n = 5, 7..14; r_max = 1 for n >= 19, where a witness proves it), then Loop's for n = 5,
+    7..24 where the file holds them (``certify --loop-bounds``).
 
     Raises
     ------
@@ -92,28 +93,32 @@ def format_certified_table1(tables, valences=(5,) + tuple(range(7, 19))):
     """
     from bclss_runtime.errors import TableError
 
-    lines = ["  n   r_min proven enclosure          paper   r_max proven enclosure          paper",
-             "  --  ------------------------------  -----   ------------------------------  -----"]
-    def enclosures(n, scheme):
-        p = f"bclss/certificates/valence_{n:02d}/{scheme}"
-        try:
-            return tuple(outward(*(float(x) for x in tables.dataset(f"{p}/{b}"))) for b in ("r_min", "r_max"))
-        except (KeyError, TableError):
-            return None
+    names = set(tables.dataset_names())
 
-    found = 0
+    def enclosure(n, scheme, bound):
+        p = f"bclss/certificates/valence_{n:02d}/{scheme}"
+        if f"{p}/{bound}" in names:
+            return outward(*(float(x) for x in tables.dataset(f"{p}/{bound}")))
+        if bound == "r_max" and f"{p}/r_max_one_witness" in names:
+            return f"{'1 (witness: D > 0 at r = 1)':<32}"
+        return None
+
+    bar = "-" * 32
+    lines = [f"  n   {'r_min proven enclosure':<32}  paper   {'r_max proven enclosure':<32}  paper",
+             f"  --  {bar}  -----   {bar}  -----"]
     for n in valences:
-        if (e := enclosures(n, "bclss")) is None:
+        lo, hi = enclosure(n, "bclss", "r_min"), enclosure(n, "bclss", "r_max")
+        if lo is None or hi is None:
             continue
-        found += 1
         pm, px = PAPER_TABLE1.get(n, (None, None))
         fmt = (lambda x: f"{x:.3f}") if pm is not None else (lambda x: "  -  ")
-        lines.append(f"  {n:2d}  {e[0]}  {fmt(pm)}   {e[1]}  {fmt(px)}")
-    if not found:
+        lines.append(f"  {n:2d}  {lo}  {fmt(pm)}   {hi}  {fmt(px)}")
+    if len(lines) == 2:
         raise TableError(f"{tables.path} holds no certificates: run bclss-tables certify")
-    loop = [f"  {n:2d}  {e[0]}          {e[1]}" for n in (5,) + tuple(range(7, 25))
-            if (e := enclosures(n, "loop")) is not None]
+    loop = [f"  {n:2d}  {lo}          {hi}" for n in (5,) + tuple(range(7, 25))
+            if (lo := enclosure(n, "loop", "r_min")) is not None and (hi := enclosure(n, "loop", "r_max")) is not None]
     if loop:
         lines += ["", "  Loop, for comparison (one ring; not in the paper's table):"] + loop
-    lines.append("  (enclosures proven by interval arithmetic; verify with bclss-tables verify-certificates)")
+    lines.append("  (enclosures proven by interval arithmetic, printed rounded outwards; verify with "
+                 "bclss-tables verify-certificates)")
     return "\n".join(lines)

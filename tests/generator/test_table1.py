@@ -43,20 +43,23 @@ def test_printed_enclosures_are_rounded_outwards():
 
 
 def test_certified_table1_rows_hold_the_tables_values_beside_the_paper():
-    """format_certified_table1 on the shipped file: one row per n = 5, 7..18, each printed
+    """format_certified_table1 on the shipped file: one row per n = 5, 7..24, each printed
     enclosure (rounded outwards) holding the table's sampled r_min / r_max, the paper's value
-    beside n <= 14."""
+    beside n <= 14, r_max = 1 by a witness from n = 19 on."""
     from generator.table1 import format_certified_table1
 
     tables = load_tables()
     text = format_certified_table1(tables).split("Loop, for comparison")[0]
-    rows = [ln.split() for ln in text.splitlines() if ln.strip()[:1].isdigit()]
-    assert [int(r[0]) for r in rows] == [5] + list(range(7, 19))
-    for r in rows:
-        n = int(r[0])
-        nums = " ".join(r[1:]).replace("[", " ").replace("]", " ").replace(",", " ").split()
-        lo1, hi1, paper1, lo2, hi2, paper2 = nums if n <= 14 else (nums[0], nums[1], None, nums[3], nums[4], None)
-        assert float(lo1) <= float(tables.get(n, "bclss", "r_min")) <= float(hi1), n
-        assert float(lo2) <= float(tables.get(n, "bclss", "r_max")) <= float(hi2), n
+    rows = [ln for ln in text.splitlines() if ln.strip()[:1].isdigit()]
+    assert [int(r.split()[0]) for r in rows] == [5] + list(range(7, 25))
+    for row in rows:
+        n = int(row.split()[0])
+        parts = row.replace("[", " ").replace("]", " ").replace(",", " ").split()
+        assert float(parts[1]) <= float(tables.get(n, "bclss", "r_min")) <= float(parts[2]), n
         if n <= 14:
-            assert (float(paper1), float(paper2)) == PAPER[n]
+            assert (float(parts[3]), float(parts[6])) == PAPER[n]
+        if n <= 18:
+            lo, hi = float(parts[-3]), float(parts[-2])  # the r_max enclosure, before the paper column
+            assert lo <= float(tables.get(n, "bclss", "r_max")) <= hi, n
+        else:
+            assert "1 (witness: D > 0 at r = 1)" in row and float(tables.get(n, "bclss", "r_max")) == 1.0
