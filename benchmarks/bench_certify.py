@@ -97,7 +97,8 @@ def main():
     from bclss_runtime.table_file import load_tables
     from generator.certificates import check_leaves, decode, roots_for
     from generator.certificate_tables import FLAG_BOXES, MAX_BOXES, WIDTHS
-    from generator.certify import certify_bound, prove
+    from generator.bound_certificates import certify_bound
+    from generator.certify import prove
     from generator.cli import parse_valences
     from generator.enclosures import patch_polynomials
     from generator.shape_chart import valence_chart

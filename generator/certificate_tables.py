@@ -28,7 +28,8 @@ import time
 import numpy as np
 
 from .certificates import CertificateError, check_leaves, decode, roots_for
-from .certify import certify_bound, d_at_arb, prove
+from .bound_certificates import certify_bound, d_at_arb
+from .certify import prove
 from .enclosures import ARB_PREC, patch_polynomials
 from .table1 import outward
 
@@ -51,7 +52,7 @@ def structure_witness(n, scheme, at, kind):
     ``at`` is the table's attaining point (tri, x1, x2, theta, s, t). Returns the witness
     array, or None when the sign is not proven there.
     """
-    from .certify import _uv
+    from .bound_certificates import _uv
 
     poly = patch_polynomials(n, scheme)
     tri, u, v = _uv(poly, at)
@@ -70,7 +71,7 @@ def certify_valence(n, scheme, tables, bounds=True):
     p = _prefix(n, scheme)
     out, notes = {}, []
     poly = patch_polynomials(n, scheme)
-    from .certify import _uv
+    from .bound_certificates import _uv
 
     t_, u_, v_ = _uv(poly, [0, 0.25, 0.25])
     sign = 1 if d_jacobian_sign(poly, t_, u_, v_) > 0 else -1

@@ -1,4 +1,4 @@
-"""Certified bounds: branch and bound over (patch box x theta x r) and rigorous witnesses.
+"""Certified bounds: branch and bound over (patch box x theta x r).
 
 What is proven (docs/certified_bounds.md). One sector's 12 patches with theta over the
 whole circle stand for the whole spline ring (segment j is segment 0 with Psi turned by
@@ -9,7 +9,8 @@ and one ring for the whole neighbourhood (mu = lambda^2, BCLSS). Then
   r in [0, lower], i.e. h(t) = D(alpha + t beta) > 0 for t = r/(1 - r) in [0, T]
   (:func:`prove`, kind "min");
 - r_min <= upper: a witness (patch, u, v, theta) where D < 0 at r = upper, evaluated in
-  arb balls (:func:`witness`), so r = upper is not elliptic at that theta;
+  arb balls (:func:`generator.bound_certificates.witness`), so r = upper is not elliptic at
+  that theta;
 - r_max <= upper: D < 0 for every theta, point and r in [upper, 1], i.e.
   -D(beta + s alpha) > 0 for s = (1 - r)/r in [0, S] (kind "max");
 - r_max >= lower: a witness with D > 0 at r = lower.
@@ -33,15 +34,12 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from flint import arb, ctx
 
-from .curvature_enclosure import (box_forms, definite_lower, e_forms, flag_forms, jacobian_lower, quadratic_parts,
+from .curvature_enclosure import (box_forms, definite_lower, flag_forms, jacobian_lower, quadratic_parts,
                                   split_dimension, taylor2_square, taylor_lower, taylor_lower_t, theta_free_parts)
-from .enclosures import ARB_PREC, evaluate_point_arb, patch_polynomials
 from .interval_arrays import point
 
-__all__ = ["ROOTS", "Boxes", "root_boxes", "test_boxes", "cell_ranges", "test_jacobian", "prove", "ProofResult",
-           "d_at_arb", "witness", "certify_bound", "BoundCertificate"]
+__all__ = ["ROOTS", "Boxes", "root_boxes", "test_boxes", "cell_ranges", "test_jacobian", "prove", "ProofResult"]
 
 ROOTS = 12
 """Root boxes: patch t (0..11) x the whole square x the whole circle x the whole t range."""
@@ -409,106 +407,3 @@ def _box_str(bx, k):
 def _fail(msg, t0, bx, k):
     return ProofResult(False, np.zeros(0, np.uint8), 0, int(bx.L[k].sum()), msg, time.process_time() - t0,
                        (int(bx.tri[k]), bx.L[k].tolist(), bx.i[k].tolist()))
-
-
-def d_at_arb(poly, tri, u, v, theta, r):
-    """D at one point, angle and r, as an arb ball (c = (1 - r, r cos theta, r sin theta)).
-
-    ``u``, ``v``, ``theta``, ``r`` are floats (exact binary values).
-    """
-    ctx.prec = ARB_PREC
-    d = evaluate_point_arb(poly, tri, u, v)
-    th, rr = arb(theta), arb(r)
-    c = (1 - rr, rr * th.cos(), rr * th.sin())
-    Z = {k: c[0] * d[2][k] + c[1] * d[3][k] + c[2] * d[4][k] for k in d[0]}
-    e, _ = e_forms(d[0], d[1], Z)
-    return e[0] * e[2] - e[1] * e[1]
-
-
-def witness(poly, tri, u, v, theta, r0, kind, max_tries=60):
-    """The nearest float r beyond ``r0`` with the witness sign, proven in arb.
-
-    kind "min": smallest tried r >= r0 with D(r) < 0 (so r_min <= r); kind "max":
-    largest tried r <= r0 with D(r) > 0 (so r_max >= r). Steps double from 1e-16.
-
-    Returns
-    -------
-    r : float or None
-    ball : arb
-        D at r (None when no step up to ``max_tries`` doublings gives the sign).
-    """
-    step = 1e-16
-    for _ in range(max_tries):
-        r = r0 + step if kind == "min" else r0 - step
-        D = d_at_arb(poly, tri, u, v, theta, r)
-        if (kind == "min" and D < 0) or (kind == "max" and D > 0):
-            return float(r), D
-        step *= 2
-    return None, None
-
-
-@dataclass
-class BoundCertificate:
-    """Certified enclosure of one bound (r_min or r_max) of one valence and scheme."""
-
-    n: int
-    scheme: str
-    kind: str  # "min" or "max"
-    lower: float
-    upper: float
-    T: float  # t (kind min) or s (kind max) range of the proof
-    witness: tuple  # (patch, u, v, theta, r)
-    proof: ProofResult
-    shipped: float
-
-
-def _uv(poly, at):
-    t, x1, x2 = int(at[0]), float(at[1]), float(at[2])
-    if poly.tris[t][0] == "down":
-        return t, 1.0 - x1, 1.0 - x2
-    return t, x1, x2
-
-
-def certify_bound(n, scheme, kind, shipped, at, widths=(4e-9, 4e-8, 4e-7, 4e-6), **kw):
-    """Enclose r_min (kind "min") or r_max ("max") of valence ``n``.
-
-    Parameters
-    ----------
-    shipped : float
-        The table's value; ``at`` its attaining point (tri, x1, x2, theta, s, t).
-    widths : sequence of float
-        Target enclosure widths tried in turn until the proof succeeds.
-
-    Returns
-    -------
-    BoundCertificate or None
-        None when no witness or no proof was found (with the last failure printed
-        by the caller from the returned attempts).
-    """
-    poly = patch_polynomials(n, scheme)
-    tri, u, v = _uv(poly, at)
-    theta = float(at[3])
-    r_w, _ = witness(poly, tri, u, v, theta, shipped, kind)
-    if r_w is None:
-        raise ArithmeticError(f"n = {n} {scheme}: no witness near the shipped r_{kind} = {shipped!r}")
-    ctx.prec = ARB_PREC
-    last = None
-    for w in widths:
-        if kind == "min":
-            r_b = r_w - w
-            T = float(r_b / (1 - r_b))
-            res = prove(poly, "min", T, **kw)
-            if res.ok:
-                t = arb(T)
-                lower = float(np.nextafter(float((t / (1 + t)).lower()), -np.inf))
-                return BoundCertificate(n, scheme, kind, lower, r_w, T, (tri, u, v, theta, r_w), res, shipped)
-        else:
-            r_b = r_w + w
-            S = float((1 - r_b) / r_b)
-            res = prove(poly, "max", S, **kw)
-            if res.ok:
-                s = arb(S)
-                upper = float(np.nextafter(float((1 / (1 + s)).upper()), np.inf))
-                return BoundCertificate(n, scheme, kind, r_w, upper, S, (tri, u, v, theta, r_w), res, shipped)
-        last = res
-    raise ArithmeticError(f"n = {n} {scheme}: no proof of r_{kind} for widths {widths}: {last.failure}")

@@ -13,7 +13,8 @@ from tests.conftest import FULL
 
 from generator.certificates import CertificateError, check_leaves, check_tiling, decode, roots_for
 from generator.certificate_tables import structure_witness
-from generator.certify import certify_bound, d_at_arb, prove
+from generator.bound_certificates import certify_bound, d_at_arb
+from generator.certify import prove
 from generator.enclosures import patch_polynomials
 
 # every BCLSS valence with a bound strictly inside (0, 1): r_min for n <= 24, r_max for n <= 18

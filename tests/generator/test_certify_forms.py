@@ -112,7 +112,7 @@ def test_definite_form_refutes_where_some_theta_is_elliptic(shipped_tables):
     definite at that point; a point box there has a negative upper bound of -M11 or det M."""
     n = 19
     at = np.asarray(shipped_tables.get(n, "bclss", "r_max_at"), dtype=float)
-    from generator.certify import _uv
+    from generator.bound_certificates import _uv
 
     poly = patch_polynomials(n, "bclss")
     tri, u, v = _uv(poly, at)
@@ -129,7 +129,7 @@ def test_square_frame_form_stays_inside_the_patch(L, shipped_tables):
     edge. At r = r_max + 1e-6, over boxes on that edge, the form in (s, tau) is positive (and
     below every sample), while the same form over the box's (u, v) rectangle, which reaches
     beyond the edge, is negative: what kept Loop's r_max from closing."""
-    from generator.certify import _uv
+    from generator.bound_certificates import _uv
     from generator.interval_arrays import point
     from generator.taylor_forms import _taylor2, taylor2_square
 
