@@ -38,3 +38,12 @@ def edited_copy(src, dst, path, change):
         datasets[path] = (change(data), attrs)
     write_tables(dst, datasets, "edited copy")
     return load_tables(dst)
+
+
+def without_groups(path, *groups):
+    """Rewrite the table file at ``path`` without the digest ``groups`` (a test's scope: e.g.
+    no cell certificates, whose re-proof takes 74 s CPU, where only claims are checked)."""
+    from generator.certificate_tables import rewrite_with
+
+    rewrite_with(path, {}, "test fixture: " + ", ".join(groups) + " removed", groups=groups)
+    return path

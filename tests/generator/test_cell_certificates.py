@@ -18,7 +18,7 @@ from bclss_runtime.table_file import load_tables
 from generator.cell_certificates import proven_bound, verify_cell_certificates
 from generator.certificates import CertificateError
 from generator.cli import main
-from tests.generator.conftest import edited_copy as _edited, shipped_copy_after
+from tests.generator.conftest import edited_copy as _edited, shipped_copy_after, without_groups
 
 pytest.importorskip("flint")
 N = 5
@@ -45,7 +45,8 @@ def test_certify_cells_proves_every_cell_and_keeps_the_rest(cell_file, shipped_t
     assert t.attrs["command"].endswith(f"&& bclss-tables certify-cells --valence 5 --workers 2 --tables {cell_file}")
     assert verify_cell_certificates(t, log=lambda s: None) == 288
     capsys.readouterr()
-    assert main(["verify-certificates", "--workers", "2", "--tables", str(cell_file)]) == 0
+    scoped = without_groups(shutil.copy(cell_file, cell_file.parent / "scoped.h5"), "bclss/certificates")
+    assert main(["verify-certificates", "--workers", "2", "--tables", str(scoped)]) == 0  # cells only: 424 claims 190 s
     out = capsys.readouterr().out
     assert "n = 5 bclss cells: 144 lower and 144 upper bounds of 144 cells verified" in out
     assert "; 288 cell bounds verified too)" in out.splitlines()[-1]

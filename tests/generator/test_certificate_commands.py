@@ -9,7 +9,9 @@ import h5py
 import numpy as np
 import pytest
 
+from bclss_runtime.cell_bounds import BOUNDS_GROUP, PROOFS_GROUP
 from generator.cli import main
+from tests.generator.conftest import without_groups
 
 pytest.importorskip("flint")
 
@@ -38,6 +40,7 @@ def test_certify_loop_bounds_with_workers(shipped_tables, tmp_path, capsys):
     with h5py.File(path, "r") as f:
         assert list(f["bclss/certificates"]) == ["valence_05"]  # the group is replaced, not merged
         assert list(f["bclss/certificates/valence_05"]) == ["loop"]
+    without_groups(path, BOUNDS_GROUP, PROOFS_GROUP)  # the claims only (the cells: test_cell_certificates)
     assert main(["verify-certificates", "--quiet", "--tables", str(path)]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert len(out) == 1 and out[0].startswith(f"5 certified claims verified in {path} (")  # --quiet: the total only

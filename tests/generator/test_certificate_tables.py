@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from bclss_runtime.table_file import load_tables
-from generator.certificate_tables import rewrite_with, verify_certificates
+from generator.certificate_tables import verify_certificates
 from generator.certificates import CertificateError
 from generator.cli import main
-from tests.generator.conftest import edited_copy as _edited, shipped_copy_after
+from tests.generator.conftest import edited_copy as _edited, shipped_copy_after, without_groups
 
 # the certify fixture: one certify run of n = 5, 22, 30 (about 15 s: n = 22's r_min enclosure is the
 # largest part) shared by the module, without the cell groups (whose re-proof, 74 s CPU, is
@@ -20,8 +20,7 @@ def certified_file(tmp_path_factory, shipped_tables):
 
     path = shipped_copy_after(tmp_path_factory.mktemp("cert"), shipped_tables,
                               ["certify", "--valence", "5,22,30", "--scheme", "bclss"])
-    rewrite_with(path, {}, "test fixture: cell groups removed", groups=(BOUNDS_GROUP, PROOFS_GROUP))
-    return path
+    return without_groups(path, BOUNDS_GROUP, PROOFS_GROUP)
 
 
 @pytest.mark.slow
