@@ -114,12 +114,6 @@ class CellBounds:
     hi: np.ndarray
     factors: object = None
 
-    def cells_at(self, theta):
-        """Ring cell of each angle (radians, any real; NaN gives cell 0)."""
-        G = self.grid
-        k = np.floor(np.nan_to_num(np.asarray(theta, np.float64)) * (G / _TWO_PI)).astype(np.int64) % G
-        return ring_cells(self.n, G)[1][k]
-
     def extremes(self, theta, theta_err):
         """Smallest lo and largest hi over the cells meeting [theta - err, theta + err].
 
@@ -237,24 +231,12 @@ def certify_rows(bounds, which, r, theta, r_err, theta_err, flipped):
     elliptic, hyperbolic : (k,) bool arrays
     """
     which = np.asarray(which, np.int64)
-    grids = np.array([b.grid for b in bounds], np.float64)
-    starts = np.concatenate([[0], np.cumsum(grids[:-1])]).astype(np.int64)
-    lo_all = np.concatenate([b._full[0] for b in bounds])
-    hi_all = np.concatenate([b._full[1] for b in bounds])
-    G = grids[which]
-    x = theta * (G / _TWO_PI)
-    k = np.floor(x)
-    f = x - k
-    w = theta_err * (G / _TWO_PI) + _BORDER
-    near = ~(np.isfinite(x) & (theta_err < np.pi)) | (f < w) | (f > 1.0 - w) | flipped
-    kk = np.where(near, 0.0, k).astype(np.int64) % G.astype(np.int64) + starts[which]
-    lo, hi = lo_all[kk], hi_all[kk]
-    for j in np.unique(which[near]).tolist():  # rows that may meet two cells or more: per valence
-        i = np.flatnonzero(near & (which == j))
-        lo[i], hi[i] = bounds[j]._lookup(theta[i], theta_err[i], flipped[i])
-    with np.errstate(invalid="ignore"):
-        ok = np.isfinite(r) & np.isfinite(r_err)
-        return ok & (r + r_err < lo), ok & (r - r_err > hi)
+    elliptic = np.zeros(which.size, bool)
+    hyperbolic = np.zeros(which.size, bool)
+    for j in np.unique(which).tolist():
+        i = np.flatnonzero(which == j)
+        elliptic[i], hyperbolic[i] = bounds[j].certify(r[i], theta[i], r_err[i], theta_err[i], flipped[i])
+    return elliptic, hyperbolic
 
 
 def has_cell_bounds(tables, n, scheme="bclss"):

@@ -1,7 +1,7 @@
 """Certified classes: the elliptic / hyperbolic vertices that the proven cell bounds cover.
 
 :attr:`bclss_runtime.classification.Classification.certified` (and ``r_error``,
-``theta_error``) are computed here, on first access, from the classification's own arrays:
+``theta_error``) come from here, on first access, computed from the classification's own arrays:
 rigorous error bounds of each vertex's (r, theta) (:mod:`bclss_runtime.polar_errors`) and
 the proven per-cell bounds of its valence (:mod:`bclss_runtime.cell_bounds`). Computing
 them only when asked keeps :func:`~bclss_runtime.classification.classify` as fast as
@@ -16,11 +16,10 @@ from .polar_errors import polar_error_bounds
 __all__ = ["certify_classes", "merged_proof"]
 
 _CHUNK = 8192  # rows per batch: bounds the copies and temporaries
-_ELLIPTIC, _HYPERBOLIC = 2, 0  # classification.ELLIPTIC, HYPERBOLIC
 
 
-def certify_classes(valence, level, d, h, r, theta, code, proof):
-    """Which classes are proven, and the error bounds of (r, theta).
+def certify_classes(valence, level, d, h, r, theta, proof):
+    """Where an elliptic or a hyperbolic class is proven, and the error bounds of (r, theta).
 
     Parameters
     ----------
@@ -29,8 +28,6 @@ def certify_classes(valence, level, d, h, r, theta, code, proof):
     d : (k, 6, 3) float64 array
     h : (k, 3) float64 array
     r, theta : (k,) float64 arrays
-    code : (k,) int8 array
-        Classification codes.
     proof : tuple or None
         (dict valence -> :class:`~bclss_runtime.cell_bounds.CellBounds`, R) with R a bound
         on every coordinate of every ring: the mesh's largest |coordinate| (one number per
@@ -39,19 +36,20 @@ def certify_classes(valence, level, d, h, r, theta, code, proof):
 
     Returns
     -------
-    certified : (k,) bool array
-        Elliptic (hyperbolic) and every (r, theta) within the error bounds lies in the
-        proven elliptic (hyperbolic) region of the cells it meets.
+    elliptic, hyperbolic : (k,) bool arrays
+        Every (r, theta) within the error bounds lies in the proven elliptic (hyperbolic)
+        region of the cells it meets (the caller compares with the row's class).
     r_error, theta_error : (k,) float64 arrays
         Bounds on |r - r*| and on the angle between theta and theta*; NaN for rows of
         valences without cell bounds and for rows without (r, theta).
     """
     k = len(r)
-    certified = np.zeros(k, bool)
+    elliptic = np.zeros(k, bool)
+    hyperbolic = np.zeros(k, bool)
     r_error = np.full(k, np.nan)
     theta_error = np.full(k, np.nan)
     if proof is None or not proof[0]:
-        return certified, r_error, theta_error
+        return elliptic, hyperbolic, r_error, theta_error
     bounds, R = proof
     ns = sorted(bounds)
     rows = np.flatnonzero(np.isin(valence, ns) & np.isfinite(r))
@@ -60,13 +58,12 @@ def certify_classes(valence, level, d, h, r, theta, code, proof):
     which = np.searchsorted(ns, valence[rows])
     for a in range(0, rows.size, _CHUNK):
         sub, j = rows[a:a + _CHUNK], which[a:a + _CHUNK]
-        rr, tt, cc = r[sub], theta[sub], code[sub]
+        rr = r[sub]
         r_err, th_err, flipped = polar_error_bounds(d[sub], h[sub], rr, R, level[sub] == 1, factors[j])
-        ell, hyp = certify_rows(cells, j, rr, tt, r_err, th_err, flipped)
-        certified[sub] = ((cc == _ELLIPTIC) & ell) | ((cc == _HYPERBOLIC) & hyp)
+        elliptic[sub], hyperbolic[sub] = certify_rows(cells, j, rr, theta[sub], r_err, th_err, flipped)
         r_error[sub] = r_err
         theta_error[sub] = th_err
-    return certified, r_error, theta_error
+    return elliptic, hyperbolic, r_error, theta_error
 
 
 def merged_proof(a, b):

@@ -131,8 +131,10 @@ class Classification:
 
     @cached_property
     def _certification(self):
-        return certify_classes(self.valence, self.level, self.d, self.h, self.r, self.theta, self.code,
-                               self._proof)
+        elliptic, hyperbolic, r_error, theta_error = certify_classes(self.valence, self.level, self.d, self.h,
+                                                                     self.r, self.theta, self._proof)
+        certified = ((self.code == ELLIPTIC) & elliptic) | ((self.code == HYPERBOLIC) & hyperbolic)
+        return certified, r_error, theta_error
 
     certified = property(lambda self: self._certification[0], doc="(k,) bool (class docstring)")
     r_error = property(lambda self: self._certification[1], doc="(k,) float64 (class docstring)")

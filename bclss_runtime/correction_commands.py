@@ -111,7 +111,7 @@ def _cmd_classify(args):
         cert = "yes" if cls.certified[i] else "-"
         print(f"{int(cls.vertex[i]):>7} {int(cls.valence[i]):>3} {CLASS_NAMES[cls.code[i]]:<12} {g(cls.r[i])} "
               f"{g(cls.theta[i], deg=True)} {g(cls.margin[i], 9)}{mark}{int(cls.level[i]):>3} {cert:>4} {cls.note[i]}")
-    decided = int(np.isin(cls.code, (0, 2)).sum())  # hyperbolic, elliptic
+    decided = int(_decided(cls).sum())
     missing = _uncertifiable(cls)
     print("summary: " + ", ".join(f"{k} {v}" for k, v in counts.items())
           + f"; near a boundary {int(near.sum())}; certified {int(cls.certified.sum())} of {decided} elliptic or "
@@ -119,10 +119,16 @@ def _cmd_classify(args):
     return 0
 
 
+def _decided(cls):
+    """(k,) bool: the elliptic and hyperbolic rows (the classes ``certified`` can prove)."""
+    from .classification import ELLIPTIC, HYPERBOLIC
+
+    return np.isin(cls.code, (HYPERBOLIC, ELLIPTIC))
+
+
 def _uncertifiable(cls):
     """Valences of elliptic / hyperbolic vertices for which the tables hold no proven cell bounds."""
-    decided = np.isin(cls.code, (0, 2))
-    return sorted({int(n) for n in cls.valence[decided & np.isnan(cls.r_error)]})
+    return sorted({int(n) for n in cls.valence[_decided(cls) & np.isnan(cls.r_error)]})
 
 
 def _near():

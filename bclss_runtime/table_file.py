@@ -213,8 +213,7 @@ class Tables:
 
     def has(self, n, scheme, name):
         """True when dataset ``name`` exists for valence n and scheme (reads no group)."""
-        entry = self._groups.get(valence_group(n, scheme))
-        return entry is not None and name in entry[1]
+        return self.has_dataset(f"{valence_group(n, scheme)}/{name}")
 
     def chart_valences(self, scheme="bclss"):
         """Sorted valences whose group carries the chart data
@@ -340,13 +339,9 @@ class Tables:
     # ---- internals ----
 
     def _group_holding(self, path):
-        try:
-            group = group_of(path)
-        except ValueError:
-            group = None
-        if group not in self._groups or path[len(group) + 1:] not in self._groups[group][1]:
+        if not self.has_dataset(path):
             raise TableError(f"{self.path} has no dataset {path!r}")
-        return group
+        return group_of(path)
 
     def _load(self, group):
         with self._lock:

@@ -15,7 +15,7 @@ from .certify import ProofResult, prove
 from .curvature_enclosure import e_forms
 from .enclosures import ARB_PREC, evaluate_point_arb, patch_polynomials
 
-__all__ = ["d_at_arb", "witness", "certify_bound", "BoundCertificate"]
+__all__ = ["d_at_arb", "witness", "proven_bound", "certify_bound", "BoundCertificate"]
 
 
 def d_at_arb(poly, tri, u, v, theta, r):
@@ -52,6 +52,16 @@ def witness(poly, tri, u, v, theta, r0, kind, max_tries=60):
             return float(r), D
         step *= 2
     return None, None
+
+
+def proven_bound(kind, rng):
+    """The bound a range proves, rounded outwards: lower bound of T/(1+T) (kind "min"),
+    upper bound of 1/(1+S) ("max"), in arb balls."""
+    ctx.prec = ARB_PREC
+    x = arb(float(rng))
+    if kind == "min":
+        return float(np.nextafter(float((x / (1 + x)).lower()), -np.inf))
+    return float(np.nextafter(float((1 / (1 + x)).upper()), np.inf))
 
 
 @dataclass
@@ -98,7 +108,6 @@ def certify_bound(n, scheme, kind, shipped, at, widths=(4e-9, 4e-8, 4e-7, 4e-6),
     r_w, _ = witness(poly, tri, u, v, theta, shipped, kind)
     if r_w is None:
         raise ArithmeticError(f"n = {n} {scheme}: no witness near the shipped r_{kind} = {shipped!r}")
-    ctx.prec = ARB_PREC
     last = None
     for w in widths:
         if kind == "min":
@@ -106,16 +115,14 @@ def certify_bound(n, scheme, kind, shipped, at, widths=(4e-9, 4e-8, 4e-7, 4e-6),
             T = float(r_b / (1 - r_b))
             res = prove(poly, "min", T, **kw)
             if res.ok:
-                t = arb(T)
-                lower = float(np.nextafter(float((t / (1 + t)).lower()), -np.inf))
-                return BoundCertificate(n, scheme, kind, lower, r_w, T, (tri, u, v, theta, r_w), res, shipped)
+                return BoundCertificate(n, scheme, kind, proven_bound("min", T), r_w, T, (tri, u, v, theta, r_w),
+                                        res, shipped)
         else:
             r_b = r_w + w
             S = float((1 - r_b) / r_b)
             res = prove(poly, "max", S, **kw)
             if res.ok:
-                s = arb(S)
-                upper = float(np.nextafter(float((1 / (1 + s)).upper()), np.inf))
-                return BoundCertificate(n, scheme, kind, r_w, upper, S, (tri, u, v, theta, r_w), res, shipped)
+                return BoundCertificate(n, scheme, kind, r_w, proven_bound("max", S), S, (tri, u, v, theta, r_w),
+                                        res, shipped)
         last = res
     raise ArithmeticError(f"n = {n} {scheme}: no proof of r_{kind} for widths {widths}: {last.failure}")

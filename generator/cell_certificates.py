@@ -38,11 +38,12 @@ import numpy as np
 
 from bclss_runtime.cell_bounds import BOUNDS_GROUP, PROOFS_GROUP, ring_cells
 
-from .certificates import CertificateError, check_leaves, decode
-from .certify import prove, root_boxes
-from .enclosures import ARB_PREC, patch_polynomials
+from .certificates import CertificateError, check_leaves, decode, stored_items
+from .bound_certificates import proven_bound
+from .certify import prove, root_boxes, theta_cells
+from .enclosures import patch_polynomials
 
-__all__ = ["DELTAS", "BOXES_PER_PROOF", "MAX_RETRIES", "sampled_extremes", "proven_bound", "certify_cells",
+__all__ = ["DELTAS", "BOXES_PER_PROOF", "MAX_RETRIES", "sampled_extremes", "certify_cells",
            "cell_datasets", "certify_cell_datasets", "verify_cell_certificates"]
 
 DELTAS = (1e-4, 1e-3, 1e-2)
@@ -102,23 +103,6 @@ def _bound_of(kind, target):
     return rng, proven_bound(kind, rng)
 
 
-def proven_bound(kind, rng):
-    """The bound a range proves, rounded outwards: lower bound of T/(1+T) (kind "min"),
-    upper bound of 1/(1+S) ("max"), in arb balls."""
-    from flint import arb, ctx
-
-    ctx.prec = ARB_PREC
-    x = arb(float(rng))
-    if kind == "min":
-        return float(np.nextafter(float((x / (1 + x)).lower()), -np.inf))
-    return float(np.nextafter(float((1 / (1 + x)).upper()), np.inf))
-
-
-def _box_cells(L, i, grid):
-    """The cells 2 pi [m, m+1] / grid that the theta box 2 pi [i, i+1] / 2^L meets."""
-    return np.arange((i * grid) >> L, (((i + 1) * grid - 1) >> L) + 1)
-
-
 def _certify_kind(poly, kind, n, samp, grid, deltas, log):
     """Prove one kind over the whole circle, every cell with its own range.
 
@@ -159,7 +143,8 @@ def _certify_kind(poly, kind, n, samp, grid, deltas, log):
             used = np.where(step >= 0, np.asarray(deltas)[np.maximum(step, 0)], np.nan)
             return T_ring[cell_of], res.tree, res.leaves, used, scale, attempts
         _, Lb, ib = res.failed_box
-        hit = np.unique(cell_of[_box_cells(Lb[2], ib[2], grid)])
+        first, last = theta_cells(Lb[2], ib[2], grid)
+        hit = np.unique(cell_of[np.arange(first[0], last[0] + 1)])
         # stuck far below the ranges (t < half of them): no margin helps, claim nothing there
         claimed = T_ring[hit][T_ring[hit] > 0]
         at_zero = res.failure.startswith("undecided") and scale * (ib[3] + 1) / 2.0 ** Lb[3] < 0.5 * claimed.min()
@@ -311,8 +296,7 @@ def verify_cell_certificates(tables, log=print, workers=1):
     CertificateError
         The first claim that fails, named (valence, kind, cell).
     """
-    names = [k for k in tables.dataset_names() if k.startswith(BOUNDS_GROUP + "/")]
-    keys = sorted({tuple(k[len(BOUNDS_GROUP) + 1:].split("/")[:2]) for k in names})
+    keys = list(stored_items(tables, BOUNDS_GROUP))
     if workers > 1 and keys:
         from concurrent.futures import ProcessPoolExecutor
 

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from .certificates import CertificateError, check_leaves, decode, roots_for
+from .certificates import CertificateError, check_leaves, decode, roots_for, stored_items
 from .bound_certificates import certify_bound, d_at_arb
 from .certify import prove
 from .enclosures import ARB_PREC, patch_polynomials
@@ -181,13 +181,10 @@ def verify_certificates(tables, log=print):
     """
     from flint import arb, ctx
 
-    names = [k for k in tables.dataset_names() if k.startswith(GROUP + "/")]
-    keys = sorted({tuple(k[len(GROUP) + 1:].split("/")[:2]) for k in names})
     checked = 0
-    for vkey, scheme in keys:
+    for (vkey, scheme), have in stored_items(tables, GROUP).items():
         n = int(vkey.split("_")[1])
         p = f"{GROUP}/{vkey}/{scheme}"
-        have = {k[len(p) + 1:] for k in names if k.startswith(p + "/")}
         poly = patch_polynomials(n, scheme)
         t0 = time.process_time()
         where = f"n = {n} {scheme}"

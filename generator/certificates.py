@@ -13,11 +13,28 @@ import numpy as np
 
 from .certify import DIMS, Boxes, root_boxes
 
-__all__ = ["CertificateError", "decode", "check_tiling", "check_leaves"]
+__all__ = ["CertificateError", "stored_items", "decode", "check_tiling", "check_leaves"]
 
 
 class CertificateError(ValueError):
     """A certificate does not prove its claim (named in the message)."""
+
+
+def stored_items(tables, group):
+    """The datasets a certificate group stores, per valence and scheme.
+
+    Returns
+    -------
+    dict
+        ``(valence_NN, scheme) -> set of item names`` (paths below ``group/valence_NN/scheme``),
+        in sorted key order.
+    """
+    out = {}
+    for name in tables.dataset_names():
+        if name.startswith(group + "/"):
+            vkey, scheme, *item = name[len(group) + 1:].split("/")
+            out.setdefault((vkey, scheme), set()).add("/".join(item))
+    return dict(sorted(out.items()))
 
 
 def decode(tree, roots):

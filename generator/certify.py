@@ -39,7 +39,7 @@ from .curvature_enclosure import (box_forms, definite_lower, flag_forms, jacobia
                                   split_dimension, taylor2_square, taylor_lower, taylor_lower_t, theta_free_parts)
 from .interval_arrays import point
 
-__all__ = ["ROOTS", "Boxes", "root_boxes", "test_boxes", "cell_ranges", "test_jacobian", "prove", "ProofResult"]
+__all__ = ["ROOTS", "Boxes", "root_boxes", "test_boxes", "theta_cells", "cell_ranges", "test_jacobian", "prove", "ProofResult"]
 
 ROOTS = 12
 """Root boxes: patch t (0..11) x the whole square x the whole circle x the whole t range."""
@@ -166,6 +166,23 @@ def test_boxes(poly, boxes, kind, T, t_scale=None):
     return proven, refuted, split
 
 
+def theta_cells(L, i, G):
+    """First and last of the cells 2 pi [m, m+1] / G that the theta boxes 2 pi [i, i+1] / 2^L meet.
+
+    Returns
+    -------
+    first, last : (N,) int64 arrays
+        floor(i G / 2^L) and ceil((i + 1) G / 2^L) - 1, exact (in Python integers where
+        (i + 1) G could overflow int64).
+    """
+    L, i = np.atleast_1d(np.asarray(L, np.int64)), np.atleast_1d(np.asarray(i, np.int64))
+    if L.size and int(L.max()) + int(G).bit_length() > 62:
+        first = np.array([(int(x) * G) >> int(y) for x, y in zip(i, L)], np.int64)
+        last = np.array([((int(x) + 1) * G - 1) >> int(y) for x, y in zip(i, L)], np.int64)
+        return first, last
+    return (i * G) >> L, ((i + 1) * G - 1) >> L
+
+
 def cell_ranges(T, L, i):
     """Per theta box 2 pi [i, i+1] / 2^L: the largest T of the cells 2 pi [m, m+1] / G it meets.
 
@@ -177,13 +194,7 @@ def cell_ranges(T, L, i):
     """
     T = np.asarray(T, dtype=np.float64)
     G = T.size
-    L, i = np.asarray(L, np.int64), np.asarray(i, np.int64)
-    if L.size and int(L.max()) + G.bit_length() > 62:  # (i + 1) G could overflow int64: exact integers
-        a = np.array([(int(x) * G) >> int(y) for x, y in zip(i, L)], np.int64)
-        b = np.array([((int(x) + 1) * G - 1) >> int(y) for x, y in zip(i, L)], np.int64)
-    else:
-        a = (i * G) >> L  # first cell: floor(i G / 2^L)
-        b = ((i + 1) * G - 1) >> L  # last: ceil((i + 1) G / 2^L) - 1
+    a, b = theta_cells(L, i, G)
     table = [T]  # table[k][m] = max T[m .. m + 2^k - 1]
     while (1 << len(table)) <= G:
         prev, h = table[-1], 1 << (len(table) - 1)

@@ -110,7 +110,7 @@ def _cmd_generate(args):
     out = check_output(args.output, (".h5", ".hdf5")) if args.output else default_output()
     if args.certify and (args.no_charts or args.scheduler):
         raise UsageError("--certify needs the charts and a local run (not with --no-charts or --scheduler)")
-    command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv if a != "--certify")  # its steps follow
+    command = _command(args, drop=("--certify",))  # its steps follow, each recorded as run alone
     t0 = time.perf_counter()
     if args.scheduler:
         from .distributed import build_datasets_distributed
@@ -144,60 +144,61 @@ def _cmd_generate(args):
     return main(["certify-cells", "--valence", _ranges(cells).replace(" ", "")] + workers + where)
 
 
-def _cmd_certify(args):
+def _command(args, drop=()):
+    """The command line as run (recorded in the table file), without the arguments ``drop``."""
+    return "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv if a not in drop)
+
+
+def _certify_target(args):
+    """The table file ``certify`` / ``certify-cells`` add to, checked and loaded before any work."""
     from bclss_runtime.table_file import load_tables
 
-    from .certificate_tables import certify_datasets, rewrite_with
-
-    valences = parse_valences(args.valence, minimum=5)
-    if 6 in valences:
-        valences.remove(6)
     out = check_output(args.tables, (".h5", ".hdf5")) if args.tables else default_output()
     if args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    tables = load_tables(out)  # refuses a damaged file before any work
-    schemes = ("bclss", "loop") if args.scheme == "both" else (args.scheme,)
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    bounds = ("bclss", "loop") if args.loop_bounds else ("bclss",)
-    datasets = certify_datasets(valences, schemes, tables.path, workers=args.workers, bounds=bounds, log=print)
-    command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
+    return out, load_tables(out)  # refuses a damaged file
+
+
+def _store(out, args, datasets, groups, what, t0, c0):
+    """Write ``datasets`` into ``out`` in place of the digest ``groups``; report it."""
+    from .certificate_tables import rewrite_with
+
     try:
-        digest = rewrite_with(out, datasets, command)
+        digest = rewrite_with(out, datasets, _command(args), groups=groups)
     except (OSError, RuntimeError) as exc:
         return _write_failed(out, exc)
-    print(f"wrote {len(datasets)} certificate datasets to {out} ({time.perf_counter() - t0:.1f} s wall, "
+    print(f"wrote {len(datasets)} {what} datasets to {out} ({time.perf_counter() - t0:.1f} s wall, "
           f"{time.process_time() - c0:.1f} s CPU in this process, digest {digest[:16]})")
     return 0
 
 
+def _cmd_certify(args):
+    from .certificate_tables import GROUP, certify_datasets
+
+    valences = [n for n in parse_valences(args.valence, minimum=5) if n != 6]
+    out, tables = _certify_target(args)
+    schemes = ("bclss", "loop") if args.scheme == "both" else (args.scheme,)
+    t0, c0 = time.perf_counter(), time.process_time()
+    bounds = ("bclss", "loop") if args.loop_bounds else ("bclss",)
+    datasets = certify_datasets(valences, schemes, tables.path, workers=args.workers, bounds=bounds, log=print)
+    return _store(out, args, datasets, (GROUP,), "certificate", t0, c0)
+
+
 def _cmd_certify_cells(args):
     from bclss_runtime.cell_bounds import BOUNDS_GROUP, PROOFS_GROUP
-    from bclss_runtime.table_file import load_tables
 
     from .cell_certificates import certify_cell_datasets
-    from .certificate_tables import rewrite_with
 
     valences = [n for n in parse_valences(args.valence, minimum=5) if n != 6]
     if not valences:
         raise UsageError("--valence: n = 6 is regular and has no shape chart")
-    out = check_output(args.tables, (".h5", ".hdf5")) if args.tables else default_output()
-    if args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    tables = load_tables(out)  # refuses a damaged file before any work
+    out, tables = _certify_target(args)
     missing = [n for n in valences if n not in tables.chart_valences("bclss")]
     if missing:
         raise UsageError(f"--valence: {out} has no BCLSS chart for n = {_ranges(missing)}")
     t0, c0 = time.perf_counter(), time.process_time()
     datasets = certify_cell_datasets(valences, tables.path, workers=args.workers, log=print)
-    command = "bclss-tables " + " ".join(shlex.quote(a) for a in args.argv)
-    try:
-        digest = rewrite_with(out, datasets, command, groups=(BOUNDS_GROUP, PROOFS_GROUP))
-    except (OSError, RuntimeError) as exc:
-        return _write_failed(out, exc)
-    print(f"wrote {len(datasets)} cell-certificate datasets to {out} ({time.perf_counter() - t0:.1f} s wall, "
-          f"{time.process_time() - c0:.1f} s CPU in this process, digest {digest[:16]})")
-    return 0
+    return _store(out, args, datasets, (BOUNDS_GROUP, PROOFS_GROUP), "cell-certificate", t0, c0)
 
 
 def _cmd_verify_certificates(args):

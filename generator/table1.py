@@ -93,13 +93,11 @@ def format_certified_table1(tables, valences=(5,) + tuple(range(7, 25))):
     """
     from bclss_runtime.errors import TableError
 
-    names = set(tables.dataset_names())
-
     def enclosure(n, scheme, bound):
         p = f"bclss/certificates/valence_{n:02d}/{scheme}"
-        if f"{p}/{bound}" in names:
+        if tables.has_dataset(f"{p}/{bound}"):
             return outward(*(float(x) for x in tables.dataset(f"{p}/{bound}")))
-        if bound == "r_max" and f"{p}/r_max_one_witness" in names:
+        if bound == "r_max" and tables.has_dataset(f"{p}/r_max_one_witness"):
             return f"{'1 (witness: D > 0 at r = 1)':<32}"
         return None
 

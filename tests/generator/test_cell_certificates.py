@@ -15,7 +15,8 @@ import pytest
 
 from bclss_runtime.cell_bounds import BOUNDS_GROUP, PROOFS_GROUP, cell_bounds, ring_cells
 from bclss_runtime.table_file import load_tables
-from generator.cell_certificates import proven_bound, verify_cell_certificates
+from generator.bound_certificates import proven_bound
+from generator.cell_certificates import verify_cell_certificates
 from generator.certificates import CertificateError
 from generator.cli import main
 from tests.generator.conftest import edited_copy as _edited, shipped_copy_after, without_groups

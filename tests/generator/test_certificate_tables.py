@@ -118,7 +118,7 @@ def test_every_flag_of_the_shipped_table_has_its_certificate(shipped_tables):
 def test_certified_table1_shows_loop_after_the_paper_valences(shipped_tables, capsys):
     """The shipped file holds Loop's enclosures for n = 5, 7..24 (certify --loop-bounds); table1
     --certified prints them, and each contains the table's sampled Loop r_min / r_max."""
-    if "bclss/certificates/valence_05/loop/r_min" not in set(shipped_tables.dataset_names()):
+    if not shipped_tables.has_dataset("bclss/certificates/valence_05/loop/r_min"):
         pytest.skip("the shipped table file holds no Loop enclosures")
     assert main(["table1", "--certified", "--tables", str(shipped_tables.path)]) == 0
     out = capsys.readouterr().out
