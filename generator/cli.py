@@ -176,6 +176,8 @@ def _cmd_certify(args):
     from .certificate_tables import GROUP, certify_datasets
 
     valences = [n for n in parse_valences(args.valence, minimum=5) if n != 6]
+    if not valences:  # else the file's certificates would be replaced by none
+        raise UsageError("--valence: n = 6 is regular and has no shape chart")
     out, tables = _certify_target(args)
     schemes = ("bclss", "loop") if args.scheme == "both" else (args.scheme,)
     t0, c0 = time.perf_counter(), time.process_time()

@@ -95,3 +95,14 @@ def test_generate_certify_refuses_no_charts(tmp_path, capsys):
     assert main(["generate", "--valence", "5", "--certify", "--no-charts", "-o", str(tmp_path / "x.h5")]) == 2
     assert "--certify needs the charts" in capsys.readouterr().err
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_certify_refuses_a_valence_list_without_a_chart_valence(shipped_tables, tmp_path, capsys):
+    """--valence 6 alone used to write 0 datasets and so remove every certificate from the file."""
+    path = _copy(shipped_tables, tmp_path, "six.h5")
+    before = path.read_bytes()
+    assert main(["certify", "--valence", "6", "--tables", str(path)]) == 2
+    assert "n = 6 is regular" in capsys.readouterr().err
+    assert path.read_bytes() == before  # untouched
+    assert main(["certify", "--valence", "5", "--workers", "0", "--tables", str(path)]) == 2
+    assert "--workers must be >= 1" in capsys.readouterr().err
