@@ -94,6 +94,9 @@ def test_generate_certify_writes_the_shipped_kinds_of_certificate(shipped_tables
 def test_generate_certify_refuses_no_charts(tmp_path, capsys):
     assert main(["generate", "--valence", "5", "--certify", "--no-charts", "-o", str(tmp_path / "x.h5")]) == 2
     assert "--certify needs the charts" in capsys.readouterr().err
+    assert main(["generate", "--valence", "5", "--certify", "--scheduler", "tcp://127.0.0.1:1",
+                 "-o", str(tmp_path / "x.h5")]) == 2  # refused before any connection is tried
+    assert "--certify needs the charts and a local run" in capsys.readouterr().err
     assert not (tmp_path / "x.h5").exists()
 
 
@@ -106,3 +109,10 @@ def test_certify_refuses_a_valence_list_without_a_chart_valence(shipped_tables, 
     assert path.read_bytes() == before  # untouched
     assert main(["certify", "--valence", "5", "--workers", "0", "--tables", str(path)]) == 2
     assert "--workers must be >= 1" in capsys.readouterr().err
+
+
+def test_verify_certificates_says_when_a_file_holds_none(shipped_tables, tmp_path, capsys):
+    path = without_groups(_copy(shipped_tables, tmp_path, "none.h5"), "bclss/certificates", BOUNDS_GROUP,
+                          PROOFS_GROUP)
+    assert main(["verify-certificates", "--tables", str(path)]) == 1
+    assert f"{path} holds no certificates (run bclss-tables certify)" in capsys.readouterr().err
