@@ -18,9 +18,8 @@ environment variable ``BCLSS_COMPILED`` is not ``0``, and only for the full conn
 (``Mesh``, subdivision): for meshes of at least :data:`MIN_CORNERS` corners (below that,
 importing numba costs more than it saves) and, once the kernel is loaded in the process
 (:func:`loaded`), for every mesh. Rings only (classification, validation, reading) always
-take the numpy path, which is faster at every measured size in a fresh process and from
-1 M vertices on even with the kernel loaded (``benchmarks/bench_compiled.py``; figures at
-:data:`MIN_CORNERS`). Without numba the numpy path runs, with the same results. The
+take the numpy path, which is faster at every measured size in a fresh process
+(``benchmarks/bench_compiled.py``; figures at :data:`MIN_CORNERS`). Without numba the numpy path runs, with the same results. The
 kernel is compiled on first use and cached by numba (beside this module, or in the user's
 cache directory); the first call after installing takes a few seconds longer.
 """
@@ -44,8 +43,9 @@ included), 73 / 473 at 100 k vertices, 195 / 607 at 300 k, 842-1276 / 1110-1227 
 faster at every size (61 / 26 at 100 k, 620 / 514 at 1 M, 2802 / 2150 at 3 M). So a single
 call gains from between 1 M and 2 M vertices (6 M - 12 M corners) on: 2^23 corners, about
 1.4 M vertices. Rings only the numpy path wins in a fresh process at every size (835 / 1511
-at 3 M vertices, 18 M corners) and with the kernel loaded from 1 M vertices on (170 / 193
-at 1 M, 666 / 783 at 3 M), so :func:`ring_fans` leaves them to it."""
+at 3 M vertices, 18 M corners), so :func:`ring_fans` leaves them to it. With the kernel
+loaded it won from 1 M vertices on in that run (170 / 193 at 1 M, 666 / 783 at 3 M) but not
+in a quieter one (load 0.5-1.1: 198 / 148 at 1 M, 610 / 535 at 3 M)."""
 
 NOT_USED = "not used"
 """What :func:`ring_fans` returns when the kernel does not apply (no numba, rings only, small mesh)."""

@@ -11,7 +11,9 @@ measures both paths of ``connectivity.build`` on convex hulls of random sphere p
 * ``numba``: the kernel forced on at every size; the first call in a fresh process
   (importing numba and loading the cached kernel: the cost ``MIN_CORNERS`` weighs) and
   the median of the calls after it (a process that has loaded the kernel, where every
-  size uses it).
+  size uses it); the kernel is forced for rings too, which the runtime leaves to numpy;
+* the peer, libigl in the same run: ``igl.vertex_triangle_adjacency`` (rings: each
+  vertex's faces, unordered, no checks) and ``igl.unique_edge_map`` (full), later calls.
 
 Every figure is a median over ``--repeat`` fresh processes (first calls) or over the calls
 after the first in those processes, CPU (``time.process_time``) and wall. The kernel is
@@ -37,14 +39,21 @@ import json, sys, time
 t_start = (time.process_time(), time.perf_counter())
 import numpy as np
 from bclss_runtime import compiled_fans, connectivity
-compiled_fans.MIN_CORNERS = 0  # the kernel at every size where it is on (BCLSS_COMPILED=1)
-path, kind, calls = sys.argv[1], sys.argv[2], int(sys.argv[3])
+_ring_fans = compiled_fans.ring_fans  # the kernel at every size and for rings too where it is on (BCLSS_COMPILED=1)
+compiled_fans.ring_fans = lambda F, n, force=False, full=False: _ring_fans(F, n, force=True, full=full)
+path, kind, calls, peer = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4] == "igl"
 F = np.load(path)["F"]
 n = int(F.max()) + 1
+if peer:  # libigl: vertex -> faces (rings), the unique-edge map (full)
+    import igl
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    build = (lambda: igl.vertex_triangle_adjacency(F, n)) if kind == "rings" else (lambda: igl.unique_edge_map(F))
+else:
+    build = lambda: connectivity.build(F, n, rings_only=(kind == "rings"))
 out = []
 for _ in range(calls):
     c, w = time.process_time(), time.perf_counter()
-    conn = connectivity.build(F, n, rings_only=(kind == "rings"))
+    conn = build()
     out.append((time.process_time() - c, time.perf_counter() - w))
     del conn
 print(json.dumps(dict(calls=out, loaded=compiled_fans.loaded())))
@@ -63,9 +72,9 @@ def _hull(cache, points):
     return path
 
 
-def _run(path, kind, compiled, calls):
+def _run(path, kind, compiled, calls, peer=False):
     env = dict(os.environ, PYTHONPATH=str(ROOT), BCLSS_COMPILED=compiled)
-    out = subprocess.run([sys.executable, "-c", _WORKER, str(path), kind, str(calls)],
+    out = subprocess.run([sys.executable, "-c", _WORKER, str(path), kind, str(calls), "igl" if peer else "ours"],
                          capture_output=True, text=True, env=env, cwd=str(ROOT))
     if out.returncode:
         raise RuntimeError(out.stderr)
@@ -96,8 +105,11 @@ def main(argv=None):
     print(f"connectivity.build on sphere hulls; ms CPU (wall); first call = median of "
           f"{args.repeat} fresh processes, later = median of their {args.calls - 1} later calls "
           f"each; load average {load:.1f} on {os.cpu_count()} cores at start")
+    print("peer (libigl, same processes' size, later calls): rings = igl.vertex_triangle_adjacency (each "
+          "vertex's faces, unordered, no checks), full = igl.unique_edge_map (edges and their faces); ours "
+          "also orders every ring and validates the mesh")
     print(f"{'vertices':>9s} {'corners':>9s} {'kind':5s} {'numpy first':>15s} {'numba first':>15s} "
-          f"{'numpy later':>15s} {'numba later':>15s}")
+          f"{'numpy later':>15s} {'numba later':>15s} {'igl later':>15s}")
     for p in sizes:
         F_rows = 2 * p - 4
         for kind in args.kinds.split(","):
@@ -109,8 +121,10 @@ def main(argv=None):
                 med = lambda xs: (statistics.median(x[0] for x in xs),
                                   statistics.median(x[1] for x in xs))
                 fig[label] = (med(first), med(later) if later else (float("nan"),) * 2)
+            peer = [c for _ in range(args.repeat) for c in _run(paths[p], kind, "0", args.calls, peer=True)[1:]]
+            peer = (statistics.median(x[0] for x in peer), statistics.median(x[1] for x in peer))
             print(f"{p:9d} {3 * F_rows:9d} {kind:5s} {_ms(fig['numpy'][0])} {_ms(fig['numba'][0])} "
-                  f"{_ms(fig['numpy'][1])} {_ms(fig['numba'][1])}", flush=True)
+                  f"{_ms(fig['numpy'][1])} {_ms(fig['numba'][1])} {_ms(peer)}", flush=True)
     print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
