@@ -98,6 +98,7 @@ def main():
     from generator.certificates import check_leaves, decode, roots_for
     from generator.certificate_tables import FLAG_BOXES, MAX_BOXES, WIDTHS
     from generator.bound_certificates import certify_bound
+    from generator.table1 import outward
     from generator.certify import prove
     from generator.cli import parse_valences
     from generator.enclosures import patch_polynomials
@@ -144,7 +145,7 @@ def main():
             sec = time.process_time() - t0
             total += sec
             proofs.append((n, kind, c.T, c.proof.tree))
-            print(f"   {n:2d}  r_{kind:14s}  [{c.lower:.12f}, {c.upper:.12f}]  {c.upper - c.lower:.1e}"
+            print(f"   {n:2d}  r_{kind:14s}  {outward(c.lower, c.upper)}  {c.upper - c.lower:.1e}"
                   f"  {c.proof.leaves:7d}  {c.proof.depth:5d}  {sec:6.1f}  {sampled if kind == 'min' else 0:9.1f}")
     print(f"   total certify {total:.1f} s CPU, {time.perf_counter() - w0:.1f} s wall with the sampled peer "
           f"(goal: under 600 s on 2 cores); sampled {total_s:.1f} s CPU")
